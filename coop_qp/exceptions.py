@@ -1,0 +1,124 @@
+"""Errors raised by coop_qp.
+
+Every error is a :class:`CoopQPError`. Subclasses carry the offending data so that a
+caller (or a sweep) can report it, and their message names the problem and the fix.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from pathlib import Path
+
+
+def _suggest(name: str, known: Iterable[str]) -> str:
+    known = sorted(known)
+    close = difflib.get_close_matches(name, known, n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    return f"Known: {', '.join(known)}.{hint}"
+
+
+class CoopQPError(Exception):
+    """Root of every error raised by coop_qp."""
+
+
+class RobotDataError(CoopQPError):
+    """The ``example-robot-data`` files cannot be found or read."""
+
+
+class UnknownRobotError(CoopQPError):
+    """A robot model name is not defined in any robots/ folder."""
+
+    def __init__(self, name: str, known: Iterable[str], searched: Iterable[Path]) -> None:
+        self.name = name
+        self.known = sorted(known)
+        self.searched = [str(p) for p in searched]
+        super().__init__(
+            f"unknown robot model {name!r}. {_suggest(name, self.known)} "
+            f"To add one, put a file '{name}.toml' in one of: {', '.join(self.searched)}."
+        )
+
+
+class RobotDefinitionError(CoopQPError):
+    """A robot definition file is malformed."""
+
+
+class UnknownFrameError(CoopQPError):
+    """A frame name does not exist in a robot model."""
+
+    def __init__(self, frame: str, robot: str, known: Iterable[str]) -> None:
+        self.frame = frame
+        self.robot = robot
+        self.known = sorted(known)
+        super().__init__(f"robot {robot!r} has no frame {frame!r}. {_suggest(frame, self.known)}")
+
+
+class ScenarioError(CoopQPError):
+    """A task (scenario) file is malformed: names the file, the field and what is allowed."""
+
+    def __init__(self, path: str | Path, field: str, problem: str) -> None:
+        self.path = str(path)
+        self.field = field
+        self.problem = problem
+        where = f"{self.path}: field '{field}'" if field else self.path
+        super().__init__(f"{where}: {problem}")
+
+
+class UnreachableGraspError(CoopQPError):
+    """Inverse kinematics found no joint configuration that reaches a grasp."""
+
+    def __init__(self, robot: str, position_error: float, orientation_error: float) -> None:
+        self.robot = robot
+        self.position_error = position_error
+        self.orientation_error = orientation_error
+        super().__init__(
+            f"the grasp of robot {robot!r} is unreachable: the closest configuration within the "
+            f"joint limits misses it by {position_error * 1e3:.1f} mm and "
+            f"{orientation_error:.3f} rad. Move the arm's base closer to the object, change the "
+            f"grasp, or give 'q0' explicitly."
+        )
+
+
+class SingularConfigurationError(CoopQPError):
+    """A matrix the controller must invert is (numerically) singular."""
+
+    def __init__(self, what: str, condition_number: float, robot: str | None = None) -> None:
+        self.what = what
+        self.condition_number = condition_number
+        self.robot = robot
+        who = f" of robot {robot!r}" if robot else ""
+        super().__init__(
+            f"{what}{who} is singular (condition number {condition_number:.3g}): the arm is at or "
+            f"near a kinematic singularity and the controller cannot invert it. Choose a grasp or "
+            f"base pose that keeps the arm away from full stretch and aligned wrist axes."
+        )
+
+
+class ModelMismatchError(CoopQPError):
+    """Pinocchio and MuJoCo models of the same robot disagree."""
+
+
+class SimulationDivergedError(CoopQPError):
+    """The simulation produced non-finite or runaway states."""
+
+    def __init__(self, time: float, reason: str) -> None:
+        self.time = time
+        self.reason = reason
+        super().__init__(f"simulation diverged at t = {time:.4f} s: {reason}")
+
+
+class SolverError(CoopQPError):
+    """A QP solver failed or returned an answer that is not a solution."""
+
+
+class InfeasibleProblemError(SolverError):
+    """A QP has no solution; carries the problem and the violated constraints."""
+
+    def __init__(self, message: str, violated: Iterable[str] = (), problem: object = None) -> None:
+        self.violated = list(violated)
+        self.problem = problem
+        super().__init__(message)
+
+
+class OptionalDependencyError(CoopQPError):
+    """An optional dependency (e.g. meshcat) is missing."""
