@@ -1,0 +1,60 @@
+"""The allocator interface: share the object wrench ``F_o`` among the arms.
+
+Every allocator sees the same :class:`AllocationProblem` and returns the wrench each arm
+must produce at the object operational point, ``sum F_oi = F_o`` (Khatib 1988, eq. 29).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AllocationProblem:
+    """What an allocator knows at one tick (world-aligned axes, at the operational point).
+
+    Attributes:
+        F_o: (6,) object wrench to produce [N; N m] (augmented-object control, eq. 28).
+        jacobians: per arm (6, n_i) Jacobian of the operational point on the arm.
+        torque_limits: per arm (n_i,) [N m].
+        own_wrenches: per arm (6,) the wrench arm i needs for its own effector dynamics,
+            ``Lambda_i F* + mu_i + p_i``.
+        load_wrench: (6,) the wrench the object alone needs, ``Lambda_l F* + mu_l + p_l``.
+            ``F_o = load_wrench + sum own_wrenches``.
+        grasp_points: (N, 3) hand frame origins [m].
+        point: (3,) operational point [m], world.
+    """
+
+    F_o: np.ndarray
+    jacobians: tuple[np.ndarray, ...]
+    torque_limits: tuple[np.ndarray, ...]
+    own_wrenches: tuple[np.ndarray, ...]
+    load_wrench: np.ndarray
+    grasp_points: np.ndarray
+    point: np.ndarray
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.jacobians)
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """Per-arm wrenches at the operational point, (N, 6) [N; N m], and the shares if the
+    allocator uses scalar shares (``alpha``, (N,)), else ``None``."""
+
+    wrenches: np.ndarray
+    alpha: np.ndarray | None = None
+
+
+class Allocator(ABC):
+    """Strategy that distributes ``F_o`` among the arms."""
+
+    name: str = "allocator"
+
+    @abstractmethod
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        """Per-arm wrenches with ``sum = problem.F_o``."""

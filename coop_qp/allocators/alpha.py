@@ -1,0 +1,71 @@
+"""Khatib's closed-form allocation (Khatib 1988, eqs. 30-37).
+
+``F_oi = alpha_i F_o``. With ``r_i = max_j |(J_i^T F_o)_j| / taubar_ij`` the effort arm i would
+need to produce ``F_o`` alone, equal effort ``alpha_i r_i = const`` gives
+``alpha_i = beta_i / sum beta``, ``beta_i = prod_{k != i} r_k`` (eq. 36), i.e.
+``alpha_i = (1/r_i) / sum_k (1/r_k)``, computed in that form (the product overflows and
+divides zero by zero).
+
+Edge cases:
+
+* ``F_o = 0`` (every ``r_i = 0``): equal shares (any split gives zero torques).
+* some ``r_i = 0`` (``F_o`` costs those arms no torque): they share ``F_o`` equally, the
+  others get 0 (the limit of the formula as those ``r_i -> 0``).
+* an arm that cannot help (``r_i`` not finite): ``alpha_i = 0``; if none can, ValueError.
+
+Note what the paper leaves out: ``r_i`` ignores the torques each arm needs for its own
+gravity and inertia, so an allocation that is equal effort on paper can still saturate one
+arm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
+
+
+def effort_ratios(problem: AllocationProblem) -> np.ndarray:
+    """``r_i`` (N,): largest torque ratio arm i would need to produce ``F_o`` alone."""
+    return np.array(
+        [
+            float(np.max(np.abs(J.T @ problem.F_o) / limit))
+            for J, limit in zip(problem.jacobians, problem.torque_limits, strict=True)
+        ]
+    )
+
+
+def alpha_from_ratios(r: npt.ArrayLike) -> np.ndarray:
+    """Shares ``alpha`` (N,) from effort ratios ``r`` (N,), edge cases as in the module doc."""
+    r = np.asarray(r, dtype=float)
+    if np.any(r < 0) or np.any(np.isnan(r)):
+        raise ValueError(f"effort ratios must be non-negative, got {r}.")
+    finite = np.isfinite(r)
+    if not np.any(finite):
+        raise ValueError("no arm can produce the object wrench (every effort ratio is infinite).")
+    scale = np.max(r[finite])
+    if scale == 0.0:
+        return finite / finite.sum()
+    zero = finite & (r <= scale * 1e-15)
+    if np.any(zero):
+        return zero / zero.sum()
+    inv = np.where(finite, scale / np.where(finite, r, 1.0), 0.0)
+    return inv / inv.sum()
+
+
+def alpha_beta_form(r: npt.ArrayLike) -> np.ndarray:
+    """The paper's product form (eq. 36), for reference and tests only (overflows)."""
+    r = np.asarray(r, dtype=float)
+    beta = np.array([np.prod(np.delete(r, i)) for i in range(r.size)])
+    return beta / beta.sum()
+
+
+class AlphaAllocator(Allocator):
+    """Equal-effort closed-form shares ``alpha_i proportional to 1/r_i``."""
+
+    name = "alpha"
+
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        alpha = alpha_from_ratios(effort_ratios(problem))
+        return Allocation(wrenches=alpha[:, None] * problem.F_o[None, :], alpha=alpha)

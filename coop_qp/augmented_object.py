@@ -1,0 +1,108 @@
+"""Khatib's augmented object: the object and the arms' effectors as one body.
+
+At the object operational point O_o (Khatib 1988, sections 3-5, in velocity form with
+world-aligned axes, see NOTES.md), arm i with ``A_i qdd + b_i + g_i = Gamma_i`` and
+Jacobian ``J_i`` of O_o seen as a point of its last link has
+
+* ``Lambda_i = (J_i A_i^-1 J_i^T)^-1`` (eq. 41; equals ``J_i^-T A_i J_i^-1``, eq. 2, for n_i = 6),
+* ``Jbar_i = A_i^-1 J_i^T Lambda_i`` (dynamically consistent inverse),
+* ``mu_i = Lambda_i (J_i A_i^-1 b_i - Jdot_i qd_i)``, ``p_i = Jbar_i^T g_i`` (eqs. 44-45),
+
+and (Lemma 2, eq. 21) ``Lambda_s = Lambda_l + sum Lambda_i``, ``mu_s = mu_l + sum mu_i``,
+``p_s = p_l + sum p_i``: with ``Gamma_i = J_i^T F_i`` the object moves as
+``Lambda_s a + mu_s + p_s = sum F_i``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from coop_qp.exceptions import SingularConfigurationError
+from coop_qp.rigid_object import OperationalTerms
+from coop_qp.robot import ArmTerms
+from coop_qp.spatial import twist_shift
+
+MAX_CONDITION = 1e10
+
+
+@dataclass(frozen=True)
+class EffectorTerms:
+    """One arm's terms at the object operational point, world-aligned axes.
+
+    Attributes:
+        arm: the arm's joint-space terms at the point (``J``, ``Jdot_qd`` at O_o).
+        Lambda: (6, 6) effector operational inertia.
+        mu: (6,) Coriolis/centrifugal wrench [N; N m].
+        p: (6,) gravity wrench [N; N m].
+        Jbar: (n, 6) dynamically consistent generalized inverse of J.
+        A_inv: (n, n) inverse joint-space inertia.
+    """
+
+    arm: ArmTerms
+    Lambda: np.ndarray
+    mu: np.ndarray
+    p: np.ndarray
+    Jbar: np.ndarray
+    A_inv: np.ndarray
+
+
+def shift_to_point(terms: ArmTerms, r: np.ndarray) -> ArmTerms:
+    """Terms of the point ``p + r`` rigidly attached to the frame (r in world axes [m])."""
+    X = twist_shift(r)
+    w = terms.twist[3:]
+    Jdot_qd = X @ terms.Jdot_qd
+    Jdot_qd[:3] += np.cross(w, np.cross(w, r))
+    pose = terms.pose.copy()
+    pose.translation = pose.translation + r
+    return ArmTerms(
+        A=terms.A, b=terms.b, g=terms.g, J=X @ terms.J, Jdot_qd=Jdot_qd, pose=pose,
+        twist=X @ terms.twist,
+    )
+
+
+def effector_terms(arm: ArmTerms, robot_name: str = "") -> EffectorTerms:
+    """Operational-space terms of one arm (eqs. 41, 44-45)."""
+    try:
+        chol = sla.cho_factor(arm.A)
+    except np.linalg.LinAlgError as exc:
+        raise SingularConfigurationError("joint-space inertia", np.inf, robot_name) from exc
+    A_inv = sla.cho_solve(chol, np.eye(arm.A.shape[0]))
+    Lambda_inv = arm.J @ A_inv @ arm.J.T
+    cond = np.linalg.cond(Lambda_inv)
+    if not np.isfinite(cond) or cond > MAX_CONDITION:
+        raise SingularConfigurationError("J A^-1 J^T at the object point", cond, robot_name)
+    Lambda = np.linalg.inv(Lambda_inv)
+    Lambda = 0.5 * (Lambda + Lambda.T)
+    Jbar = A_inv @ arm.J.T @ Lambda
+    mu = Lambda @ (arm.J @ (A_inv @ arm.b) - arm.Jdot_qd)
+    p = Jbar.T @ arm.g
+    return EffectorTerms(arm=arm, Lambda=Lambda, mu=mu, p=p, Jbar=Jbar, A_inv=A_inv)
+
+
+def augmented_object(load: OperationalTerms, effectors: Sequence[EffectorTerms]) -> OperationalTerms:
+    """Lemma 2 (Khatib 1988, eqs. 21, 24-25, 45): the augmented object's terms."""
+    Lambda = load.Lambda + sum(e.Lambda for e in effectors)
+    mu = load.mu + sum(e.mu for e in effectors)
+    p = load.p + sum(e.p for e in effectors)
+    return OperationalTerms(Lambda=Lambda, mu=mu, p=p)
+
+
+def reflected_load_inverse(e: EffectorTerms, Lambda_s: np.ndarray) -> np.ndarray:
+    """``Jbar_i`` with the reflected load (eqs. 52-53), (n, 6).
+
+    ``A_plus = A + J^T (Lambda_s - Lambda_i) J``; ``Jbar = A_plus^-1 J^T (J A_plus^-1 J^T)^-1``.
+    (By the Woodbury identity this equals the inverse with ``A`` alone; tested.)
+    """
+    J = e.arm.J
+    A_plus = e.arm.A + J.T @ (Lambda_s - e.Lambda) @ J
+    A_plus_inv_Jt = np.linalg.solve(A_plus, J.T)
+    return A_plus_inv_Jt @ np.linalg.inv(J @ A_plus_inv_Jt)
+
+
+def null_space_projector(e: EffectorTerms, Jbar: np.ndarray) -> np.ndarray:
+    """``I - J^T Jbar^T`` (eq. 54), (n, n): torques through it do not move the object."""
+    return np.eye(e.arm.J.shape[1]) - e.arm.J.T @ Jbar.T

@@ -1,0 +1,183 @@
+"""Operational-space control of the augmented object (Khatib 1988, eqs. 28 and 48-55).
+
+At the object operational point O (default: the believed centre of mass), world axes:
+
+    F*   = a_d + K_d (nu_d - nu) + K_p e,      e = [p_d - p; log3(R_d R^T)]
+    F_o  = Lambda_s F* + mu_s + p_s                                    (eq. 28 / 48)
+    F_oi = allocation of F_o among the arms (alpha: eqs. 30-37)
+    Gamma_i = J_i^T F_oi + (I - J_i^T Jbar_i^T) Gamma_i0 + D_i qd_i    (eq. 54)
+    Gamma_i0 = -K_null qd_i + g_i + K_posture (q_i0 - q_i)             (eq. 55)
+
+Departure from the paper (``pool_arm_gravity = false``, the default): each arm's gravity is
+cancelled in its own joint space, ``Gamma_i += g_i`` (of which ``J_i^T p_i`` is the
+operational part and the rest is eq. 55's null-space ``g_i``), and ``p_s`` keeps only the
+object's weight. The object moves the same (``sum Jbar_i^T g_i = sum p_i``), but pooling
+``p_i`` in ``p_s`` and sharing it by ``alpha`` makes arm j carry part of arm i's weight
+through the object: an internal wrench and, on the default task, a Panda wrist over its
+limit. ``pool_arm_gravity = true`` reproduces the paper as printed.
+
+``Jbar_i`` uses the reflected load ``A_plus_i`` (eqs. 52-53); the last null-space term holds
+the initial posture; ``D_i qd_i`` cancels the joint damping and dry friction the URDF
+declares. With an exact model the object's error dynamics are ``e'' + K_d e' + K_p e = 0``.
+The object's state comes from arm 0's kinematics and its grasp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coop_qp.allocators import AllocationProblem, Allocator
+from coop_qp.augmented_object import (
+    augmented_object,
+    null_space_projector,
+    reflected_load_inverse,
+)
+from coop_qp.config import param
+from coop_qp.controllers.compensation import passive_compensation
+from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.rigid_object import object_terms
+from coop_qp.spatial import pose_error
+from coop_qp.team import Team, TeamState
+from coop_qp.trajectory import Reference, Trajectory
+
+
+@dataclass(frozen=True)
+class AugmentedObjectParams:
+    """Gains of the augmented-object controller (``[controller]`` table)."""
+
+    kp: float = param(400.0, unit="1/s^2", positive=True, help="position stiffness per unit mass")
+    kd: float = param(40.0, unit="1/s", positive=True, help="position damping per unit mass")
+    kp_rot: float = param(400.0, unit="1/s^2", positive=True, help="orientation stiffness")
+    kd_rot: float = param(40.0, unit="1/s", positive=True, help="orientation damping")
+    null_damping: float = param(
+        2.0, unit="N m s/rad", nonnegative=True, help="joint damping in the null space"
+    )
+    posture_gain: float = param(
+        20.0, unit="N m/rad", nonnegative=True, help="pull to the initial posture, null space"
+    )
+    operational_point: np.ndarray | None = param(
+        None, unit="m", length=3, help="object-frame point controlled; default the centre of mass"
+    )
+    friction_compensation: bool = param(True, help="cancel the URDF joint damping and friction")
+    pool_arm_gravity: bool = param(
+        False,
+        help="as printed in the paper: the arms' gravity p_i enters p_s and is shared by the "
+        "allocator; default false: each arm cancels its own gravity g_i in joint space",
+    )
+
+
+@dataclass(frozen=True)
+class ObjectCommand:
+    """What the object-level law computes at one tick (world axes, operational point)."""
+
+    F_star: np.ndarray
+    F_o: np.ndarray
+    problem: AllocationProblem
+    error: np.ndarray
+    effectors: list  # list[EffectorTerms]
+    Lambda_s: np.ndarray
+
+
+def operational_reference(ref: Reference, point: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Desired position, twist and acceleration of an object-frame point from the frame's."""
+    rc = ref.pose.rotation @ point
+    w, dw = ref.twist[3:], ref.acceleration[3:]
+    p = ref.pose.translation + rc
+    v = np.concatenate([ref.twist[:3] + np.cross(w, rc), w])
+    a = np.concatenate([ref.acceleration[:3] + np.cross(dw, rc) + np.cross(w, np.cross(w, rc)), dw])
+    return p, v, a
+
+
+class AugmentedObjectController(Controller):
+    """Khatib's augmented-object controller with a pluggable allocator.
+
+    Args:
+        team: arms, grasps and the believed object.
+        trajectory: desired object motion.
+        allocator: how ``F_o`` is shared (alpha, equal, ...).
+        params: gains.
+    """
+
+    name = "augmented_object"
+
+    def __init__(
+        self,
+        team: Team,
+        trajectory: Trajectory,
+        allocator: Allocator,
+        params: AugmentedObjectParams | None = None,
+    ) -> None:
+        self.team = team
+        self.trajectory = trajectory
+        self.allocator = allocator
+        self.params = params or AugmentedObjectParams()
+        p = self.params
+        self.point = (
+            team.object.com.copy() if p.operational_point is None else np.array(p.operational_point)
+        )
+        self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
+        self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
+        self.q_posture = [a.home for a in team.arms]
+
+    def reset(self, state: TeamState) -> None:
+        self.q_posture = [np.array(q, dtype=float) for q in state.q]
+
+    def object_command(self, t: float, state: TeamState) -> tuple[ObjectCommand, Reference, list]:
+        """The object-level law: F*, F_o and the allocation problem (no allocation yet)."""
+        team = self.team
+        hands = team.hand_terms(state)
+        obj = team.object_state(hands[0], 0)
+        R = obj.pose.rotation
+        rc = R @ self.point
+        p = obj.pose.translation + rc
+        w = obj.twist[3:]
+        nu = np.concatenate([obj.twist[:3] + np.cross(w, rc), w])
+        ref = self.trajectory(t)
+        p_d, nu_d, a_d = operational_reference(ref, self.point)
+        error = pose_error(ref.pose, obj.pose)
+        error[:3] = p_d - p
+        F_star = a_d + self.Kd * (nu_d - nu) + self.Kp * error
+        effectors = team.effectors_at(hands, self.point)
+        load = object_terms(team.object.inertial, obj.pose, w, self.point)
+        aug = augmented_object(load, effectors)
+        pooled = self.params.pool_arm_gravity
+        F_o = aug.Lambda @ F_star + aug.mu + (aug.p if pooled else load.p)
+        problem = AllocationProblem(
+            F_o=F_o,
+            jacobians=tuple(e.arm.J for e in effectors),
+            torque_limits=tuple(a.limits.torque for a in team.arms),
+            own_wrenches=tuple(e.Lambda @ F_star + e.mu + (e.p if pooled else 0.0) for e in effectors),
+            load_wrench=load.Lambda @ F_star + load.mu + load.p,
+            grasp_points=team.grasp_points(hands),
+            point=p,
+        )
+        cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
+        return cmd, ref, hands
+
+    def joint_torques(self, cmd: ObjectCommand, wrenches: np.ndarray, state: TeamState) -> tuple[np.ndarray, ...]:
+        """Eq. (54): map per-arm wrenches to torques, add the null-space and passive terms."""
+        p = self.params
+        out = []
+        for i, (robot, e) in enumerate(zip(self.team.arms, cmd.effectors, strict=True)):
+            q, qd = state.q[i], state.qd[i]
+            # Unpooled: arm i's own gravity wrench p_i is added to its share, not shared.
+            own = wrenches[i] if p.pool_arm_gravity else wrenches[i] + e.p
+            tau = e.arm.J.T @ own
+            if robot.is_redundant:
+                Jbar = reflected_load_inverse(e, cmd.Lambda_s)
+                tau0 = -p.null_damping * qd + e.arm.g + p.posture_gain * (self.q_posture[i] - q)
+                tau = tau + null_space_projector(e, Jbar) @ tau0
+            tau = tau + passive_compensation(robot, qd, p.friction_compensation)
+            out.append(tau)
+        return tuple(out)
+
+    def compute(self, t: float, state: TeamState) -> ControlOutput:
+        cmd, ref, _ = self.object_command(t, state)
+        allocation = self.allocator.allocate(cmd.problem)
+        torques = self.joint_torques(cmd, allocation.wrenches, state)
+        info: dict[str, float | np.ndarray] = {"F_o": cmd.F_o}
+        if allocation.alpha is not None:
+            info["alpha"] = allocation.alpha
+        return ControlOutput(torques=torques, reference=ref, info=info)

@@ -1,0 +1,143 @@
+"""Figures of merit of a run, computed from its :class:`~coop_qp.simulation.log.RunLog`.
+
+Tracking errors compare the object frame measured in MuJoCo (free body) with the desired
+one. Internal wrenches are the null-space part of the weld wrenches measured in MuJoCo
+(non-squeezing decomposition, :mod:`coop_qp.grasp`); per tick their size is the RMS over
+grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded torques
+(before MuJoCo clamps them at the actuator limits).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.simulation.log import RunLog
+
+WINDOW = 2.0  # [s] for the first/last error windows
+
+
+@dataclass(frozen=True)
+class ArmMetrics:
+    peak_torque_ratio: float
+    rms_torque_ratio: float
+    peak_joint: str  # "j<k>" index of the joint with the peak ratio
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The metrics of one run (``--json`` writes :meth:`to_dict`)."""
+
+    task: str
+    controller: str
+    allocator: str
+    status: str
+    ticks: int
+    duration_s: float
+    position_error_rms_m: float
+    position_error_max_m: float
+    orientation_error_rms_rad: float
+    orientation_error_max_rad: float
+    position_error_rms_first_m: float
+    position_error_rms_last_m: float
+    internal_force_rms_N: float
+    internal_torque_rms_Nm: float
+    peak_torque_ratio: float
+    saturated_ticks: int
+    tick_time_median_us: float
+    tick_time_p99_us: float
+    arms: dict[str, ArmMetrics]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        extra = d.pop("extra")
+        d.update(extra)
+        return d
+
+
+def tracking_errors(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick position error [m] and orientation error [rad] of the object frame."""
+    pos = np.linalg.norm(log.desired_pose[:, :3, 3] - log.object_pose[:, :3, 3], axis=1)
+    rot = np.array(
+        [np.linalg.norm(pin.log3(d[:3, :3] @ m[:3, :3].T)) for d, m in zip(log.desired_pose, log.object_pose, strict=True)]
+    )
+    return pos, rot
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def _max(x: np.ndarray) -> float:
+    return float(np.max(x)) if x.size else float("nan")
+
+
+def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics:
+    """Metrics of a run (see the module docstring for definitions)."""
+    pos, rot = tracking_errors(log)
+    t = log.t
+    first = pos[t < (t[0] + WINDOW)] if t.size else pos
+    last = pos[t > (t[-1] - WINDOW)] if t.size else pos
+    f_int = np.sqrt(np.mean(np.sum(log.internal_wrenches[:, :, :3] ** 2, axis=2), axis=1))
+    m_int = np.sqrt(np.mean(np.sum(log.internal_wrenches[:, :, 3:] ** 2, axis=2), axis=1))
+    arms: dict[str, ArmMetrics] = {}
+    saturated = np.zeros(log.ticks, dtype=bool)
+    peak = 0.0
+    for rec, tau in zip(log.arms, log.tau, strict=True):
+        ratio = np.abs(tau) / rec.torque_limit
+        saturated |= np.any(ratio > 1.0 + 1e-9, axis=1) if ratio.size else saturated
+        arm_peak = _max(ratio) if ratio.size else float("nan")
+        joint = int(np.unravel_index(np.argmax(ratio), ratio.shape)[1]) if ratio.size else -1
+        arms[rec.name] = ArmMetrics(arm_peak, _rms(ratio), f"j{joint + 1}")
+        peak = max(peak, arm_peak) if ratio.size else peak
+    us = log.tick_time * 1e6
+    return Metrics(
+        task=log.task,
+        controller=log.controller,
+        allocator=log.allocator,
+        status=log.status,
+        ticks=log.ticks,
+        duration_s=float(t[-1] - t[0]) if t.size else 0.0,
+        position_error_rms_m=_rms(pos),
+        position_error_max_m=_max(pos),
+        orientation_error_rms_rad=_rms(rot),
+        orientation_error_max_rad=_max(rot),
+        position_error_rms_first_m=_rms(first),
+        position_error_rms_last_m=_rms(last),
+        internal_force_rms_N=_rms(f_int),
+        internal_torque_rms_Nm=_rms(m_int),
+        peak_torque_ratio=peak,
+        saturated_ticks=int(saturated.sum()),
+        tick_time_median_us=float(np.median(us)) if us.size else float("nan"),
+        tick_time_p99_us=float(np.percentile(us, 99)) if us.size else float("nan"),
+        arms=arms,
+        extra=extra or {},
+    )
+
+
+def format_summary(m: Metrics) -> str:
+    """A short, readable summary of a run for the terminal."""
+    lines = [
+        f"task {m.task}: controller {m.controller}"
+        + (f", allocator {m.allocator}" if m.allocator else "")
+        + f" -- status {m.status}",
+        f"  {m.ticks} ticks ({m.duration_s:.2f} s simulated)",
+        f"  object position error   rms {m.position_error_rms_m * 1e3:8.3f} mm   max {m.position_error_max_m * 1e3:8.3f} mm",
+        f"  object orientation err  rms {m.orientation_error_rms_rad:8.5f} rad  max {m.orientation_error_max_rad:8.5f} rad",
+        f"  internal wrench (welds) rms {m.internal_force_rms_N:8.3f} N    {m.internal_torque_rms_Nm:8.3f} N m",
+        f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}",
+        f"  controller tick median {m.tick_time_median_us:.0f} us   p99 {m.tick_time_p99_us:.0f} us",
+        "  arm            peak |tau|/limit (joint)   rms |tau|/limit",
+    ]
+    for name, a in m.arms.items():
+        lines.append(f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      {a.rms_torque_ratio:10.3f}")
+    for key, value in m.extra.items():
+        if isinstance(value, float):
+            lines.append(f"  {key}: {value:.6g}")
+        elif isinstance(value, int | str):
+            lines.append(f"  {key}: {value}")
+    return "\n".join(lines)

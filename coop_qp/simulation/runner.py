@@ -1,0 +1,192 @@
+"""The closed loop: MuJoCo steps, the controller is called at every step.
+
+The runner reads joint states (and the weld wrenches, as wrist force sensors) from MuJoCo,
+calls whatever controller it is given, applies the torques, steps, and records what
+happened. It never imports a controller class. A run that diverges, or a controller that
+cannot invert its model, ends with a status that says so and the log up to that tick.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.controllers.controller import Controller
+from coop_qp.exceptions import CoopQPError
+from coop_qp.grasp import split_wrenches
+from coop_qp.simulation.log import ArmRecord, RunLog
+from coop_qp.simulation.scene import Scene
+from coop_qp.team import TeamState
+
+MAX_JOINT_SPEED = 50.0  # [rad/s] beyond this a run is declared diverged
+MAX_WELD_VIOLATION = 0.02  # [m or rad]
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How long to run and what to declare as divergence."""
+
+    duration: float  # [s]
+    max_joint_speed: float = MAX_JOINT_SPEED
+    max_weld_violation: float = MAX_WELD_VIOLATION
+
+
+def _se3_matrix(p: pin.SE3) -> np.ndarray:
+    return np.asarray(p.homogeneous)
+
+
+def run_closed_loop(
+    scene: Scene,
+    controller: Controller,
+    q0: Sequence[np.ndarray],
+    settings: LoopSettings,
+    task: str = "",
+    allocator: str = "",
+    observers: Sequence[object] = (),
+    progress: object | None = None,
+) -> RunLog:
+    """Simulate with ``controller`` in the loop at every MuJoCo step.
+
+    Args:
+        scene: the MuJoCo scene (its object pose is the initial one).
+        controller: computes the torques from the state arrays.
+        q0: initial joint positions per arm [rad].
+        settings: duration and divergence thresholds.
+        observers: objects with ``on_start``, ``on_tick``, ``on_end`` (e.g. the live viewer).
+        progress: an object with ``update(n)`` (e.g. a tqdm bar), or None.
+
+    Returns:
+        The log of every completed tick; ``status`` is "ok" or says what went wrong.
+    """
+    arms = scene.arms
+    n = len(arms)
+    obj_pose0 = scene.object_pose()
+    for i, q in enumerate(q0):
+        scene.set_arm_state(i, q)
+    scene.set_object_pose(obj_pose0)
+    scene.forward()
+    dt = scene.model.opt.timestep
+    ticks = int(round(settings.duration / dt))
+    grasps = [obj_pose0.actInv(scene_hand) for scene_hand in _hand_poses(scene)]
+
+    t_log = np.zeros(ticks)
+    q_log = [np.zeros((ticks, a.nv)) for a in arms]
+    qd_log = [np.zeros((ticks, a.nv)) for a in arms]
+    tau_log = [np.zeros((ticks, a.nv)) for a in arms]
+    pose_log = np.zeros((ticks, 4, 4))
+    desired_log = np.zeros((ticks, 4, 4))
+    wrench_log = np.zeros((ticks, n, 6))
+    internal_log = np.zeros((ticks, n, 6))
+    tick_time = np.zeros(ticks)
+    extra: dict[str, np.ndarray] = {}
+    limits = [a.limits.torque for a in arms]
+
+    for obs in observers:
+        obs.on_start(arms, scene.object.size, grasps)  # type: ignore[attr-defined]
+
+    status = "ok"
+    wrenches = scene.grasp_wrenches()
+    state = TeamState(
+        q=tuple(scene.arm_state(i)[0] for i in range(n)),
+        qd=tuple(scene.arm_state(i)[1] for i in range(n)),
+        grasp_wrenches=wrenches,
+    )
+    controller.reset(state)
+    done = 0
+    for k in range(ticks):
+        t = scene.time
+        states = [scene.arm_state(i) for i in range(n)]
+        state = TeamState(
+            q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
+        )
+        start = time.perf_counter()
+        try:
+            out = controller.compute(t, state)
+        except CoopQPError as exc:
+            status = f"controller failed at t = {t:.4f} s: {exc}"
+            break
+        tick_time[k] = time.perf_counter() - start
+        torques = out.torques
+        if not all(np.all(np.isfinite(tau)) for tau in torques):
+            status = f"controller returned non-finite torques at t = {t:.4f} s"
+            break
+        scene.set_torques(torques)
+        scene.step()
+
+        # The constraint forces of this step act between the state of this tick and the next.
+        wrenches = scene.grasp_wrenches()
+        split = split_wrenches(wrenches, scene.grasp_points())
+        t_log[k] = t
+        for i in range(n):
+            q_log[i][k], qd_log[i][k] = states[i]
+            tau_log[i][k] = torques[i]
+        pose = scene.object_pose()
+        pose_log[k] = _se3_matrix(pose)
+        desired_log[k] = _se3_matrix(out.reference.pose)
+        wrench_log[k] = wrenches
+        internal_log[k] = split.internal
+        for key, value in out.info.items():
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            if key not in extra:
+                extra[key] = np.full((ticks, *arr.shape), np.nan)
+            if extra[key].shape[1:] == arr.shape:
+                extra[key][k] = arr
+        done = k + 1
+        for obs in observers:
+            obs.on_tick(t, [s[0] for s in states], pose, wrenches, split.internal, torques, limits)  # type: ignore[attr-defined]
+        if progress is not None:
+            progress.update(1)  # type: ignore[attr-defined]
+
+        qvel = scene.data.qvel
+        if not (np.all(np.isfinite(scene.data.qpos)) and np.all(np.isfinite(qvel))):
+            status = f"diverged at t = {scene.time:.4f} s: non-finite state"
+            break
+        speed = max(float(np.max(np.abs(qvel[d]))) for d in scene.arm_dofs)
+        if speed > settings.max_joint_speed:
+            status = f"diverged at t = {scene.time:.4f} s: joint speed {speed:.1f} rad/s"
+            break
+        violation = scene.weld_violation()
+        if violation > settings.max_weld_violation:
+            status = f"diverged at t = {scene.time:.4f} s: weld residual {violation:.3g}"
+            break
+
+    for obs in observers:
+        obs.on_end(status)  # type: ignore[attr-defined]
+
+    records = [
+        ArmRecord(a.name, a.definition.name, _se3_matrix(a.base), _se3_matrix(g), a.limits.torque.copy())
+        for a, g in zip(arms, grasps, strict=True)
+    ]
+    return RunLog(
+        task=task,
+        controller=controller.name,
+        allocator=allocator,
+        arms=records,
+        object_size=scene.object.size.copy(),
+        object_mass=scene.object.mass,
+        object_com=scene.object.com.copy(),
+        t=t_log[:done],
+        q=[x[:done] for x in q_log],
+        qd=[x[:done] for x in qd_log],
+        tau=[x[:done] for x in tau_log],
+        object_pose=pose_log[:done],
+        desired_pose=desired_log[:done],
+        grasp_wrenches=wrench_log[:done],
+        internal_wrenches=internal_log[:done],
+        tick_time=tick_time[:done],
+        extra={k: v[:done] for k, v in extra.items()},
+        status=status,
+    )
+
+
+def _hand_poses(scene: Scene) -> list[pin.SE3]:
+    """Hand frame placements in MuJoCo at the current state."""
+    out = []
+    for i, robot in enumerate(scene.arms):
+        q, _ = scene.arm_state(i)
+        out.append(robot.frame_pose(q))
+    return out
