@@ -65,12 +65,23 @@ def run(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=int(round(settings.duration / scenario.dt)), unit="tick", desc=scenario.name, leave=False)
+        bar = tqdm(
+            total=int(round(settings.duration / scenario.dt)),
+            unit="tick",
+            desc=scenario.name,
+            leave=False,
+        )
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
     try:
         log = run_closed_loop(
-            scene, assembly.controller, assembly.q0, settings, task=scenario.name,
-            allocator=alloc_name, observers=observers, progress=bar,
+            scene,
+            assembly.controller,
+            assembly.q0,
+            settings,
+            task=scenario.name,
+            allocator=alloc_name,
+            observers=observers,
+            progress=bar,
         )
     finally:
         if bar is not None:

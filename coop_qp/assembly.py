@@ -15,10 +15,9 @@ from coop_qp.exceptions import ScenarioError, UnreachableGraspError
 from coop_qp.ik import solve_ik
 from coop_qp.rigid_object import RigidObject
 from coop_qp.robot import Robot
-from coop_qp.scenario import Scenario
+from coop_qp.scenario import SINE_AXES, Scenario
 from coop_qp.team import Team
 from coop_qp.trajectory import Hold, MinimumJerk, SumOfSines, Trajectory
-from coop_qp.scenario import SINE_AXES
 
 
 @dataclass
@@ -64,11 +63,19 @@ def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndar
         target = obj_pose * spec.grasp.se3()
         if spec.q0 is not None:
             if spec.q0.shape != (robot.nv,):
-                raise ScenarioError(path, f"robots[{k}].q0", f"needs {robot.nv} values for a {spec.model}, got {spec.q0.size}.")
-            miss = robot.frame_pose(spec.q0).actInv(target)
-            if np.linalg.norm(miss.translation) > 1e-4 or np.linalg.norm(pin.log3(miss.rotation)) > 1e-3:
                 raise ScenarioError(
-                    path, f"robots[{k}].q0",
+                    path,
+                    f"robots[{k}].q0",
+                    f"needs {robot.nv} values for a {spec.model}, got {spec.q0.size}.",
+                )
+            miss = robot.frame_pose(spec.q0).actInv(target)
+            if (
+                np.linalg.norm(miss.translation) > 1e-4
+                or np.linalg.norm(pin.log3(miss.rotation)) > 1e-3
+            ):
+                raise ScenarioError(
+                    path,
+                    f"robots[{k}].q0",
                     f"puts the hand {np.linalg.norm(miss.translation) * 1e3:.1f} mm and "
                     f"{np.linalg.norm(pin.log3(miss.rotation)):.3f} rad away from the grasp; "
                     f"remove q0 to solve it by IK, or fix the grasp.",
@@ -82,7 +89,9 @@ def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndar
     return out
 
 
-def assemble(scenario: Scenario, controller: str | None = None, allocator: str | None = None) -> Assembly:
+def assemble(
+    scenario: Scenario, controller: str | None = None, allocator: str | None = None
+) -> Assembly:
     """Build arms, team, q0, trajectory and controller; names override the task's."""
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]
     believed = RigidObject(size=scenario.object.size, inertial=scenario.belief)
@@ -103,8 +112,11 @@ def assemble(scenario: Scenario, controller: str | None = None, allocator: str |
     if entry.uses_allocator:
         name = allocator or spec.allocator
         if name not in ALLOCATORS:
-            raise ScenarioError(scenario.path or "<task>", "controller.allocator",
-                                f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}.")
+            raise ScenarioError(
+                scenario.path or "<task>",
+                "controller.allocator",
+                f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}.",
+            )
         alloc = ALLOCATORS[name]()
     ctrl = entry.build(team, trajectory, alloc, params, scenario)
     return Assembly(scenario, arms, team, q0, trajectory, ctrl)

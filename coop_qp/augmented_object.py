@@ -19,12 +19,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from coop_qp.exceptions import SingularConfigurationError
 from coop_qp.rigid_object import OperationalTerms
 from coop_qp.robot import ArmTerms
-from coop_qp.spatial import twist_shift
+from coop_qp.spatial import cross, twist_shift
 
 MAX_CONDITION = 1e10
 
@@ -55,11 +54,16 @@ def shift_to_point(terms: ArmTerms, r: np.ndarray) -> ArmTerms:
     X = twist_shift(r)
     w = terms.twist[3:]
     Jdot_qd = X @ terms.Jdot_qd
-    Jdot_qd[:3] += np.cross(w, np.cross(w, r))
+    Jdot_qd[:3] += cross(w, cross(w, r))
     pose = terms.pose.copy()
     pose.translation = pose.translation + r
     return ArmTerms(
-        A=terms.A, b=terms.b, g=terms.g, J=X @ terms.J, Jdot_qd=Jdot_qd, pose=pose,
+        A=terms.A,
+        b=terms.b,
+        g=terms.g,
+        J=X @ terms.J,
+        Jdot_qd=Jdot_qd,
+        pose=pose,
         twist=X @ terms.twist,
     )
 
@@ -67,15 +71,25 @@ def shift_to_point(terms: ArmTerms, r: np.ndarray) -> ArmTerms:
 def effector_terms(arm: ArmTerms, robot_name: str = "") -> EffectorTerms:
     """Operational-space terms of one arm (eqs. 41, 44-45)."""
     try:
-        chol = sla.cho_factor(arm.A)
+        L_inv = np.linalg.inv(np.linalg.cholesky(arm.A))
     except np.linalg.LinAlgError as exc:
         raise SingularConfigurationError("joint-space inertia", np.inf, robot_name) from exc
-    A_inv = sla.cho_solve(chol, np.eye(arm.A.shape[0]))
+    A_inv = L_inv.T @ L_inv
     Lambda_inv = arm.J @ A_inv @ arm.J.T
-    cond = np.linalg.cond(Lambda_inv)
+    # Cholesky of J A^-1 J^T: fails if it is not positive definite; the spread of its pivots
+    # bounds the condition number from below and costs nothing more.
+    try:
+        L = np.linalg.cholesky(Lambda_inv)
+    except np.linalg.LinAlgError as exc:
+        raise SingularConfigurationError(
+            "J A^-1 J^T at the object point", np.inf, robot_name
+        ) from exc
+    pivots = np.diag(L)
+    cond = float((pivots.max() / pivots.min()) ** 2)
     if not np.isfinite(cond) or cond > MAX_CONDITION:
         raise SingularConfigurationError("J A^-1 J^T at the object point", cond, robot_name)
-    Lambda = np.linalg.inv(Lambda_inv)
+    L_inv = np.linalg.inv(L)
+    Lambda = L_inv.T @ L_inv
     Lambda = 0.5 * (Lambda + Lambda.T)
     Jbar = A_inv @ arm.J.T @ Lambda
     mu = Lambda @ (arm.J @ (A_inv @ arm.b) - arm.Jdot_qd)
@@ -83,7 +97,9 @@ def effector_terms(arm: ArmTerms, robot_name: str = "") -> EffectorTerms:
     return EffectorTerms(arm=arm, Lambda=Lambda, mu=mu, p=p, Jbar=Jbar, A_inv=A_inv)
 
 
-def augmented_object(load: OperationalTerms, effectors: Sequence[EffectorTerms]) -> OperationalTerms:
+def augmented_object(
+    load: OperationalTerms, effectors: Sequence[EffectorTerms]
+) -> OperationalTerms:
     """Lemma 2 (Khatib 1988, eqs. 21, 24-25, 45): the augmented object's terms."""
     Lambda = load.Lambda + sum(e.Lambda for e in effectors)
     mu = load.mu + sum(e.mu for e in effectors)

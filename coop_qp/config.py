@@ -33,8 +33,13 @@ def param(
     length: int | None = None,
 ) -> Any:
     """A parameter field with its unit, help text and constraints."""
-    meta = {"unit": unit, "help": help, "positive": positive, "nonnegative": nonnegative,
-            "length": length}
+    meta = {
+        "unit": unit,
+        "help": help,
+        "positive": positive,
+        "nonnegative": nonnegative,
+        "length": length,
+    }
     if isinstance(default, list | dict | np.ndarray):
         return dataclasses.field(default_factory=lambda: default, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -44,14 +49,18 @@ def _fail(path: str | Path, key: str, problem: str) -> ScenarioError:
     return ScenarioError(path, key, problem)
 
 
-def unknown_keys(path: str | Path, prefix: str, given: typing.Iterable[str], allowed: typing.Iterable[str]) -> None:
+def unknown_keys(
+    path: str | Path, prefix: str, given: typing.Iterable[str], allowed: typing.Iterable[str]
+) -> None:
     """Raise for the first key of ``given`` that is not in ``allowed``, with a suggestion."""
     allowed = sorted(allowed)
     for key in given:
         if key not in allowed:
             close = difflib.get_close_matches(key, allowed, n=1)
             hint = f" Did you mean {close[0]!r}?" if close else ""
-            raise _fail(path, f"{prefix}{key}", f"unknown field.{hint} Allowed here: {', '.join(allowed)}.")
+            raise _fail(
+                path, f"{prefix}{key}", f"unknown field.{hint} Allowed here: {', '.join(allowed)}."
+            )
 
 
 def _kind(tp: Any) -> tuple[Any, bool]:
@@ -97,7 +106,8 @@ def convert(path: str | Path, key: str, value: Any, tp: Any, meta: dict[str, Any
     if base is np.ndarray or typing.get_origin(base) is tuple:
         arr = value
         if not isinstance(arr, list) or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in np.ravel(np.array(arr, dtype=object))
+            isinstance(x, int | float) and not isinstance(x, bool)
+            for x in np.ravel(np.array(arr, dtype=object))
         ):
             raise _fail(path, key, f"must be a list of numbers{unit}, got {value!r}.")
         out = np.array(arr, dtype=float)
@@ -120,7 +130,9 @@ def from_table(cls: type[T], table: dict[str, Any], path: str | Path, prefix: st
     unknown_keys(path, prefix, table, fields)
     hints = typing.get_type_hints(cls)
     kwargs = {
-        name: convert(path, f"{prefix}{name}", table[name], hints[name], dict(fields[name].metadata))
+        name: convert(
+            path, f"{prefix}{name}", table[name], hints[name], dict(fields[name].metadata)
+        )
         for name in table
     }
     try:

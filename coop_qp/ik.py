@@ -61,5 +61,7 @@ def solve_ik(
             return q
     residual = robot.frame_pose(best_q).actInv(target)
     raise UnreachableGraspError(
-        robot.name, float(np.linalg.norm(residual.translation)), float(np.linalg.norm(pin.log3(residual.rotation)))
+        robot.name,
+        float(np.linalg.norm(residual.translation)),
+        float(np.linalg.norm(pin.log3(residual.rotation))),
     )

@@ -63,7 +63,10 @@ def tracking_errors(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
     """Per tick position error [m] and orientation error [rad] of the object frame."""
     pos = np.linalg.norm(log.desired_pose[:, :3, 3] - log.object_pose[:, :3, 3], axis=1)
     rot = np.array(
-        [np.linalg.norm(pin.log3(d[:3, :3] @ m[:3, :3].T)) for d, m in zip(log.desired_pose, log.object_pose, strict=True)]
+        [
+            np.linalg.norm(pin.log3(d[:3, :3] @ m[:3, :3].T))
+            for d, m in zip(log.desired_pose, log.object_pose, strict=True)
+        ]
     )
     return pos, rot
 
@@ -134,7 +137,9 @@ def format_summary(m: Metrics) -> str:
         "  arm            peak |tau|/limit (joint)   rms |tau|/limit",
     ]
     for name, a in m.arms.items():
-        lines.append(f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      {a.rms_torque_ratio:10.3f}")
+        lines.append(
+            f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      {a.rms_torque_ratio:10.3f}"
+        )
     for key, value in m.extra.items():
         if isinstance(value, float):
             lines.append(f"  {key}: {value:.6g}")

@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from coop_qp.spatial import skew
+from coop_qp.spatial import cross, skew
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2], world frame; MuJoCo and Pinocchio default
 
@@ -144,8 +144,8 @@ def object_terms(
     Lambda[:3, 3:] = -m * C
     Lambda[3:, :3] = m * C
     Lambda[3:, 3:] = I_w - m * C @ C
-    centripetal = m * np.cross(w, np.cross(w, c))
-    mu = np.concatenate([centripetal, np.cross(w, I_w @ w) + np.cross(c, centripetal)])
+    centripetal = m * cross(w, cross(w, c))
+    mu = np.concatenate([centripetal, cross(w, I_w @ w) + cross(c, centripetal)])
     weight = m * GRAVITY
-    p = np.concatenate([-weight, -np.cross(c, weight)])
+    p = np.concatenate([-weight, -cross(c, weight)])
     return OperationalTerms(Lambda=Lambda, mu=mu, p=p)

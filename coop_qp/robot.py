@@ -99,7 +99,9 @@ class Robot:
         name: this arm's name in the team (defaults to ``model_name``).
     """
 
-    def __init__(self, model_name: str, base: pin.SE3 | None = None, name: str | None = None) -> None:
+    def __init__(
+        self, model_name: str, base: pin.SE3 | None = None, name: str | None = None
+    ) -> None:
         self.definition = robot_definition(model_name)
         self.name = name or model_name
         self.base = pin.SE3.Identity() if base is None else base.copy()
@@ -140,7 +142,9 @@ class Robot:
     def frame_id(self, frame: str) -> int:
         """Pinocchio frame index of ``frame``; raises :class:`UnknownFrameError` listing them."""
         if not self.model.existFrame(frame):
-            raise UnknownFrameError(frame, self.definition.name, [f.name for f in self.model.frames])
+            raise UnknownFrameError(
+                frame, self.definition.name, [f.name for f in self.model.frames]
+            )
         return self.model.getFrameId(frame)
 
     def _limits(self) -> JointLimits:
@@ -187,7 +191,9 @@ class Robot:
     def frame_jacobian(self, q: npt.ArrayLike, frame: int | None = None) -> np.ndarray:
         """World-aligned frame Jacobian (6, n) at q."""
         frame = self.ee_frame if frame is None else frame
-        return pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float), frame, _LWA)
+        return pin.computeFrameJacobian(
+            self.model, self.data, np.asarray(q, dtype=float), frame, _LWA
+        )
 
     def terms(self, q: npt.ArrayLike, qd: npt.ArrayLike, frame: int | None = None) -> ArmTerms:
         """Inertia, bias and gravity torques, and frame kinematics at (q, qd)."""

@@ -58,7 +58,16 @@ class RobotDefinition:
     source: Path | None = None
 
 
-_FIELDS = {"name", "description", "maker", "urdf", "end_effector", "home", "locked_joints", "limits"}
+_FIELDS = {
+    "name",
+    "description",
+    "maker",
+    "urdf",
+    "end_effector",
+    "home",
+    "locked_joints",
+    "limits",
+}
 _LIMIT_FIELDS = {"torque", "velocity", "position_lower", "position_upper"}
 
 

@@ -28,7 +28,9 @@ DEFAULT_TASK = "two_panda_box"
 
 def task_search_path() -> list[Path]:
     """Folders where a task given by name (not path) is looked up."""
-    return [p for p in (_PACKAGE_DIR.parent / "tasks", _PACKAGE_DIR / "_data" / "tasks") if p.is_dir()]
+    return [
+        p for p in (_PACKAGE_DIR.parent / "tasks", _PACKAGE_DIR / "_data" / "tasks") if p.is_dir()
+    ]
 
 
 def known_tasks() -> list[str]:
@@ -176,11 +178,15 @@ def _inertia(r: _Reader, name: str, mass: float, size: np.ndarray | None) -> np.
     if arr.shape == (3,):
         I = np.diag(r.get(name, np.ndarray, length=3, unit="kg m^2"))
     elif arr.shape == (3, 3):
-        rows = [convert(r.path, f"{r.key(name)}[{i}]", list(row), np.ndarray, {"length": 3}) for i, row in enumerate(value)]
+        rows = [
+            convert(r.path, f"{r.key(name)}[{i}]", list(row), np.ndarray, {"length": 3})
+            for i, row in enumerate(value)
+        ]
         I = np.array(rows)
     else:
         raise ScenarioError(
-            r.path, r.key(name),
+            r.path,
+            r.key(name),
             f"must be 3 principal moments [Ixx, Iyy, Izz] or a 3x3 matrix [kg m^2], got {value!r}.",
         )
     return I
@@ -190,20 +196,35 @@ def _inertial(r: _Reader, mass: float, com: np.ndarray, inertia: np.ndarray) -> 
     try:
         return InertialParameters(mass, com, inertia)
     except ValueError as exc:
-        raise ScenarioError(r.path, r.prefix.rstrip("."), f"{exc} Fix 'mass', 'com' or 'inertia'.") from exc
+        raise ScenarioError(
+            r.path, r.prefix.rstrip("."), f"{exc} Fix 'mass', 'com' or 'inertia'."
+        ) from exc
 
 
 def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
     """Validate a parsed TOML document into a :class:`Scenario`."""
     top = _Reader(path, data, "")
-    top.done({"name", "description", "duration", "dt", "object", "robots", "trajectory",
-              "controller", "belief"})
+    top.done(
+        {
+            "name",
+            "description",
+            "duration",
+            "dt",
+            "object",
+            "robots",
+            "trajectory",
+            "controller",
+            "belief",
+        }
+    )
     name = top.get("name", str, Path(str(path)).stem)
     description = top.get("description", str, "")
     duration = top.get("duration", float, positive=True, unit="s")
     dt = top.get("dt", float, 1e-3, positive=True, unit="s")
     if dt > duration:
-        raise ScenarioError(path, "dt", f"the step {dt} s is longer than the duration {duration} s.")
+        raise ScenarioError(
+            path, "dt", f"the step {dt} s is longer than the duration {duration} s."
+        )
 
     o = top.table_of("object")
     if not top.has("object"):
@@ -227,7 +248,9 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         r.done({"name", "model", "base", "grasp", "q0"})
         model = r.get("model", str)
         if model not in models:
-            raise ScenarioError(path, r.key("model"), f"unknown robot model {model!r}; known: {', '.join(models)}.")
+            raise ScenarioError(
+                path, r.key("model"), f"unknown robot model {model!r}; known: {', '.join(models)}."
+            )
         arms.append(
             ArmSpec(
                 name=r.get("name", str, f"{model}_{k}"),
@@ -245,20 +268,35 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
     t.done({"type", "displacement", "start", "time", "sines", "ramp"})
     ttype = t.get("type", str, "hold")
     if ttype not in TRAJECTORY_TYPES:
-        raise ScenarioError(path, "trajectory.type", f"got {ttype!r}; allowed: {', '.join(TRAJECTORY_TYPES)}.")
+        raise ScenarioError(
+            path, "trajectory.type", f"got {ttype!r}; allowed: {', '.join(TRAJECTORY_TYPES)}."
+        )
     sines = []
     for k, entry in enumerate(t.table.get("sines", [])):
         s = _Reader(path, entry, f"trajectory.sines[{k}].")
         s.done({"axis", "amplitude", "frequency"})
         axis = s.get("axis", str)
         if axis not in SINE_AXES:
-            raise ScenarioError(path, s.key("axis"), f"got {axis!r}; allowed: {', '.join(SINE_AXES)}.")
-        sines.append(SineSpec(axis, s.get("amplitude", float, unit="m or rad"),
-                              s.get("frequency", float, positive=True, unit="Hz")))
+            raise ScenarioError(
+                path, s.key("axis"), f"got {axis!r}; allowed: {', '.join(SINE_AXES)}."
+            )
+        sines.append(
+            SineSpec(
+                axis,
+                s.get("amplitude", float, unit="m or rad"),
+                s.get("frequency", float, positive=True, unit="Hz"),
+            )
+        )
     if ttype == "sines" and not sines:
-        raise ScenarioError(path, "trajectory.sines", "a 'sines' trajectory needs [[trajectory.sines]] entries.")
+        raise ScenarioError(
+            path, "trajectory.sines", "a 'sines' trajectory needs [[trajectory.sines]] entries."
+        )
     if ttype == "min_jerk" and not t.has("displacement"):
-        raise ScenarioError(path, "trajectory.displacement", "a 'min_jerk' trajectory needs a displacement = {xyz, rpy}.")
+        raise ScenarioError(
+            path,
+            "trajectory.displacement",
+            "a 'min_jerk' trajectory needs a displacement = {xyz, rpy}.",
+        )
     trajectory = TrajectorySpec(
         type=ttype,
         displacement=t.pose("displacement", None),
@@ -286,9 +324,17 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         belief = _inertial(b, bmass, bcom, binertia)
 
     scenario = Scenario(
-        name=name, description=description, duration=duration, dt=dt, object=obj,
-        object_pose=object_pose, arms=tuple(arms), trajectory=trajectory,
-        controller=controller, belief=belief, path=Path(path) if path != "<task>" else None,
+        name=name,
+        description=description,
+        duration=duration,
+        dt=dt,
+        object=obj,
+        object_pose=object_pose,
+        arms=tuple(arms),
+        trajectory=trajectory,
+        controller=controller,
+        belief=belief,
+        path=Path(path) if path != "<task>" else None,
     )
     # Check controller and allocator names and parameters now, not at run time.
     from coop_qp.controllers import check_controller_spec
@@ -303,7 +349,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, "", f"not valid TOML: {exc}. Fix the syntax at that line.") from exc
+        raise ScenarioError(
+            path, "", f"not valid TOML: {exc}. Fix the syntax at that line."
+        ) from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, "", f"cannot read the file: {exc}.") from exc
     try:

@@ -44,3 +44,10 @@ def pose_error(desired: pin.SE3, actual: pin.SE3) -> np.ndarray:
     e[:3] = desired.translation - actual.translation
     e[3:] = pin.log3(desired.rotation @ actual.rotation.T)
     return e
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~10x more on 3-vectors)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )

@@ -18,6 +18,7 @@ import pinocchio as pin
 from coop_qp.augmented_object import EffectorTerms, effector_terms, shift_to_point
 from coop_qp.rigid_object import RigidObject
 from coop_qp.robot import ArmTerms, Robot
+from coop_qp.spatial import cross
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ class Team:
         pose = hand.pose * self._grasp_inv[i]
         r = pose.translation - hand.pose.translation
         twist = hand.twist.copy()
-        twist[:3] += np.cross(hand.twist[3:], r)
+        twist[:3] += cross(hand.twist[3:], r)
         return ObjectState(pose=pose, twist=twist)
 
     def point_in_hand(self, i: int, point: npt.ArrayLike) -> np.ndarray:

@@ -146,4 +146,6 @@ class SumOfSines(Trajectory):
         h = 1e-6
         omega = self._omega(t)
         omega_dot = (self._omega(t + h) - self._omega(t - h)) / (2 * h)
-        return Reference(pose, np.concatenate([ds[:3], omega]), np.concatenate([dds[:3], omega_dot]))
+        return Reference(
+            pose, np.concatenate([ds[:3], omega]), np.concatenate([dds[:3], omega_dot])
+        )

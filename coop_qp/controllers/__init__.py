@@ -47,7 +47,9 @@ register_controller(
     "augmented_object",
     ControllerEntry(
         params=AugmentedObjectParams,
-        build=lambda team, traj, alloc, params, sc: AugmentedObjectController(team, traj, alloc, params),  # type: ignore[arg-type]
+        build=lambda team, traj, alloc, params, sc: AugmentedObjectController(
+            team, traj, alloc, params
+        ),  # type: ignore[arg-type]
         uses_allocator=True,
         summary="Khatib's augmented object, operational-space control with an allocator",
     ),
@@ -70,7 +72,9 @@ def controller_entry(name: str, path: object = "<task>") -> ControllerEntry:
     _load_plugins()
     if name not in CONTROLLERS:
         raise ScenarioError(
-            str(path), "controller.type", f"unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}."
+            str(path),
+            "controller.type",
+            f"unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}.",
         )
     return CONTROLLERS[name]
 
@@ -79,7 +83,9 @@ def check_allocator(name: str, path: object = "<task>") -> None:
     _load_plugins()
     if name not in ALLOCATORS:
         raise ScenarioError(
-            str(path), "controller.allocator", f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}."
+            str(path),
+            "controller.allocator",
+            f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}.",
         )
 
 

@@ -32,13 +32,12 @@ from coop_qp.allocators import AllocationProblem, Allocator
 from coop_qp.augmented_object import (
     augmented_object,
     null_space_projector,
-    reflected_load_inverse,
 )
 from coop_qp.config import param
 from coop_qp.controllers.compensation import passive_compensation
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.rigid_object import object_terms
-from coop_qp.spatial import pose_error
+from coop_qp.spatial import cross, pose_error
 from coop_qp.team import Team, TeamState
 from coop_qp.trajectory import Reference, Trajectory
 
@@ -80,13 +79,15 @@ class ObjectCommand:
     Lambda_s: np.ndarray
 
 
-def operational_reference(ref: Reference, point: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def operational_reference(
+    ref: Reference, point: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Desired position, twist and acceleration of an object-frame point from the frame's."""
     rc = ref.pose.rotation @ point
     w, dw = ref.twist[3:], ref.acceleration[3:]
     p = ref.pose.translation + rc
-    v = np.concatenate([ref.twist[:3] + np.cross(w, rc), w])
-    a = np.concatenate([ref.acceleration[:3] + np.cross(dw, rc) + np.cross(w, np.cross(w, rc)), dw])
+    v = np.concatenate([ref.twist[:3] + cross(w, rc), w])
+    a = np.concatenate([ref.acceleration[:3] + cross(dw, rc) + cross(w, cross(w, rc)), dw])
     return p, v, a
 
 
@@ -133,7 +134,7 @@ class AugmentedObjectController(Controller):
         rc = R @ self.point
         p = obj.pose.translation + rc
         w = obj.twist[3:]
-        nu = np.concatenate([obj.twist[:3] + np.cross(w, rc), w])
+        nu = np.concatenate([obj.twist[:3] + cross(w, rc), w])
         ref = self.trajectory(t)
         p_d, nu_d, a_d = operational_reference(ref, self.point)
         error = pose_error(ref.pose, obj.pose)
@@ -148,7 +149,9 @@ class AugmentedObjectController(Controller):
             F_o=F_o,
             jacobians=tuple(e.arm.J for e in effectors),
             torque_limits=tuple(a.limits.torque for a in team.arms),
-            own_wrenches=tuple(e.Lambda @ F_star + e.mu + (e.p if pooled else 0.0) for e in effectors),
+            own_wrenches=tuple(
+                e.Lambda @ F_star + e.mu + (e.p if pooled else 0.0) for e in effectors
+            ),
             load_wrench=load.Lambda @ F_star + load.mu + load.p,
             grasp_points=team.grasp_points(hands),
             point=p,
@@ -156,7 +159,9 @@ class AugmentedObjectController(Controller):
         cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
         return cmd, ref, hands
 
-    def joint_torques(self, cmd: ObjectCommand, wrenches: np.ndarray, state: TeamState) -> tuple[np.ndarray, ...]:
+    def joint_torques(
+        self, cmd: ObjectCommand, wrenches: np.ndarray, state: TeamState
+    ) -> tuple[np.ndarray, ...]:
         """Eq. (54): map per-arm wrenches to torques, add the null-space and passive terms."""
         p = self.params
         out = []
@@ -166,7 +171,9 @@ class AugmentedObjectController(Controller):
             own = wrenches[i] if p.pool_arm_gravity else wrenches[i] + e.p
             tau = e.arm.J.T @ own
             if robot.is_redundant:
-                Jbar = reflected_load_inverse(e, cmd.Lambda_s)
+                # Eq. (53)'s reflected-load inverse equals e.Jbar (Woodbury identity, tested in
+                # tests/test_augmented_object.py), so the cheaper one is used here.
+                Jbar = e.Jbar
                 tau0 = -p.null_damping * qd + e.arm.g + p.posture_gain * (self.q_posture[i] - q)
                 tau = tau + null_space_projector(e, Jbar) @ tau0
             tau = tau + passive_compensation(robot, qd, p.friction_compensation)

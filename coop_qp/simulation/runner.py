@@ -158,7 +158,9 @@ def run_closed_loop(
         obs.on_end(status)  # type: ignore[attr-defined]
 
     records = [
-        ArmRecord(a.name, a.definition.name, _se3_matrix(a.base), _se3_matrix(g), a.limits.torque.copy())
+        ArmRecord(
+            a.name, a.definition.name, _se3_matrix(a.base), _se3_matrix(g), a.limits.torque.copy()
+        )
         for a, g in zip(arms, grasps, strict=True)
     ]
     return RunLog(

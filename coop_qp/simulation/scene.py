@@ -36,6 +36,7 @@ from coop_qp.exceptions import ModelMismatchError
 from coop_qp.rigid_object import RigidObject
 from coop_qp.robot import Robot
 from coop_qp.robot_data import resolve_package_uris, resolve_urdf
+from coop_qp.spatial import cross
 
 _COMPILER_TAG = (
     '<mujoco><compiler fusestatic="false" inertiafromgeom="false" strippath="false" '
@@ -158,14 +159,16 @@ class Scene:
             hand = self._hand_body_name(robot)
             # MuJoCo weld relpose: pose of body2 (object) in body1 (hand frame's body).
             hand_in_body = self._hand_offset(robot)
-            rel = (hand_in_body * grasp.inverse())
+            rel = hand_in_body * grasp.inverse()
             spec.add_equality(
                 type=mujoco.mjtEq.mjEQ_WELD,
                 name=f"{prefix}grasp",
                 name1=prefix + hand,
                 name2=OBJECT_BODY,
                 objtype=mujoco.mjtObj.mjOBJ_BODY,
-                data=np.concatenate([np.zeros(3), rel.translation, _quat_wxyz(rel.rotation), [1.0, 0.0]]),
+                data=np.concatenate(
+                    [np.zeros(3), rel.translation, _quat_wxyz(rel.rotation), [1.0, 0.0]]
+                ),
                 solref=[timeconst, welds.dampratio],
                 solimp=[*welds.solimp, 0.5, 2.0],
             )
@@ -224,7 +227,9 @@ class Scene:
         self.object_body = m.body(OBJECT_BODY).id
         self.weld_ids = [m.equality(f"{p}grasp").id for p in self.prefixes]
         if m.nu != sum(r.nv for r in self.arms):
-            raise ModelMismatchError(f"MuJoCo has {m.nu} actuators for {sum(r.nv for r in self.arms)} joints.")
+            raise ModelMismatchError(
+                f"MuJoCo has {m.nu} actuators for {sum(r.nv for r in self.arms)} joints."
+            )
 
     # -- state ----------------------------------------------------------------------------
 
@@ -252,7 +257,9 @@ class Scene:
         """Placement of the object frame in the world."""
         a = self.object_qpos
         w, x, y, z = self.data.qpos[a + 3 : a + 7]
-        return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), self.data.qpos[a : a + 3].copy())
+        return pin.SE3(
+            pin.Quaternion(w, x, y, z).normalized().matrix(), self.data.qpos[a : a + 3].copy()
+        )
 
     def object_twist(self) -> np.ndarray:
         """[v of the object frame origin [m/s]; omega [rad/s]], world axes."""
@@ -295,7 +302,7 @@ class Scene:
         if at != "grasp":
             raise ValueError(f"'at' must be 'grasp' or 'object', got {at!r}.")
         for k, p in enumerate(self.grasp_points()):
-            out[k, 3:] += np.cross(origin - p, out[k, :3])
+            out[k, 3:] += cross(origin - p, out[k, :3])
         return out
 
     def grasp_points(self) -> np.ndarray:
