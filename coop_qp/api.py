@@ -86,5 +86,5 @@ def run(
     finally:
         if bar is not None:
             bar.close()
-    metrics = compute_metrics(log, assembly.controller.summary())
+    metrics = compute_metrics(log, assembly.controller.summary(log))
     return RunResult(metrics=metrics, log=log, assembly=assembly)

@@ -26,6 +26,10 @@ class AllocationProblem:
             ``F_o = load_wrench + sum own_wrenches``.
         grasp_points: (N, 3) hand frame origins [m].
         point: (3,) operational point [m], world.
+        base_torques: per arm (n_i,) every torque the controller adds besides
+            ``J_i^T F_oi`` (own gravity, null-space and passive terms) [N m]: arm i's
+            torque is ``J_i^T F_oi + base_torques[i]``. Allocators that respect torque limits
+            need it; alpha, as printed, ignores it.
     """
 
     F_o: np.ndarray
@@ -35,6 +39,7 @@ class AllocationProblem:
     load_wrench: np.ndarray
     grasp_points: np.ndarray
     point: np.ndarray
+    base_torques: tuple[np.ndarray, ...] = ()
 
     @property
     def n_arms(self) -> int:

@@ -155,35 +155,41 @@ class AugmentedObjectController(Controller):
             load_wrench=load.Lambda @ F_star + load.mu + load.p,
             grasp_points=team.grasp_points(hands),
             point=p,
+            base_torques=self.base_torques(effectors, state),
         )
         cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
         return cmd, ref, hands
 
-    def joint_torques(
-        self, cmd: ObjectCommand, wrenches: np.ndarray, state: TeamState
-    ) -> tuple[np.ndarray, ...]:
-        """Eq. (54): map per-arm wrenches to torques, add the null-space and passive terms."""
+    def base_torques(self, effectors: list, state: TeamState) -> tuple[np.ndarray, ...]:
+        """Per arm, every torque besides ``J_i^T F_oi``: own gravity (unpooled), the null-space
+        terms of eq. (54)-(55) and the passive compensation [N m]."""
         p = self.params
         out = []
-        for i, (robot, e) in enumerate(zip(self.team.arms, cmd.effectors, strict=True)):
+        for i, (robot, e) in enumerate(zip(self.team.arms, effectors, strict=True)):
             q, qd = state.q[i], state.qd[i]
             # Unpooled: arm i's own gravity wrench p_i is added to its share, not shared.
-            own = wrenches[i] if p.pool_arm_gravity else wrenches[i] + e.p
-            tau = e.arm.J.T @ own
+            tau = np.zeros(robot.nv) if p.pool_arm_gravity else e.arm.J.T @ e.p
             if robot.is_redundant:
                 # Eq. (53)'s reflected-load inverse equals e.Jbar (Woodbury identity, tested in
                 # tests/test_augmented_object.py), so the cheaper one is used here.
-                Jbar = e.Jbar
                 tau0 = -p.null_damping * qd + e.arm.g + p.posture_gain * (self.q_posture[i] - q)
-                tau = tau + null_space_projector(e, Jbar) @ tau0
+                tau = tau + null_space_projector(e, e.Jbar) @ tau0
             tau = tau + passive_compensation(robot, qd, p.friction_compensation)
             out.append(tau)
         return tuple(out)
 
+    @staticmethod
+    def joint_torques(cmd: ObjectCommand, wrenches: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Eq. (54): ``Gamma_i = J_i^T F_oi + base torques``."""
+        return tuple(
+            e.arm.J.T @ w + base
+            for e, w, base in zip(cmd.effectors, wrenches, cmd.problem.base_torques, strict=True)
+        )
+
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         cmd, ref, _ = self.object_command(t, state)
         allocation = self.allocator.allocate(cmd.problem)
-        torques = self.joint_torques(cmd, allocation.wrenches, state)
+        torques = self.joint_torques(cmd, allocation.wrenches)
         info: dict[str, float | np.ndarray] = {"F_o": cmd.F_o}
         if allocation.alpha is not None:
             info["alpha"] = allocation.alpha
