@@ -34,7 +34,7 @@ from coop_qp.augmented_object import (
     null_space_projector,
 )
 from coop_qp.config import param
-from coop_qp.controllers.compensation import passive_compensation
+from coop_qp.controllers.compensation import passive_compensation, reference_joint_velocity
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.rigid_object import object_terms
 from coop_qp.spatial import cross, pose_error
@@ -155,14 +155,17 @@ class AugmentedObjectController(Controller):
             load_wrench=load.Lambda @ F_star + load.mu + load.p,
             grasp_points=team.grasp_points(hands),
             point=p,
-            base_torques=self.base_torques(effectors, state),
+            base_torques=self.base_torques(effectors, state, nu_d),
         )
         cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
         return cmd, ref, hands
 
-    def base_torques(self, effectors: list, state: TeamState) -> tuple[np.ndarray, ...]:
+    def base_torques(
+        self, effectors: list, state: TeamState, nu_d: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
         """Per arm, every torque besides ``J_i^T F_oi``: own gravity (unpooled), the null-space
-        terms of eq. (54)-(55) and the passive compensation [N m]."""
+        terms of eq. (54)-(55) and the passive compensation [N m]; ``nu_d`` is the desired
+        twist of the operational point (feed-forward friction compensation)."""
         p = self.params
         out = []
         for i, (robot, e) in enumerate(zip(self.team.arms, effectors, strict=True)):
@@ -174,7 +177,8 @@ class AugmentedObjectController(Controller):
                 # tests/test_augmented_object.py), so the cheaper one is used here.
                 tau0 = -p.null_damping * qd + e.arm.g + p.posture_gain * (self.q_posture[i] - q)
                 tau = tau + null_space_projector(e, e.Jbar) @ tau0
-            tau = tau + passive_compensation(robot, qd, p.friction_compensation)
+            qd_ref = reference_joint_velocity(e.arm.J, nu_d) if np.any(robot.friction) else None
+            tau = tau + passive_compensation(robot, qd, qd_ref, p.friction_compensation)
             out.append(tau)
         return tuple(out)
 

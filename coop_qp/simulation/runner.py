@@ -100,6 +100,7 @@ def run_closed_loop(
     for k in range(ticks):
         t = scene.time
         states = [scene.arm_state(i) for i in range(n)]
+        pose = scene.object_pose()  # at t, like the joint states and the reference
         state = TeamState(
             q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
         )
@@ -124,7 +125,6 @@ def run_closed_loop(
         for i in range(n):
             q_log[i][k], qd_log[i][k] = states[i]
             tau_log[i][k] = torques[i]
-        pose = scene.object_pose()
         pose_log[k] = _se3_matrix(pose)
         desired_log[k] = _se3_matrix(out.reference.pose)
         wrench_log[k] = wrenches

@@ -18,7 +18,11 @@ Choices, and why:
   measured weld wrenches are the rigid-body ones to within a fraction of a percent.
 * Integrator ``implicitfast``: joint damping declared in the URDFs (10 N m s/rad on the
   xArm7) is integrated implicitly, which keeps 1 kHz stable; Coriolis terms are explicit.
-* Joint dry friction (URDF ``friction``) is imported as MuJoCo ``frictionloss``.
+* Joint dry friction (URDF ``friction``) is imported as MuJoCo ``frictionloss``, with the
+  same stiff ``solref``/``solimp`` as the welds. With MuJoCo's default soft friction
+  (``solref = 0.02``) a loaded joint creeps as if viscous, and in the closed chain the
+  xArm7's 1 N m friction let the three-arm task drift 2.6 mm and 0.019 rad; stiff, it
+  sticks like dry friction (0.16 mm, 0.001 rad).
 """
 
 from __future__ import annotations
@@ -186,6 +190,9 @@ class Scene:
 
         self.spec = spec
         self.model = spec.compile()
+        friction = self.model.dof_frictionloss > 0
+        self.model.dof_solref[friction] = [timeconst, welds.dampratio]
+        self.model.dof_solimp[friction, :3] = welds.solimp
         self.data = mujoco.MjData(self.model)
         self._index()
         self.set_object_pose(object_pose)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from coop_qp.spatial import cross
+
 _TINY = 1e-6  # [m] stands in for zero lengths, which would make the node matrix singular
 _Y = np.array([0.0, 1.0, 0.0])
 
@@ -23,9 +25,9 @@ _Y = np.array([0.0, 1.0, 0.0])
 class ArrowShape:
     """Dimensions of a force arrow [m]."""
 
-    shaft_radius: float = 0.008
-    head_radius: float = 0.018
-    head_length: float = 0.04
+    shaft_radius: float = 0.009
+    head_radius: float = 0.022
+    head_length: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("shaft_radius", "head_radius", "head_length"):
@@ -67,12 +69,12 @@ def rotation_onto(source: npt.ArrayLike, direction: npt.ArrayLike) -> np.ndarray
     d = d / norm
     c = float(s @ d)
     if c < -1.0 + 1e-12:
-        n = np.cross(s, [1.0, 0.0, 0.0])
+        n = cross(s, [1.0, 0.0, 0.0])
         if np.linalg.norm(n) < 1e-6:
-            n = np.cross(s, [0.0, 1.0, 0.0])
+            n = cross(s, [0.0, 1.0, 0.0])
         n = n / np.linalg.norm(n)
         return 2.0 * np.outer(n, n) - np.eye(3)
-    v = np.cross(s, d)
+    v = cross(s, d)
     vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 

@@ -192,7 +192,9 @@ def load_stl(path: Path, scale: tuple[float, ...] = (1.0, 1.0, 1.0)) -> Triangle
     corners = _stl_triangles(data, Path(path)) * np.asarray(scale, dtype=np.float32)
     vertices, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
     faces = inverse.reshape(-1, 3)
-    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    keep = (
+        (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    )
     index_type = np.uint16 if len(vertices) <= 65536 else np.uint32
     vertices = np.ascontiguousarray(vertices, dtype=np.float32)
     faces = np.ascontiguousarray(faces[keep], dtype=index_type)

@@ -170,7 +170,12 @@ def text_material(text: str, font_size: int = 48) -> tuple[Json, Json]:
 
     Uses the meshcat viewer's ``_text`` texture: the text is drawn on a 256x256 canvas.
     """
-    texture = {"type": "_text", "text": text, "font_size": int(font_size), "font_face": "sans-serif"}
+    texture = {
+        "type": "_text",
+        "text": text,
+        "font_size": int(font_size),
+        "font_face": "sans-serif",
+    }
     material = {
         "type": "MeshBasicMaterial",
         "color": 0xFFFFFF,
