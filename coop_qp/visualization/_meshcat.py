@@ -29,7 +29,7 @@ def require_meshcat(feature: str) -> ModuleType:
 def viewer_javascript() -> str:
     """The meshcat viewer's JavaScript bundle (three.js included), as shipped by meshcat."""
     meshcat = require_meshcat("writing a replay page")
-    path = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
+    path = Path(str(meshcat.__file__)).resolve().parent / "viewer" / "dist" / "main.min.js"
     try:
         return path.read_text(encoding="utf-8")
     except OSError as exc:

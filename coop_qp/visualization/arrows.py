@@ -69,9 +69,9 @@ def rotation_onto(source: npt.ArrayLike, direction: npt.ArrayLike) -> np.ndarray
     d = d / norm
     c = float(s @ d)
     if c < -1.0 + 1e-12:
-        n = cross(s, [1.0, 0.0, 0.0])
+        n = cross(s, np.array([1.0, 0.0, 0.0]))
         if np.linalg.norm(n) < 1e-6:
-            n = cross(s, [0.0, 1.0, 0.0])
+            n = cross(s, np.array([0.0, 1.0, 0.0]))
         n = n / np.linalg.norm(n)
         return 2.0 * np.outer(n, n) - np.eye(3)
     v = cross(s, d)

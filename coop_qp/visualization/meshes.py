@@ -149,7 +149,8 @@ def urdf_collision_shapes(urdf: Path) -> list[CollisionShape]:
                 shapes.append(CollisionShape(name, origin, ShapeKind.SPHERE, radius))
             else:
                 raise RobotDataError(
-                    f"{where}: unsupported geometry <{g.tag}>; allowed: mesh, box, cylinder, sphere."
+                    f"{where}: unsupported geometry <{g.tag}>; "
+                    "allowed: mesh, box, cylinder, sphere."
                 )
     return shapes
 

@@ -27,7 +27,7 @@ class RunObserver(Protocol):
     def on_start(
         self, arms: Sequence[Robot], object_size: np.ndarray, grasps: Sequence[pin.SE3]
     ) -> None:
-        """The team: arms at their base poses, box edges (3,) [m], hand frames in the object frame."""
+        """The team: arms at their base poses, box edges (3,) [m], hands in the object frame."""
         ...
 
     def on_tick(

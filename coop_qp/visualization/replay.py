@@ -56,8 +56,8 @@ _LOADER = r"""
       for (const track of action.getClip().tracks) { counts.add(track.times.length); tracks++; }
     }
     body.dataset.tracks = String(tracks);
-    body.dataset.frames = counts.size === 1 ? String([...counts][0]) : "inconsistent:" + [...counts].join(",");
     const nFrames = counts.size === 1 ? [...counts][0] : 0;
+    body.dataset.frames = nFrames ? String(nFrames) : "inconsistent:" + [...counts].join(",");
     const match = /frame=(\d+)/.exec(location.hash);
     if (match) {
       animator.pause();
@@ -68,7 +68,8 @@ _LOADER = r"""
     const t0 = Number(body.dataset.t0);
     const tick = () => {
       const k = Math.min(Math.round(animator.time * fps), Math.max(nFrames - 1, 0));
-      clock.textContent = "t = " + (t0 + k / fps).toFixed(3) + " s   frame " + (k + 1) + " / " + nFrames;
+      clock.textContent =
+        "t = " + (t0 + k / fps).toFixed(3) + " s   frame " + (k + 1) + " / " + nFrames;
       requestAnimationFrame(tick);
     };
     tick();
@@ -185,8 +186,10 @@ def render_html(
         '<div id="meshcat-pane"></div>\n'
         f'<div id="coop-qp-legend">{_legend(log, scene.style.newtons_per_metre)}</div>\n'
         f"<script>\n{viewer_javascript()}\n</script>\n"
-        f'<script type="application/json" id="coop-qp-blobs">{_script_json(blobs.encoded)}</script>\n'
-        f'<script type="application/json" id="coop-qp-commands">{_script_json(encoded)}</script>\n'
+        f'<script type="application/json" id="coop-qp-blobs">{_script_json(blobs.encoded)}'
+        "</script>\n"
+        f'<script type="application/json" id="coop-qp-commands">{_script_json(encoded)}'
+        "</script>\n"
         f"<script>{_LOADER}</script>\n</body>\n</html>\n"
     )
 

@@ -359,7 +359,7 @@ class TeamScene:
     ) -> list[js.Json]:
         """Aim meshcat's default camera at ``target`` [m] from ``target + offset`` (world)."""
         target = np.asarray(target, dtype=float)
-        ox, oy, oz = (float(v) for v in offset)
+        ox, oy, oz = (float(v) for v in np.asarray(offset, dtype=float))
         pivot = np.eye(4)
         pivot[:3, 3] = target
         return [
@@ -423,9 +423,12 @@ class TeamScene:
                 if old is not None and np.allclose(old, matrix, rtol=0.0, atol=1e-6):
                     continue
             cmds.append(js.set_transform(path, matrix))
-        if self.style.show_desired and self.desired_path in frame.transforms:
-            if previous is None or self.desired_path not in previous.transforms:
-                cmds.append(js.set_property(self.desired_path, "visible", True))
+        if (
+            self.style.show_desired
+            and self.desired_path in frame.transforms
+            and (previous is None or self.desired_path not in previous.transforms)
+        ):
+            cmds.append(js.set_property(self.desired_path, "visible", True))
         for path, rgb in frame.colours.items():
             if previous is not None:
                 old = previous.colours.get(path)

@@ -1,0 +1,31 @@
+"""coop_qp: several torque-controlled arms rigidly holding one object, moving it together.
+
+Quick start::
+
+    import coop_qp
+    result = coop_qp.run("two_panda_box")        # MuJoCo closed loop, Khatib + alpha
+    print(result.metrics.position_error_max_m)
+"""
+
+from coop_qp.api import RunResult, run
+from coop_qp.exceptions import CoopQPError
+from coop_qp.rigid_object import InertialParameters, RigidObject
+from coop_qp.robot import Robot
+from coop_qp.scenario import Scenario, load_scenario
+from coop_qp.team import Team, TeamState
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CoopQPError",
+    "InertialParameters",
+    "RigidObject",
+    "Robot",
+    "RunResult",
+    "Scenario",
+    "Team",
+    "TeamState",
+    "__version__",
+    "load_scenario",
+    "run",
+]
