@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import warnings
 from pathlib import Path
 from types import ModuleType
 
@@ -18,7 +19,10 @@ def require_meshcat(feature: str) -> ModuleType:
         feature: what needs it, for the message (e.g. "the live viewer").
     """
     try:
-        return importlib.import_module("meshcat")
+        with warnings.catch_warnings():
+            # meshcat 0.3 imports pyzmq's deprecated zmq.eventloop.ioloop; not ours to fix.
+            warnings.filterwarnings("ignore", category=DeprecationWarning, module="meshcat")
+            return importlib.import_module("meshcat")
     except ImportError as exc:
         raise OptionalDependencyError(
             f"{feature} needs the optional dependency 'meshcat', which is not installed. "
