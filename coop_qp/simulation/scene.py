@@ -16,6 +16,11 @@ Choices, and why:
   step, critically damped) and ``solimp = (0.9999, 0.9999, 0.001)``, so the constraint
   behaves as a rigid grasp (regulariser 1e-4 of the constraint-space inertia) and the
   measured weld wrenches are the rigid-body ones to within a fraction of a percent.
+* MuJoCo scales a constraint's regulariser by the inverse inertia of the bodies it
+  joins, evaluated for each arm alone at ``qpos0``. The xArm7's wrist is so light
+  (rotational inverse weight 2.4e3) that its weld became soft in rotation (10 % error in
+  the object acceleration against the rigid model). The hands' inverse weights are capped
+  at the object's, which is what the hand carries: 0.7 %.
 * Integrator ``implicitfast``: joint damping declared in the URDFs (10 N m s/rad on the
   xArm7) is integrated implicitly, which keeps 1 kHz stable; Coriolis terms are explicit.
 * Joint dry friction (URDF ``friction``) is imported as MuJoCo ``frictionloss``, with the
@@ -187,14 +192,23 @@ class Scene:
         for robot, prefix in zip(self.arms, self.prefixes, strict=True):
             for name, limit in zip(robot.joint_names, robot.limits.torque, strict=True):
                 spec.actuator(f"{prefix}{name}_motor").ctrlrange = [-limit, limit]
+                # The URDF importer sets the joint's force range from the URDF effort; use
+                # the robot's (possibly overridden) limits for both.
+                spec.joint(prefix + name).actfrcrange = [-limit, limit]
 
         self.spec = spec
         self.model = spec.compile()
+        self._index()
+        obj_weight = self.model.body_invweight0[self.object_body].copy()
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            hand = self.model.body(prefix + self._hand_body_name(robot)).id
+            self.model.body_invweight0[hand] = np.minimum(
+                self.model.body_invweight0[hand], obj_weight
+            )
         friction = self.model.dof_frictionloss > 0
         self.model.dof_solref[friction] = [timeconst, welds.dampratio]
         self.model.dof_solimp[friction, :3] = welds.solimp
         self.data = mujoco.MjData(self.model)
-        self._index()
         self.set_object_pose(object_pose)
 
     # -- model layout -------------------------------------------------------------------

@@ -1,0 +1,236 @@
+"""The QP data model: a problem with named constraint blocks, and a checked solution.
+
+Shaped after qpsolvers' ``Problem``/``Solution`` with ProxQP's double-sided inequalities::
+
+    minimize    1/2 x^T H x + g^T x
+    subject to  A x = b               (equalities, blocks ``eq_blocks``)
+                l <= C x <= u         (inequalities, blocks ``in_blocks``; +-inf allowed)
+                lb <= x <= ub         (box; +-inf allowed)
+
+Every row of ``A`` and ``C`` belongs to exactly one named :class:`Block` with a relaxation
+:class:`Priority`, so a solver failure can say which constraints it
+relaxed. Duals follow ProxQP's sign convention: ``H x + g + A^T y + C^T z + z_box = 0``
+with ``z > 0`` where the upper bound is active and ``z < 0`` where the lower one is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+INF = np.inf
+
+
+class Priority(IntEnum):
+    """When a constraint block may give way, lowest first (see :mod:`coop_qp.qp.relaxation`).
+
+    ``HARD`` rows never give way: the arms' and the object's dynamics, the rigid grasps
+    and the torque limits.
+    """
+
+    SQUEEZE = 1  # the optional equality to a desired internal force
+    TRACKING = 2  # the object acceleration task where it is a constraint (minimax variant)
+    INTERNAL_WRENCH = 3  # bounds on the internal wrench
+    JOINT_LIMITS = 4  # joint position and velocity limits as acceleration bounds
+    HARD = 100
+
+
+@dataclass(frozen=True)
+class Block:
+    """A contiguous range of constraint rows (or of variables) with a name.
+
+    Attributes:
+        name: what the rows are, e.g. ``"torque_limits"``.
+        start, stop: row range ``[start, stop)``.
+        priority: when these rows may give way (:class:`Priority.HARD`: never).
+    """
+
+    name: str
+    start: int
+    stop: int
+    priority: Priority = Priority.HARD
+
+    @property
+    def rows(self) -> slice:
+        return slice(self.start, self.stop)
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """One dense QP (see the module docstring). Arrays are owned by the problem.
+
+    Attributes:
+        H: (n, n) symmetric positive semi-definite cost matrix.
+        g: (n,) linear cost.
+        A, b: (n_eq, n), (n_eq,) equalities.
+        C, l, u: (n_in, n), (n_in,), (n_in,) inequalities.
+        lb, ub: (n,) variable bounds.
+        eq_blocks, in_blocks: the named row blocks of ``A`` and ``C`` (cover every row).
+        variables: the named variable blocks (cover every variable).
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    eq_blocks: tuple[Block, ...] = ()
+    in_blocks: tuple[Block, ...] = ()
+    variables: tuple[Block, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = self.g.shape[0]
+        shapes = {
+            "H": (self.H.shape, (n, n)),
+            "A": (self.A.shape, (self.b.shape[0], n)),
+            "C": (self.C.shape, (self.l.shape[0], n)),
+            "u": (self.u.shape, self.l.shape),
+            "lb": (self.lb.shape, (n,)),
+            "ub": (self.ub.shape, (n,)),
+        }
+        for name, (got, want) in shapes.items():
+            if got != want:
+                raise ValueError(f"QPProblem.{name} has shape {got}, expected {want}.")
+        for name, blocks, rows in (
+            ("eq_blocks", self.eq_blocks, self.n_eq),
+            ("in_blocks", self.in_blocks, self.n_in),
+        ):
+            if blocks and (
+                blocks[0].start != 0
+                or blocks[-1].stop != rows
+                or any(a.stop != b.start for a, b in zip(blocks, blocks[1:], strict=False))
+            ):
+                raise ValueError(f"QPProblem.{name} must cover rows 0..{rows} contiguously.")
+
+    @property
+    def n(self) -> int:
+        return int(self.g.shape[0])
+
+    @property
+    def n_eq(self) -> int:
+        return int(self.b.shape[0])
+
+    @property
+    def n_in(self) -> int:
+        return int(self.l.shape[0])
+
+    @property
+    def has_box(self) -> bool:
+        return bool(np.any(np.isfinite(self.lb)) or np.any(np.isfinite(self.ub)))
+
+    def variable(self, name: str) -> slice:
+        """The slice of the variable block ``name``."""
+        for v in self.variables:
+            if v.name == name:
+                return v.rows
+        raise KeyError(f"no variable block {name!r}; blocks: {[v.name for v in self.variables]}.")
+
+    def objective(self, x: np.ndarray) -> float:
+        return float(0.5 * x @ self.H @ x + self.g @ x)
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """KKT residuals of a candidate solution, infinity norms, in the problem's own units.
+
+    Attributes:
+        primal: largest violation of ``A x = b``, ``l <= C x <= u``, ``lb <= x <= ub``.
+        dual: ``|H x + g + A^T y + C^T z + z_box|``.
+        complementarity: largest ``|z_k| * distance of row k to the bound its sign selects``.
+        dual_sign: largest wrong-sign multiplier (``z > 0`` on a row with no upper bound...).
+    """
+
+    primal: float
+    dual: float
+    complementarity: float
+    dual_sign: float
+
+    def ok(self, primal: float, dual: float) -> bool:
+        """All four within tolerances (complementarity and sign checked against ``dual``)."""
+        return bool(
+            self.primal <= primal
+            and self.dual <= dual
+            and self.complementarity <= dual
+            and self.dual_sign <= dual
+        )
+
+
+def kkt_residuals(
+    problem: QPProblem,
+    x: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    z_box: np.ndarray,
+) -> Residuals:
+    """KKT residuals of ``(x, y, z, z_box)`` for ``problem``, computed independently of any solver.
+
+    Row scales matter: the builder writes every block in units where 1 is a meaningful
+    amount (torques divided by their limits, internal wrenches by their bounds).
+    """
+    p = problem
+    primal = 0.0
+    if p.n_eq:
+        primal = max(primal, float(np.max(np.abs(p.A @ x - p.b))))
+    Cx = p.C @ x if p.n_in else np.zeros(0)
+    if p.n_in:
+        primal = max(primal, float(np.max(np.maximum(p.l - Cx, 0.0))))
+        primal = max(primal, float(np.max(np.maximum(Cx - p.u, 0.0))))
+    primal = max(primal, float(np.max(np.maximum(p.lb - x, 0.0), initial=0.0)))
+    primal = max(primal, float(np.max(np.maximum(x - p.ub, 0.0), initial=0.0)))
+    grad = p.H @ x + p.g + z_box
+    if p.n_eq:
+        grad = grad + p.A.T @ y
+    if p.n_in:
+        grad = grad + p.C.T @ z
+    dual = float(np.max(np.abs(grad), initial=0.0))
+
+    def _comp(values: np.ndarray, mult: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+        upper = np.where(mult > 0, mult * np.where(np.isfinite(hi), hi - values, INF), 0.0)
+        lower = np.where(mult < 0, -mult * np.where(np.isfinite(lo), values - lo, INF), 0.0)
+        return float(np.max(np.abs(np.concatenate([upper, lower])), initial=0.0))
+
+    def _sign(mult: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+        bad = np.where(np.isfinite(hi), 0.0, np.maximum(mult, 0.0)) + np.where(
+            np.isfinite(lo), 0.0, np.maximum(-mult, 0.0)
+        )
+        return float(np.max(bad, initial=0.0))
+
+    comp = max(_comp(Cx, z, p.l, p.u), _comp(x, z_box, p.lb, p.ub))
+    sign = max(_sign(z, p.l, p.u), _sign(z_box, p.lb, p.ub))
+    return Residuals(primal=primal, dual=dual, complementarity=comp, dual_sign=sign)
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """What a solver returned, with its checked residuals.
+
+    Attributes:
+        x, y, z, z_box: primal and dual solution (ProxQP sign convention).
+        found: the solver says solved *and* the residuals pass the solver's own check.
+        status: the solver's status, as text.
+        iterations: solver iterations (0 where the backend does not say).
+        solve_time_us: wall time of update + solve [us].
+        residuals: :func:`kkt_residuals` of the returned point.
+        relaxed: names of the constraint blocks given slacks to obtain this solution.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    z_box: np.ndarray
+    found: bool
+    status: str
+    iterations: int
+    solve_time_us: float
+    residuals: Residuals
+    relaxed: tuple[str, ...] = field(default_factory=tuple)

@@ -1,0 +1,363 @@
+"""QP solvers: a persistent ProxQP dense solver (built once, updated every tick, warm
+started) and any qpsolvers backend, behind one interface that checks every answer.
+
+Tolerances, and why (see ``docs/qp.md``): ProxQP stops on ``eps_abs`` on the primal and
+dual residuals; at its default (1e-5) it can stop with a multiplier on a constraint that
+is not active at the optimum, and the torques are then off by far more than 1e-5. Every
+problem the controllers build is written in units where 1 is a meaningful amount (torques
+divided by their limits, internal wrenches by their bounds, accelerations in m/s^2 and
+rad/s^2), so an absolute ``eps_abs = 1e-9`` with the duality-gap check on makes the
+returned active set the right one (tested against quadprog and daqp on QPs recorded from
+closed-loop runs). Independently of what a solver says, :func:`~coop_qp.qp.problem.kkt_residuals`
+is evaluated on its answer and a solution is accepted only if the residuals pass
+``Tolerances.check_primal`` / ``check_dual``.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from coop_qp.exceptions import SolverError
+from coop_qp.qp.problem import QPProblem, QPSolution, kkt_residuals
+
+
+class Backend(Enum):
+    """Which QP solver runs: ProxQP directly (persistent, warm started) or via qpsolvers."""
+
+    PROXQP = "proxqp"
+    DAQP = "daqp"
+    QUADPROG = "quadprog"
+    OSQP = "osqp"
+    CLARABEL = "clarabel"
+    PIQP = "piqp"
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Stopping and acceptance tolerances (module docstring).
+
+    Attributes:
+        eps_abs: ProxQP absolute stopping tolerance on the primal, dual residuals and the
+            duality gap (units of the scaled problem).
+        max_iter: ProxQP iteration cap per solve.
+        check_primal: largest accepted primal residual of any answer.
+        check_dual: largest accepted dual residual, complementarity and multiplier sign error.
+    """
+
+    eps_abs: float = 1e-9
+    max_iter: int = 1000
+    check_primal: float = 1e-6
+    check_dual: float = 1e-5
+
+    def __post_init__(self) -> None:
+        for name in ("eps_abs", "check_primal", "check_dual"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"Tolerances.{name} must be positive, got {value!r}.")
+        if self.max_iter < 1:
+            raise ValueError(f"Tolerances.max_iter must be at least 1, got {self.max_iter!r}.")
+
+
+def _checked(
+    problem: QPProblem,
+    x: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    z_box: np.ndarray,
+    solved: bool,
+    status: str,
+    iterations: int,
+    seconds: float,
+    tol: Tolerances,
+) -> QPSolution:
+    finite = bool(
+        np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(z))
+    ) and bool(np.all(np.isfinite(z_box)))
+    if not finite:
+        x, y, z, z_box = (np.nan_to_num(v) for v in (x, y, z, z_box))
+    res = kkt_residuals(problem, x, y, z, z_box)
+    found = solved and finite and res.ok(tol.check_primal, tol.check_dual)
+    return QPSolution(
+        x=x,
+        y=y,
+        z=z,
+        z_box=z_box,
+        found=found,
+        status=status if found or not solved else f"{status} (rejected: {res})",
+        iterations=iterations,
+        solve_time_us=seconds * 1e6,
+        residuals=res,
+    )
+
+
+class QPSolver(ABC):
+    """Solves :class:`~coop_qp.qp.problem.QPProblem` instances; never raises on failure."""
+
+    backend: Backend
+
+    def __init__(self, tolerances: Tolerances | None = None) -> None:
+        self.tolerances = tolerances or Tolerances()
+
+    @abstractmethod
+    def solve(self, problem: QPProblem) -> QPSolution:
+        """The solution; ``found`` is False if the backend failed or the answer is wrong."""
+
+
+class ProxQPSolver(QPSolver):
+    """A persistent ``proxsuite.proxqp.dense.QP``: built on the first problem, updated
+    (matrices and vectors) and warm started from its previous result on every later one.
+
+    It is rebuilt only when the problem's dimensions change. After a failed solve the next
+    one starts cold, and a failed warm-started solve is retried once from a cold start.
+
+    Args:
+        tolerances: stopping and acceptance tolerances.
+        update_preconditioner: recompute ProxQP's Ruiz equilibration every tick (slower;
+            the problem's scales barely change between ticks, so off by default).
+    """
+
+    backend = Backend.PROXQP
+
+    def __init__(
+        self, tolerances: Tolerances | None = None, update_preconditioner: bool = False
+    ) -> None:
+        super().__init__(tolerances)
+        self.update_preconditioner = update_preconditioner
+        self._qp: Any = None
+        self._dims: tuple[int, int, int, bool] | None = None
+        self._warm = False
+        self.builds = 0
+
+    def _settings(self, qp: Any) -> None:
+        from proxsuite import proxqp
+
+        s = qp.settings
+        s.eps_abs = self.tolerances.eps_abs
+        s.eps_rel = 0.0
+        s.max_iter = self.tolerances.max_iter
+        s.check_duality_gap = True
+        s.eps_duality_gap_abs = self.tolerances.eps_abs
+        s.eps_duality_gap_rel = 0.0
+        s.verbose = False
+        s.compute_timings = False
+        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+
+    def _args(self, p: QPProblem) -> list[np.ndarray | None]:
+        args: list[np.ndarray | None] = [
+            p.H,
+            p.g,
+            p.A if p.n_eq else None,
+            p.b if p.n_eq else None,
+            p.C if p.n_in else None,
+            p.l if p.n_in else None,
+            p.u if p.n_in else None,
+        ]
+        if p.has_box:
+            args += [p.lb, p.ub]
+        return args
+
+    def _run(self, p: QPProblem, cold: bool) -> tuple[bool, str, float]:
+        from proxsuite import proxqp
+
+        qp = self._qp
+        guess = proxqp.InitialGuess
+        qp.settings.initial_guess = (
+            guess.EQUALITY_CONSTRAINED_INITIAL_GUESS if cold else guess.WARM_START_WITH_PREVIOUS_RESULT
+        )
+        start = time.perf_counter()
+        qp.solve()
+        seconds = time.perf_counter() - start
+        status = qp.results.info.status
+        return status == proxqp.QPSolverOutput.PROXQP_SOLVED, str(status).split(".")[-1], seconds
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        from proxsuite import proxqp
+
+        p = problem
+        dims = (p.n, p.n_eq, p.n_in, p.has_box)
+        start = time.perf_counter()
+        try:
+            if self._qp is None or dims != self._dims:
+                self._qp = proxqp.dense.QP(p.n, p.n_eq, p.n_in, box_constraints=p.has_box)
+                self._settings(self._qp)
+                self._qp.init(*self._args(p))
+                self._dims = dims
+                self._warm = False
+                self.builds += 1
+            else:
+                self._qp.update(*self._args(p), update_preconditioner=self.update_preconditioner)
+            setup = time.perf_counter() - start
+            solved, status, seconds = self._run(p, cold=not self._warm)
+            iterations = int(self._qp.results.info.iter)
+            sol = self._solution(p, solved, status, iterations, setup + seconds)
+            if not sol.found and self._warm:
+                solved, status, more = self._run(p, cold=True)
+                iterations += int(self._qp.results.info.iter)
+                sol = self._solution(p, solved, status, iterations, setup + seconds + more)
+        except (RuntimeError, ValueError, TypeError) as exc:
+            self._qp = None  # rebuild next time
+            self._warm = False
+            n = p.n
+            return _checked(
+                p,
+                np.zeros(n),
+                np.zeros(p.n_eq),
+                np.zeros(p.n_in),
+                np.zeros(n),
+                False,
+                f"ProxQP raised {type(exc).__name__}: {exc}",
+                0,
+                time.perf_counter() - start,
+                self.tolerances,
+            )
+        self._warm = sol.found
+        return sol
+
+    def _solution(
+        self, p: QPProblem, solved: bool, status: str, iterations: int, seconds: float
+    ) -> QPSolution:
+        r = self._qp.results
+        z_all = np.array(r.z)
+        z, z_box = (z_all[: p.n_in], z_all[p.n_in :]) if p.has_box else (z_all, np.zeros(p.n))
+        return _checked(
+            p,
+            np.array(r.x),
+            np.array(r.y),
+            z,
+            z_box,
+            solved,
+            status,
+            iterations,
+            seconds,
+            self.tolerances,
+        )
+
+
+# Settings each qpsolvers backend gets: tight enough to be a reference, where it has any.
+BACKEND_SETTINGS: dict[Backend, dict[str, Any]] = {
+    Backend.DAQP: {"primal_tol": 1e-10, "dual_tol": 1e-10},
+    Backend.QUADPROG: {},
+    Backend.OSQP: {
+        "eps_abs": 1e-8,
+        "eps_rel": 0.0,
+        "max_iter": 40000,
+        "polishing": True,
+        "verbose": False,
+    },
+    Backend.CLARABEL: {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    Backend.PIQP: {"eps_abs": 1e-10, "eps_rel": 0.0},
+}
+
+
+@dataclass(frozen=True)
+class _OneSided:
+    """``G x <= h`` rows made from a problem's inequalities and finite bounds, and where
+    each row came from (for mapping the multipliers back)."""
+
+    G: np.ndarray
+    h: np.ndarray
+    upper_rows: np.ndarray  # index into C rows of each "C x <= u" row
+    lower_rows: np.ndarray
+    upper_box: np.ndarray
+    lower_box: np.ndarray
+
+
+def one_sided(p: QPProblem) -> _OneSided:
+    """Inequalities and bounds of ``p`` as ``G x <= h`` (finite sides only)."""
+    up = np.flatnonzero(np.isfinite(p.u))
+    lo = np.flatnonzero(np.isfinite(p.l))
+    ub = np.flatnonzero(np.isfinite(p.ub))
+    lb = np.flatnonzero(np.isfinite(p.lb))
+    eye = np.eye(p.n)
+    G = np.vstack([p.C[up], -p.C[lo], eye[ub], -eye[lb]])
+    h = np.concatenate([p.u[up], -p.l[lo], p.ub[ub], -p.lb[lb]])
+    return _OneSided(G, h, up, lo, ub, lb)
+
+
+class QpsolversSolver(QPSolver):
+    """One qpsolvers backend, called afresh on every problem (no warm start).
+
+    Args:
+        backend: any backend but :attr:`Backend.PROXQP`.
+        tolerances: acceptance tolerances (the backend's own are in :data:`BACKEND_SETTINGS`).
+    """
+
+    def __init__(self, backend: Backend, tolerances: Tolerances | None = None) -> None:
+        super().__init__(tolerances)
+        if backend is Backend.PROXQP:
+            raise ValueError("use ProxQPSolver for ProxQP (persistent, warm started).")
+        import qpsolvers
+
+        if backend.value not in qpsolvers.available_solvers:
+            raise SolverError(
+                f"QP backend {backend.value!r} is not installed; available: "
+                f"{', '.join(sorted(qpsolvers.available_solvers))}. Install it with "
+                f"'pip install coop_qp[solvers]'."
+            )
+        self.backend = backend
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        import qpsolvers
+
+        p = problem
+        start = time.perf_counter()
+        rows = one_sided(p)
+        qp = qpsolvers.Problem(
+            P=p.H,
+            q=p.g,
+            G=rows.G if rows.G.shape[0] else None,
+            h=rows.h if rows.G.shape[0] else None,
+            A=p.A if p.n_eq else None,
+            b=p.b if p.n_eq else None,
+        )
+        try:
+            sol = qpsolvers.solve_problem(qp, solver=self.backend.value, **BACKEND_SETTINGS[self.backend])
+            solved = bool(sol.found) and sol.x is not None
+        except Exception as exc:  # noqa: BLE001 - any backend error is a failed solve
+            sol, solved = None, False
+            status = f"{self.backend.value} raised {type(exc).__name__}: {exc}"
+        seconds = time.perf_counter() - start
+        x = np.zeros(p.n)
+        y = np.zeros(p.n_eq)
+        z = np.zeros(p.n_in)
+        z_box = np.zeros(p.n)
+        if solved and sol is not None:
+            status = "solved"
+            x = np.asarray(sol.x, dtype=float)
+            if p.n_eq and sol.y is not None:
+                y = np.asarray(sol.y, dtype=float)
+            if rows.G.shape[0] and sol.z is not None:
+                zg = np.asarray(sol.z, dtype=float)
+                k = 0
+                for idx, sign, target in (
+                    (rows.upper_rows, 1.0, z),
+                    (rows.lower_rows, -1.0, z),
+                    (rows.upper_box, 1.0, z_box),
+                    (rows.lower_box, -1.0, z_box),
+                ):
+                    np.add.at(target, idx, sign * zg[k : k + idx.size])
+                    k += idx.size
+        elif sol is not None:
+            status = "not solved"
+        iterations = int(getattr(sol, "extras", {}).get("iter", 0) or 0) if sol is not None else 0
+        return _checked(p, x, y, z, z_box, solved, status, iterations, seconds, self.tolerances)
+
+
+def make_solver(backend: Backend | str, tolerances: Tolerances | None = None) -> QPSolver:
+    """A solver for ``backend`` (a :class:`Backend` or its name)."""
+    if isinstance(backend, str):
+        try:
+            backend = Backend(backend)
+        except ValueError:
+            raise SolverError(
+                f"unknown QP backend {backend!r}; known: {', '.join(b.value for b in Backend)}."
+            ) from None
+    if backend is Backend.PROXQP:
+        return ProxQPSolver(tolerances)
+    return QpsolversSolver(backend, tolerances)
