@@ -59,14 +59,22 @@ def test_a_squeeze_is_internal_and_has_its_magnitude():
     assert np.abs(split_wrenches(lift, pts).internal).max() < 1e-12
 
 
-def test_moore_penrose_split_depends_on_the_reference_point(rng):
-    """The Moore-Penrose inverse of W gives different internal wrenches for different
-    reference points (NOTES.md), the non-squeezing split does not."""
+def test_moore_penrose_split_depends_on_the_unit_of_length_ours_does_not(rng):
+    """The Moore-Penrose split mixes N and N m, so the same loads expressed in millimetres
+    are split differently; the non-squeezing split is unit invariant. (The orthogonal
+    projector onto null(W) is invariant to the reference point, so that is not where the
+    Moore-Penrose split goes wrong: NOTES.md's remark is about this metric.)"""
     pts = rng.normal(size=(2, 3)) * 0.3
-    F = rng.normal(size=(2, 6)).reshape(-1)
+    F = rng.normal(size=(2, 6))
+    to_mm = np.r_[np.ones(3), 1e3 * np.ones(3)]  # N stays N, N m becomes N mm
 
-    def mp_internal(ref):
-        W = grasp_matrix(pts, ref)
-        return F - np.linalg.pinv(W) @ (W @ F)
+    def mp_internal(points, loads):
+        W = grasp_matrix(points, points.mean(0))
+        flat = loads.reshape(-1)
+        return (flat - np.linalg.pinv(W) @ (W @ flat)).reshape(loads.shape)
 
-    assert np.abs(mp_internal(pts.mean(0)) - mp_internal(pts.mean(0) + [1.0, 0.0, 0.0])).max() > 1e-3
+    mp_m, mp_mm = mp_internal(pts, F), mp_internal(pts * 1e3, F * to_mm) / to_mm
+    assert np.abs(mp_m - mp_mm).max() > 1e-2
+    ours_m = split_wrenches(F, pts).internal
+    ours_mm = split_wrenches(F * to_mm, pts * 1e3).internal / to_mm
+    np.testing.assert_allclose(ours_m, ours_mm, atol=1e-9)
