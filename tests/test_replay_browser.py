@@ -115,12 +115,22 @@ def replay(tmp_path_factory: pytest.TempPathFactory) -> tuple[RunLog, Path]:
     return log, path
 
 
+@pytest.fixture(scope="module")
+def frame0(
+    replay: tuple[RunLog, Path], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[str, Path]:
+    """The DOM after the page's scripts ran, and a screenshot, at frame 0."""
+    shot = tmp_path_factory.mktemp("shots") / "frame0.png"
+    dom = chromium(replay[1].as_uri() + "#frame=0", shot, dump_dom=True)
+    return dom, shot
+
+
 def test_replay_renders_arms_object_and_arrows_with_the_runs_frames(
-    replay: tuple[RunLog, Path], tmp_path: Path
+    replay: tuple[RunLog, Path], frame0: tuple[str, Path]
 ) -> None:
     """The page loads offline, has 1 + floor(duration * fps) frames, and draws every part."""
-    log, page = replay
-    dom = chromium(page.as_uri() + "#frame=0", tmp_path / "frame0.png", dump_dom=True)
+    log, _ = replay
+    dom, shot = frame0
     body = re.search(r"<body([^>]*)>", dom)
     assert body, dom[:500]
     attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1)))
@@ -131,8 +141,7 @@ def test_replay_renders_arms_object_and_arrows_with_the_runs_frames(
     assert attrs["expected-frames"] == str(expected)
     assert int(attrs["tracks"]) > 20
 
-    masks = classify(_pixels(tmp_path / "frame0.png"))
-    counts = {k: int(m.sum()) for k, m in masks.items()}
+    counts = {k: int(m.sum()) for k, m in classify(_pixels(shot)).items()}
     # Measured here (1000x700): drawn 69k (25k with the background and grid only), object
     # 16k, arms 20k, force arrows 730, internal-force arrows 450 pixels.
     assert counts["drawn"] > 45_000, counts  # not a blank canvas
@@ -142,14 +151,14 @@ def test_replay_renders_arms_object_and_arrows_with_the_runs_frames(
     assert counts["internal"] > 150, counts
 
 
-def test_replay_animation_moves_the_object(replay: tuple[RunLog, Path], tmp_path: Path) -> None:
+def test_replay_animation_moves_the_object(
+    replay: tuple[RunLog, Path], frame0: tuple[str, Path], tmp_path: Path
+) -> None:
     """At the middle frame the box is drawn higher than at frame 0 (the demo lifts it 8 cm)."""
-    log, page = replay
-    chromium(page.as_uri() + "#frame=0", tmp_path / "a.png")
-    chromium(page.as_uri() + "#frame=30", tmp_path / "b.png")
+    chromium(replay[1].as_uri() + "#frame=30", tmp_path / "frame30.png")
     rows = []
-    for name in ("a.png", "b.png"):
-        mask = classify(_pixels(tmp_path / name))["object"]
+    for shot in (frame0[1], tmp_path / "frame30.png"):
+        mask = classify(_pixels(shot))["object"]
         assert mask.sum() > 5000
         rows.append(np.nonzero(mask)[0].mean())
     assert rows[0] - rows[1] > 10  # image rows grow downwards: higher box, smaller row
