@@ -355,7 +355,7 @@ class TeamScene:
         return cmds
 
     def camera_commands(
-        self, target: npt.ArrayLike, offset: npt.ArrayLike = (1.05, 0.3, 0.7)
+        self, target: npt.ArrayLike, offset: npt.ArrayLike = (0.95, 0.28, 0.62)
     ) -> list[js.Json]:
         """Aim meshcat's default camera at ``target`` [m] from ``target + offset`` (world)."""
         target = np.asarray(target, dtype=float)
