@@ -547,3 +547,19 @@ def test_live_viewer_without_pacing_never_sleeps(log: RunLog) -> None:
     assert last["type"] in {"set_transform", "set_property"}
     with pytest.raises(ValueError, match="realtime_factor"):
         LiveViewer(_FakeVisualizer(), realtime_factor=0.0)
+
+
+def test_live_viewer_is_a_run_observer_and_plays_a_log(log: RunLog) -> None:
+    """LiveViewer satisfies RunObserver; play(log) sends the scene and a looping animation."""
+    from coop_qp.visualization import RunObserver
+
+    viewer = LiveViewer(_FakeVisualizer())
+    assert isinstance(viewer, RunObserver)
+    viewer.play(log, fps=10.0)
+    sent = viewer.visualizer.window.sent
+    anim = sent[-1]
+    assert anim["type"] == "set_animation"
+    n = frame_count(float(log.t[-1] - log.t[0]), 10.0)
+    for a in anim["animations"]:
+        for track in a["clip"]["tracks"]:
+            assert len(track["times"].data) == 4 * n  # a Float32Array extension, n keys

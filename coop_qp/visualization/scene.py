@@ -93,36 +93,6 @@ class TeamState:
     torque_ratio: tuple[np.ndarray, ...]
     desired_pose: np.ndarray | None = None
 
-    @classmethod
-    def from_arrays(
-        cls,
-        q: Sequence[npt.ArrayLike],
-        object_pose: npt.ArrayLike | pin.SE3,
-        grasp_wrenches: npt.ArrayLike,
-        internal_wrenches: npt.ArrayLike,
-        tau: Sequence[npt.ArrayLike],
-        tau_limit: Sequence[npt.ArrayLike],
-        desired_pose: npt.ArrayLike | pin.SE3 | None = None,
-    ) -> TeamState:
-        """A state from the run's arrays: wrenches (N, 6) [N; N m] and torques [N m]."""
-
-        def matrix(pose: npt.ArrayLike | pin.SE3) -> np.ndarray:
-            return pose.homogeneous if isinstance(pose, pin.SE3) else np.asarray(pose, float)
-
-        gw = np.asarray(grasp_wrenches, dtype=float)
-        iw = np.asarray(internal_wrenches, dtype=float)
-        return cls(
-            q=tuple(np.asarray(x, dtype=float) for x in q),
-            object_pose=matrix(object_pose),
-            forces=gw[:, :3].copy(),
-            internal_forces=iw[:, :3].copy(),
-            torque_ratio=tuple(
-                np.abs(np.asarray(t, dtype=float)) / np.asarray(lim, dtype=float)
-                for t, lim in zip(tau, tau_limit, strict=True)
-            ),
-            desired_pose=None if desired_pose is None else matrix(desired_pose),
-        )
-
 
 @dataclass(frozen=True)
 class SceneFrame:
