@@ -5,6 +5,7 @@ trajectory and the controller."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -105,7 +106,7 @@ def assemble(
         # Another controller than the task's: its own defaults, not the task's gains.
         from coop_qp.config import from_table
 
-        params = from_table(entry.params, {}, scenario.path or "<task>", "controller.")
+        params: Any = from_table(entry.params, {}, scenario.path or "<task>", "controller.")
     else:
         params = controller_params(scenario)
     alloc = None

@@ -145,6 +145,6 @@ def describe(cls: type) -> list[tuple[str, str, str, str]]:
     """(name, default, unit, help) of every parameter, for docs and ``--help``."""
     rows = []
     for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc,operator]
         rows.append((f.name, repr(default), f.metadata.get("unit", ""), f.metadata.get("help", "")))
     return rows

@@ -45,7 +45,12 @@ def build_team_model(arms: list[Robot], obj: RigidObject, grasps: list[pin.SE3])
         f = model.frames[model.getFrameId(f"arm{k}/{robot.definition.end_effector}")]
         constraints.append(
             pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_6D, model, f.parentJoint, f.placement, jid, grasp,
+                pin.ContactType.CONTACT_6D,
+                model,
+                f.parentJoint,
+                f.placement,
+                jid,
+                grasp,
                 pin.ReferenceFrame.LOCAL,
             )
         )
@@ -77,7 +82,9 @@ def object_acceleration(
     vfull = np.concatenate([v_loc, w_loc, *qd])
     taufull = np.concatenate([np.zeros(6), *tau])
     settings = pin.ProximalSettings(1e-14, 1e-12, 200)
-    ddq = pin.constraintDynamics(tm.model, tm.data, qfull, vfull, taufull, tm.constraints, tm.datas, settings)
+    ddq = pin.constraintDynamics(
+        tm.model, tm.data, qfull, vfull, taufull, tm.constraints, tm.datas, settings
+    )
     a_loc, dw_loc = ddq[:3], ddq[3:6]
     # Spatial (body) acceleration -> classical acceleration of the point.
     a_origin = a_loc + np.cross(w_loc, v_loc)

@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from coop_qp.allocators import AllocationProblem, AlphaAllocator, EqualAllocator, NonSqueezingAllocator
+from coop_qp.allocators import (
+    AllocationProblem,
+    AlphaAllocator,
+    EqualAllocator,
+    NonSqueezingAllocator,
+)
 from coop_qp.allocators.alpha import alpha_beta_form, alpha_from_ratios, effort_ratios
 from coop_qp.grasp import grasp_matrix, split_wrenches
 from coop_qp.spatial import wrench_shift
@@ -15,12 +20,19 @@ from coop_qp.spatial import wrench_shift
 
 def _problem(rng, n_arms=2, F_o=None, limits_scale=None):
     jac = tuple(rng.normal(size=(6, 7)) for _ in range(n_arms))
-    limits = tuple(np.full(7, 10.0 * (1 if limits_scale is None else limits_scale[i])) for i in range(n_arms))
+    limits = tuple(
+        np.full(7, 10.0 * (1 if limits_scale is None else limits_scale[i])) for i in range(n_arms)
+    )
     F = rng.normal(size=6) * 10 if F_o is None else np.asarray(F_o, dtype=float)
     pts = rng.normal(size=(n_arms, 3)) * 0.2
     return AllocationProblem(
-        F_o=F, jacobians=jac, torque_limits=limits, own_wrenches=tuple(np.zeros(6) for _ in range(n_arms)),
-        load_wrench=F.copy(), grasp_points=pts, point=pts.mean(axis=0),
+        F_o=F,
+        jacobians=jac,
+        torque_limits=limits,
+        own_wrenches=tuple(np.zeros(6) for _ in range(n_arms)),
+        load_wrench=F.copy(),
+        grasp_points=pts,
+        point=pts.mean(axis=0),
     )
 
 
@@ -52,8 +64,15 @@ def test_alpha_equalizes_effort_as_the_minimax_optimum(rng):
         r = rng.uniform(0.1, 5.0, 4)
         # variables [alpha_1..4, t]; minimize t; alpha_i r_i - t <= 0.
         A_ub = np.hstack([np.diag(r), -np.ones((4, 1))])
-        res = linprog(c=[0, 0, 0, 0, 1], A_ub=A_ub, b_ub=np.zeros(4), A_eq=[[1, 1, 1, 1, 0]], b_eq=[1],
-                      bounds=[(0, None)] * 5, method="highs")
+        res = linprog(
+            c=[0, 0, 0, 0, 1],
+            A_ub=A_ub,
+            b_ub=np.zeros(4),
+            A_eq=[[1, 1, 1, 1, 0]],
+            b_eq=[1],
+            bounds=[(0, None)] * 5,
+            method="highs",
+        )
         np.testing.assert_allclose(alpha_from_ratios(r), res.x[:4], atol=1e-8)
 
 
@@ -87,7 +106,16 @@ def test_non_squeezing_split_commands_no_internal_wrench(rng):
     for n in (2, 3, 4):
         p = _problem(rng, n)
         a = NonSqueezingAllocator().allocate(p)
-        np.testing.assert_allclose(a.wrenches.sum(axis=0) * 0 + grasp_matrix(p.grasp_points, p.point) @ np.concatenate(
-            [wrench_shift(p.point - pt) @ w for pt, w in zip(p.grasp_points, a.wrenches)]), p.F_o, atol=1e-9)
-        at_grasps = np.array([wrench_shift(p.point - pt) @ w for pt, w in zip(p.grasp_points, a.wrenches)])
+        np.testing.assert_allclose(
+            a.wrenches.sum(axis=0) * 0
+            + grasp_matrix(p.grasp_points, p.point)
+            @ np.concatenate(
+                [wrench_shift(p.point - pt) @ w for pt, w in zip(p.grasp_points, a.wrenches)]
+            ),
+            p.F_o,
+            atol=1e-9,
+        )
+        at_grasps = np.array(
+            [wrench_shift(p.point - pt) @ w for pt, w in zip(p.grasp_points, a.wrenches)]
+        )
         assert np.abs(split_wrenches(at_grasps, p.grasp_points).internal).max() < 1e-9

@@ -12,13 +12,13 @@ from constrained import build_team_model, consistent_velocities, object_accelera
 from coop_qp.api import make_scene
 from coop_qp.augmented_object import (
     augmented_object,
+    effector_terms,
     null_space_projector,
     reflected_load_inverse,
 )
 from coop_qp.exceptions import SingularConfigurationError
-from coop_qp.robot import Robot
-from coop_qp.augmented_object import effector_terms
 from coop_qp.rigid_object import object_terms
+from coop_qp.robot import Robot
 from coop_qp.spatial import se3
 from coop_qp.team import TeamState
 
@@ -64,7 +64,9 @@ def test_lemma2_matches_pinocchio_constrained_dynamics(request, rng, task_name, 
         lemma = np.linalg.solve(
             aug.Lambda, sum(e.Jbar.T @ t for e, t in zip(effs, torques)) - aug.mu - aug.p
         )
-        reference = object_acceleration(tm, obj.pose, obj.twist, list(state.q), list(state.qd), torques, point)
+        reference = object_acceleration(
+            tm, obj.pose, obj.twist, list(state.q), list(state.qd), torques, point
+        )
         assert np.linalg.norm(lemma - reference) <= 1e-6 * np.linalg.norm(reference)
 
 
@@ -94,7 +96,9 @@ def test_lemma2_matches_mujoco(request, rng, task_name):
     rc = R @ point
     a_com = acc[:3] + np.cross(dw, rc) + np.cross(w, np.cross(w, rc))
     mj = np.concatenate([a_com, dw])
-    lemma = np.linalg.solve(aug.Lambda, sum(e.Jbar.T @ t for e, t in zip(effs, torques)) - aug.mu - aug.p)
+    lemma = np.linalg.solve(
+        aug.Lambda, sum(e.Jbar.T @ t for e, t in zip(effs, torques)) - aug.mu - aug.p
+    )
     assert np.linalg.norm(lemma - mj) <= 0.02 * np.linalg.norm(mj)
     del v
 
@@ -107,7 +111,9 @@ def test_object_terms_match_pinocchio_rnea(rng):
     inertial = InertialParameters(2.5, np.array([0.03, -0.02, 0.01]), np.diag([0.02, 0.03, 0.04]))
     model = pin.Model()
     jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "body")
-    model.appendBodyToJoint(jid, pin.Inertia(inertial.mass, inertial.com, inertial.inertia), pin.SE3.Identity())
+    model.appendBodyToJoint(
+        jid, pin.Inertia(inertial.mass, inertial.com, inertial.inertia), pin.SE3.Identity()
+    )
     data = model.createData()
     for _ in range(5):
         pose = pin.SE3.Random()
@@ -157,8 +163,15 @@ def test_null_space_torques_do_not_move_the_object(request, rng, task_name):
         null.append(extra)
     assert any(np.linalg.norm(x) > 0.5 for x in null)
     a0 = object_acceleration(tm, obj.pose, obj.twist, list(state.q), list(state.qd), base, point)
-    a1 = object_acceleration(tm, obj.pose, obj.twist, list(state.q), list(state.qd),
-                             [b + n for b, n in zip(base, null)], point)
+    a1 = object_acceleration(
+        tm,
+        obj.pose,
+        obj.twist,
+        list(state.q),
+        list(state.qd),
+        [b + n for b, n in zip(base, null)],
+        point,
+    )
     np.testing.assert_allclose(a1, a0, atol=1e-8)
 
     scene = make_scene(task)
@@ -180,5 +193,7 @@ def test_singular_arm_is_reported_not_nan():
     robot = Robot("ur5", se3([0, 0, 0], [0, 0, 0]))
     q = np.zeros(robot.nv)  # fully stretched: aligned wrist axes
     terms = robot.terms(q, np.zeros(robot.nv))
-    with pytest.raises(SingularConfigurationError, match=r"robot 'ur5' is singular \(condition number"):
+    with pytest.raises(
+        SingularConfigurationError, match=r"robot 'ur5' is singular \(condition number"
+    ):
         effector_terms(terms, robot.name)

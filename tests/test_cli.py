@@ -14,15 +14,40 @@ from coop_qp.cli import main
 def test_run_writes_metrics_json(tmp_path, capsys):
     """'coop-qp run --json' prints a summary and writes every metric key the issue lists."""
     out = tmp_path / "m.json"
-    code = main(["run", "two_panda_box", "--duration", "0.3", "-q", "--json", str(out), "--save", str(tmp_path / "run.npz")])
+    code = main(
+        [
+            "run",
+            "two_panda_box",
+            "--duration",
+            "0.3",
+            "-q",
+            "--json",
+            str(out),
+            "--save",
+            str(tmp_path / "run.npz"),
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "object position error" in text and "peak |tau|/limit" in text
     metrics = json.loads(out.read_text())
-    for key in ["task", "controller", "allocator", "status", "ticks", "position_error_rms_m",
-                "position_error_max_m", "orientation_error_max_rad", "internal_force_rms_N",
-                "internal_torque_rms_Nm", "peak_torque_ratio", "saturated_ticks",
-                "tick_time_median_us", "tick_time_p99_us", "arms"]:
+    for key in [
+        "task",
+        "controller",
+        "allocator",
+        "status",
+        "ticks",
+        "position_error_rms_m",
+        "position_error_max_m",
+        "orientation_error_max_rad",
+        "internal_force_rms_N",
+        "internal_torque_rms_Nm",
+        "peak_torque_ratio",
+        "saturated_ticks",
+        "tick_time_median_us",
+        "tick_time_p99_us",
+        "arms",
+    ]:
         assert key in metrics
     assert metrics["ticks"] == 300 and metrics["status"] == "ok"
     assert set(metrics["arms"]) == {"left", "right"}
@@ -56,5 +81,7 @@ def test_listing_commands(capsys):
 @pytest.mark.slow
 def test_console_script_is_installed():
     """The 'coop-qp' entry point runs as a program."""
-    res = subprocess.run([sys.executable, "-m", "coop_qp.cli", "robots"], capture_output=True, text=True, check=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "coop_qp.cli", "robots"], capture_output=True, text=True, check=False
+    )
     assert res.returncode == 0 and "panda" in res.stdout

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -53,8 +52,14 @@ def test_singular_configuration_ends_the_run_with_a_status(tmp_path: Path):
     """UR5s whose wrists pass through their singularity during the turn: the run stops with
     a status naming the singular arm, never with NaN torques."""
     text = Path(load_scenario("two_ur5_box").path).read_text()
-    text = text.replace("xyz = [0.45, -0.6, 0.0], rpy = [0.0, 0.0, 1.5708]", "xyz = [0.0, -0.5, 0.0], rpy = [0.0, 0.0, 0.0]")
-    text = text.replace("xyz = [0.45, 0.6, 0.0], rpy = [0.0, 0.0, -1.5708]", "xyz = [0.0, 0.5, 0.0], rpy = [0.0, 0.0, 0.0]")
+    text = text.replace(
+        "xyz = [0.45, -0.6, 0.0], rpy = [0.0, 0.0, 1.5708]",
+        "xyz = [0.0, -0.5, 0.0], rpy = [0.0, 0.0, 0.0]",
+    )
+    text = text.replace(
+        "xyz = [0.45, 0.6, 0.0], rpy = [0.0, 0.0, -1.5708]",
+        "xyz = [0.0, 0.5, 0.0], rpy = [0.0, 0.0, 0.0]",
+    )
     path = tmp_path / "singular.toml"
     path.write_text(text)
     result = run(path)
@@ -87,12 +92,18 @@ def test_diverging_simulation_reports_diverged(tmp_path: Path, monkeypatch):
         + "\n[limits]\ntorque = [1e5, 1e5, 1e5, 1e5, 1e5, 1e5, 1e5]\n"
     )
     monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(folder))
-    text = Path(load_scenario("two_panda_box").path).read_text().replace('model = "panda"', 'model = "panda_strong"')
+    text = (
+        Path(load_scenario("two_panda_box").path)
+        .read_text()
+        .replace('model = "panda"', 'model = "panda_strong"')
+    )
     path = tmp_path / "strong.toml"
     path.write_text(text)
     task = assemble(load_scenario(path))
     scene = make_scene(task)
-    log = run_closed_loop(scene, _Shove(task.team.dofs, task.scenario.object_pose.se3()), task.q0, LoopSettings(2.0))
+    log = run_closed_loop(
+        scene, _Shove(task.team.dofs, task.scenario.object_pose.se3()), task.q0, LoopSettings(2.0)
+    )
     assert log.status.startswith("diverged at t = ")
     assert 0 < log.ticks < 2000
     assert np.all(np.isfinite(log.object_pose))

@@ -15,7 +15,9 @@ def test_grasp_matrix_sums_forces_and_moments(rng):
     F = rng.normal(size=(3, 6))
     total = grasp_matrix(pts, ref) @ F.reshape(-1)
     np.testing.assert_allclose(total[:3], F[:, :3].sum(0))
-    np.testing.assert_allclose(total[3:], sum(F[i, 3:] + np.cross(pts[i] - ref, F[i, :3]) for i in range(3)))
+    np.testing.assert_allclose(
+        total[3:], sum(F[i, 3:] + np.cross(pts[i] - ref, F[i, :3]) for i in range(3))
+    )
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])
@@ -23,9 +25,14 @@ def test_non_squeezing_inverse_is_a_right_inverse_invariant_to_the_reference(rng
     """W W^+ = I, and the manipulating/internal split does not depend on the reference point."""
     pts = rng.normal(size=(n, 3)) * 0.3
     for ref in (pts.mean(0), rng.normal(size=3)):
-        np.testing.assert_allclose(grasp_matrix(pts, ref) @ non_squeezing_inverse(pts, ref), np.eye(6), atol=1e-10)
+        np.testing.assert_allclose(
+            grasp_matrix(pts, ref) @ non_squeezing_inverse(pts, ref), np.eye(6), atol=1e-10
+        )
     F = rng.normal(size=(n, 6))
-    P = [np.eye(6 * n) - non_squeezing_inverse(pts, ref) @ grasp_matrix(pts, ref) for ref in (pts[0], rng.normal(size=3) * 5)]
+    P = [
+        np.eye(6 * n) - non_squeezing_inverse(pts, ref) @ grasp_matrix(pts, ref)
+        for ref in (pts[0], rng.normal(size=3) * 5)
+    ]
     np.testing.assert_allclose(P[0] @ F.reshape(-1), P[1] @ F.reshape(-1), atol=1e-9)
 
 
@@ -40,7 +47,9 @@ def test_rigid_body_acceleration_of_the_virtual_pieces_is_not_squeezing(rng, n):
     r = pts - centroid
     kappa = np.mean(np.sum(r * r, axis=1))
     a, alpha = rng.normal(size=3), rng.normal(size=3)
-    F = np.array([np.r_[m[i] * (a + np.cross(alpha, r[i])), m[i] * kappa * alpha] for i in range(n)])
+    F = np.array(
+        [np.r_[m[i] * (a + np.cross(alpha, r[i])), m[i] * kappa * alpha] for i in range(n)]
+    )
     assert np.abs(split_wrenches(F, pts).internal).max() < 1e-12
 
 

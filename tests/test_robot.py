@@ -35,7 +35,9 @@ def test_base_pose_is_folded_into_the_model(name, rng):
     a, b = Robot(name), Robot(name, base)
     for _ in range(5):
         q = rng.uniform(-1, 1, a.nv)
-        np.testing.assert_allclose((base * a.frame_pose(q)).homogeneous, b.frame_pose(q).homogeneous, atol=1e-12)
+        np.testing.assert_allclose(
+            (base * a.frame_pose(q)).homogeneous, b.frame_pose(q).homogeneous, atol=1e-12
+        )
         # Gravity torques change with the base orientation.
     assert not np.allclose(a.terms(q, 0 * q).g, b.terms(q, 0 * q).g)
 
@@ -61,7 +63,9 @@ def test_terms_match_finite_differences(rng):
     J0 = robot.frame_jacobian(pin.integrate(robot.model, q, -qd * h))
     # Classical acceleration: d/dt (J qd) with qd fixed.
     np.testing.assert_allclose(t.Jdot_qd, (J1 - J0) @ qd / (2 * h), atol=1e-5)
-    np.testing.assert_allclose(t.b + t.g, pin.rnea(robot.model, robot.data, q, qd, np.zeros(7)), atol=1e-10)
+    np.testing.assert_allclose(
+        t.b + t.g, pin.rnea(robot.model, robot.data, q, qd, np.zeros(7)), atol=1e-10
+    )
     np.testing.assert_allclose(t.A, t.A.T)
 
 

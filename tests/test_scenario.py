@@ -77,7 +77,7 @@ def test_good_task_loads(tmp_path):
 
 def test_malformed_toml(tmp_path):
     """Broken TOML names the file and the line."""
-    msg = _error(tmp_path, GOOD.replace('duration = 1.0', 'duration = = 1.0'))
+    msg = _error(tmp_path, GOOD.replace("duration = 1.0", "duration = = 1.0"))
     assert "not valid TOML" in msg and "line" in msg
 
 
@@ -103,7 +103,12 @@ def test_non_positive_mass_and_bad_inertia(tmp_path):
     """A non-positive mass or a non-positive-definite inertia is refused with the value."""
     msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mass = -1.0"))
     assert "field 'object.mass': must be positive [kg], got -1.0" in msg
-    msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mass = 2.0\ninertia = [[0.1, 0, 0], [0, -0.1, 0], [0, 0, 0.1]]"))
+    msg = _error(
+        tmp_path,
+        GOOD.replace(
+            "mass = 2.0", "mass = 2.0\ninertia = [[0.1, 0, 0], [0, -0.1, 0], [0, 0, 0.1]]"
+        ),
+    )
     assert "field 'object': inertia must be positive definite" in msg
     msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mass = 2.0\ninertia = [0.01, 0.01, 0.1]"))
     assert "triangle inequality" in msg
@@ -113,7 +118,10 @@ def test_unknown_robot_model(tmp_path):
     """An unknown model lists the known ones."""
     msg = _error(tmp_path, GOOD.replace('model = "panda"', 'model = "pandaa"', 1))
     assert "field 'robots[0].model': unknown robot model 'pandaa'; known: panda, ur5, xarm7." in msg
-    with pytest.raises(UnknownRobotError, match=r"unknown robot model 'ur6'\. Known: panda, ur5, xarm7\. Did you mean 'ur5'\?"):
+    with pytest.raises(
+        UnknownRobotError,
+        match=r"unknown robot model 'ur6'\. Known: panda, ur5, xarm7\. Did you mean 'ur5'\?",
+    ):
         Robot("ur6")
 
 
@@ -122,19 +130,27 @@ def test_unknown_frame(tmp_path, monkeypatch):
     folder = tmp_path / "robots"
     folder.mkdir()
     (folder / "panda_typo.toml").write_text(
-        Path(__file__).parents[1].joinpath("robots", "panda.toml").read_text().replace(
-            'end_effector = "panda_hand_tcp"', 'end_effector = "panda_hnd"'
-        )
+        Path(__file__)
+        .parents[1]
+        .joinpath("robots", "panda.toml")
+        .read_text()
+        .replace('end_effector = "panda_hand_tcp"', 'end_effector = "panda_hnd"')
     )
     monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(folder))
-    with pytest.raises(UnknownFrameError, match=r"robot 'panda' has no frame 'panda_hnd'\. Known: .*Did you mean 'panda_hand'\?"):
+    with pytest.raises(
+        UnknownFrameError,
+        match=r"robot 'panda' has no frame 'panda_hnd'\. Known: .*Did you mean 'panda_hand'\?",
+    ):
         Robot("panda_typo")
 
 
 def test_unreachable_grasp(tmp_path):
     """A grasp out of reach says by how much it misses and what to change."""
     msg = _error(tmp_path, GOOD.replace("xyz = [0.0, -0.5, 0.0]", "xyz = [0.0, -2.5, 0.0]"))
-    assert re.search(r"field 'robots\[0\]\.grasp': the grasp of robot 'left' is unreachable: .* misses it by [0-9.]+ mm", msg)
+    assert re.search(
+        r"field 'robots\[0\]\.grasp': the grasp of robot 'left' is unreachable: .* misses it by [0-9.]+ mm",
+        msg,
+    )
     assert "Move the arm's base closer" in msg
 
 
@@ -150,10 +166,15 @@ def test_unknown_controller_and_allocator(tmp_path):
     msg = _error(tmp_path, GOOD.replace('type = "augmented_object"', 'type = "magic"'))
     assert "field 'controller.type': unknown controller 'magic'; known: " in msg
     msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "beta"'))
-    assert "field 'controller.allocator': unknown allocator 'beta'; known: " in msg and "alpha" in msg
+    assert (
+        "field 'controller.allocator': unknown allocator 'beta'; known: " in msg and "alpha" in msg
+    )
 
 
 def test_missing_file():
     """A task that does not exist lists the shipped ones."""
-    with pytest.raises(ScenarioError, match="no such task file. Give a path to a .toml file or one of: .*two_panda_box"):
+    with pytest.raises(
+        ScenarioError,
+        match="no such task file. Give a path to a .toml file or one of: .*two_panda_box",
+    ):
         load_scenario("no_such_task")

@@ -19,11 +19,17 @@ from coop_qp.spatial import se3
 def mixed_scene() -> Scene:
     """Every robot in robots/ once, at tilted base poses, holding one box."""
     arms = [
-        Robot(name, se3([0.9 * k, 0.4 * (-1) ** k, 0.05 * k], [0.1 * k, -0.05, 0.7 * k]), f"{name}_{k}")
+        Robot(
+            name,
+            se3([0.9 * k, 0.4 * (-1) ** k, 0.05 * k], [0.1 * k, -0.05, 0.7 * k]),
+            f"{name}_{k}",
+        )
         for k, name in enumerate(known_robots())
     ]
     obj = RigidObject.box(2.0, [0.3, 0.2, 0.1], com=[0.03, -0.01, 0.02])
-    return Scene(arms, obj, se3([0.5, 0, 0.4], [0.1, 0.2, 0.3]), [se3([0, 0, 0], [0, 0, 0])] * len(arms))
+    return Scene(
+        arms, obj, se3([0.5, 0, 0.4], [0.1, 0.2, 0.3]), [se3([0, 0, 0], [0, 0, 0])] * len(arms)
+    )
 
 
 def test_every_robot_is_in_the_scene(mixed_scene):
@@ -83,10 +89,10 @@ def test_static_weld_wrenches_sum_to_the_weight(panda_task, com):
     obj = RigidObject.box(3.0, task.scenario.object.size, com=com)
     pose = task.scenario.object_pose.se3()
     scene = Scene(task.arms, obj, pose, task.team.grasps, timestep=task.scenario.dt)
-    from coop_qp.team import Team, TeamState
-    from coop_qp.controllers.augmented_object import AugmentedObjectController
     from coop_qp.allocators import NonSqueezingAllocator
+    from coop_qp.controllers.augmented_object import AugmentedObjectController
     from coop_qp.simulation.runner import LoopSettings, run_closed_loop
+    from coop_qp.team import Team
     from coop_qp.trajectory import Hold
 
     team = Team(task.arms, obj, task.team.grasps)

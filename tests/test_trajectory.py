@@ -24,7 +24,9 @@ TRAJECTORIES = {
     "min_jerk": MinimumJerk(START, [0.2, -0.1, 0.05], [0.1, 0.2, 0.35], start=0.5, duration=2.0),
     "sines": SumOfSines(
         START,
-        amplitudes=np.array([[0.05, 0.02], [0.03, 0.0], [0.02, 0.01], [0.2, 0.0], [0.1, 0.05], [0.3, 0.1]]),
+        amplitudes=np.array(
+            [[0.05, 0.02], [0.03, 0.0], [0.02, 0.01], [0.2, 0.0], [0.1, 0.05], [0.3, 0.1]]
+        ),
         frequencies=np.array([[0.3, 0.7]] * 6),
         ramp=1.0,
     ),
@@ -48,7 +50,9 @@ def test_min_jerk_reaches_the_displacement_and_rests():
     assert np.allclose(traj(0.0).pose.homogeneous, START.homogeneous)
     end = traj(2.5)
     np.testing.assert_allclose(end.pose.translation, START.translation + [0.2, -0.1, 0.05])
-    np.testing.assert_allclose(end.pose.rotation, pin.exp3(np.array([0.1, 0.2, 0.35])) @ START.rotation)
+    np.testing.assert_allclose(
+        end.pose.rotation, pin.exp3(np.array([0.1, 0.2, 0.35])) @ START.rotation
+    )
     for t in (0.0, 0.5, 2.5, 3.0):
         assert np.allclose(traj(t).twist, 0) and np.allclose(traj(t).acceleration, 0)
     assert min_jerk_profile(0.5) == (0.5, 1.875, 0.0)

@@ -43,13 +43,19 @@ def register_controller(name: str, entry: ControllerEntry) -> None:
     CONTROLLERS[name] = entry
 
 
+def _build_augmented_object(
+    team: Team, trajectory: Trajectory, allocator: Allocator | None, params: Any, scenario: Any
+) -> Controller:
+    if allocator is None:
+        raise ValueError("the augmented-object controller needs an allocator")
+    return AugmentedObjectController(team, trajectory, allocator, params)
+
+
 register_controller(
     "augmented_object",
     ControllerEntry(
         params=AugmentedObjectParams,
-        build=lambda team, traj, alloc, params, sc: AugmentedObjectController(
-            team, traj, alloc, params
-        ),  # type: ignore[arg-type]
+        build=_build_augmented_object,
         uses_allocator=True,
         summary="Khatib's augmented object, operational-space control with an allocator",
     ),
