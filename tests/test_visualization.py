@@ -563,3 +563,30 @@ def test_live_viewer_is_a_run_observer_and_plays_a_log(log: RunLog) -> None:
     for a in anim["animations"]:
         for track in a["clip"]["tracks"]:
             assert len(track["times"].data) == 4 * n  # a Float32Array extension, n keys
+
+
+def test_a_one_tick_run_replays_as_one_frame(log: RunLog) -> None:
+    """A run that stopped after its first tick still gives a page, with one frame."""
+    one = RunLog(
+        **{
+            **log.__dict__,
+            "t": log.t[:1],
+            "q": [q[:1] for q in log.q],
+            "qd": [q[:1] for q in log.qd],
+            "tau": [t[:1] for t in log.tau],
+            "object_pose": log.object_pose[:1],
+            "desired_pose": log.desired_pose[:1],
+            "grasp_wrenches": log.grasp_wrenches[:1],
+            "internal_wrenches": log.internal_wrenches[:1],
+            "tick_time": log.tick_time[:1],
+            "status": "controller failed at t = 0.0000 s: test",
+        }
+    )
+    page = render_html(one)
+    assert 'data-expected-frames="1"' in page
+    blobs, cmds = _page_data(page)
+    anim = next(c for c in cmds if c["type"] == "set_animation")
+    for a in anim["animations"]:
+        for track in a["clip"]["tracks"]:
+            assert len(blobs[track["times"]["$blob"]]) == 4
+    assert "controller failed at t = 0.0000 s: test" in page
