@@ -65,16 +65,23 @@ def shift_to_point(terms: ArmTerms, r: np.ndarray) -> ArmTerms:
         Jdot_qd=Jdot_qd,
         pose=pose,
         twist=X @ terms.twist,
+        A_inv=terms.A_inv,
     )
 
 
-def effector_terms(arm: ArmTerms, robot_name: str = "") -> EffectorTerms:
-    """Operational-space terms of one arm (eqs. 41, 44-45)."""
-    try:
-        L_inv = np.linalg.inv(np.linalg.cholesky(arm.A))
-    except np.linalg.LinAlgError as exc:
-        raise SingularConfigurationError("joint-space inertia", np.inf, robot_name) from exc
-    A_inv = L_inv.T @ L_inv
+def effector_terms(
+    arm: ArmTerms, robot_name: str = "", A_inv: np.ndarray | None = None
+) -> EffectorTerms:
+    """Operational-space terms of one arm (eqs. 41, 44-45); ``A_inv`` may be given
+    (e.g. from Pinocchio's ``computeMinverse``), else it is computed from ``arm.A``."""
+    if A_inv is None:
+        A_inv = arm.A_inv
+    if A_inv is None:
+        try:
+            L_inv = np.linalg.inv(np.linalg.cholesky(arm.A))
+        except np.linalg.LinAlgError as exc:
+            raise SingularConfigurationError("joint-space inertia", np.inf, robot_name) from exc
+        A_inv = L_inv.T @ L_inv
     Lambda_inv = arm.J @ A_inv @ arm.J.T
     # Cholesky of J A^-1 J^T: fails if it is not positive definite; the spread of its pivots
     # bounds the condition number from below and costs nothing more.

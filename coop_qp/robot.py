@@ -43,6 +43,7 @@ class ArmTerms:
         Jdot_qd: classical acceleration of the frame at qdd = 0 [m/s^2; rad/s^2], (6,).
         pose: frame placement in the world.
         twist: frame twist [m/s; rad/s], (6,).
+        A_inv: inverse of A, (n, n), or None if not computed.
     """
 
     A: np.ndarray
@@ -52,6 +53,7 @@ class ArmTerms:
     Jdot_qd: np.ndarray
     pose: pin.SE3
     twist: np.ndarray
+    A_inv: np.ndarray | None = None
 
 
 def _load_urdf_model(definition: RobotDefinition) -> pin.Model:
@@ -207,8 +209,7 @@ class Robot:
         twist = pin.getFrameVelocity(model, data, frame, _LWA).vector
         pin.computeJointJacobians(model, data, q)
         J = pin.getFrameJacobian(model, data, frame, _LWA)
-        A = pin.crba(model, data, q)
-        A = np.triu(A) + np.triu(A, 1).T
+        A = pin.crba(model, data, q).copy()  # Pinocchio >= 3.4 fills both triangles
         nle = pin.nonLinearEffects(model, data, q, qd)
         g = pin.computeGeneralizedGravity(model, data, q)
         return ArmTerms(
@@ -219,6 +220,7 @@ class Robot:
             Jdot_qd=Jdot_qd.copy(),
             pose=data.oMf[frame].copy(),
             twist=twist.copy(),
+            A_inv=pin.computeMinverse(model, data, q).copy(),
         )
 
     def passive_torque(self, qd: npt.ArrayLike) -> np.ndarray:
