@@ -180,6 +180,14 @@ class TeamScene:
             [f"{p}/{_node_name(link.name)}" for link in arm.links]
             for p, arm in zip(self._arm_paths, self.arms, strict=True)
         ]
+        self._ring_paths = [
+            {
+                marker.joint: f"{path}/ring_{_node_name(marker.name)}"
+                for link, path in zip(arm.links, paths, strict=True)
+                for marker in link.joints
+            }
+            for arm, paths in zip(self.arms, self._link_paths, strict=True)
+        ]
 
     # --- paths ---------------------------------------------------------------------------
 
@@ -199,11 +207,10 @@ class TeamScene:
 
     def ring_path(self, arm: int, joint: int) -> str:
         """Node of the ring of joint ``joint`` (index in q) of arm ``arm``."""
-        for link, path in zip(self.arms[arm].links, self._link_paths[arm], strict=True):
-            for marker in link.joints:
-                if marker.joint == joint:
-                    return f"{path}/ring_{_node_name(marker.name)}"
-        raise ValueError(f"arm {self.arm_names[arm]!r} has no drawn joint {joint}.")
+        try:
+            return self._ring_paths[arm][joint]
+        except KeyError:
+            raise ValueError(f"arm {self.arm_names[arm]!r} has no drawn joint {joint}.") from None
 
     def arrow_path(self, arm: int, internal: bool = False) -> str:
         """Node of the applied (or internal) force arrow of arm ``arm``'s hand."""
@@ -241,9 +248,8 @@ class TeamScene:
                     )
                 for marker in link.joints:
                     rpath = self.ring_path(a, marker.joint)
-                    obj = js.object_json(
-                        "Mesh", ring, js.phong(0x1ABF33, shininess=60.0), key=rpath
-                    )
+                    idle = colors.rgb_to_hex(colors.torque_ratio_colours(0.0))
+                    obj = js.object_json("Mesh", ring, js.phong(idle, shininess=60.0), key=rpath)
                     cmds.append(js.set_object(rpath, obj))
                     cmds.append(js.set_transform(rpath, marker.placement))
         return cmds
@@ -390,7 +396,7 @@ class TeamScene:
         for path, matrix in frame.transforms.items():
             if previous is not None:
                 old = previous.transforms.get(path)
-                if old is not None and np.allclose(old, matrix, rtol=0.0, atol=1e-6):
+                if old is not None and float(np.max(np.abs(old - matrix))) <= 1e-6:
                     continue
             cmds.append(js.set_transform(path, matrix))
         if (

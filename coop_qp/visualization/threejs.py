@@ -44,7 +44,7 @@ def column_major(matrix: npt.ArrayLike) -> list[float]:
     m = np.asarray(matrix, dtype=float)
     if m.shape != (4, 4):
         raise ValueError(f"expected a 4x4 matrix, got shape {m.shape}.")
-    return [float(x) for x in m.T.ravel()]
+    return m.T.ravel().tolist()
 
 
 def typed(array: npt.ArrayLike, dtype: npt.DTypeLike) -> np.ndarray:
