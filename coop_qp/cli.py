@@ -39,10 +39,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.metrics import format_summary
 
     observers: list[object] = []
+    viewer = None
     if args.view:
         from coop_qp.visualization import LiveViewer
 
-        observers.append(LiveViewer())
+        viewer = LiveViewer(realtime_factor=1.0)
+        observers.append(viewer)
     result = run(
         args.task,
         controller=args.controller,
@@ -68,6 +70,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         path = write_html(result.log, Path(args.html))
         print(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+    if viewer is not None and sys.stdin.isatty():
+        # The page dies with the process: replay the run until the user is done looking.
+        viewer.play(result.log)
+        input("The run is on the Meshcat page; press Enter to quit. ")
     return 0 if result.metrics.status == "ok" else 1
 
 
