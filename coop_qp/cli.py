@@ -109,6 +109,50 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0 if all(m.status == "ok" for m in rows) else 1
 
 
+def _parse_values(text: str) -> list[float]:
+    """``a:b:n`` (n values from a to b) or ``v1,v2,...``."""
+    if ":" in text:
+        a, b, n = text.split(":")
+        return [float(x) for x in np.linspace(float(a), float(b), int(n))]
+    return [float(x) for x in text.split(",")]
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from coop_qp.sweep import read_sweep, run_sweep
+
+    out = Path(args.out)
+    controllers = args.controllers.split(",") if args.controllers else [None]
+    allocators = args.allocators.split(",") if args.allocators else [None]
+    try:
+        new, skipped = run_sweep(
+            args.task,
+            args.field,
+            _parse_values(args.values),
+            out,
+            controllers,
+            allocators,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"coop-qp: interrupted; finished runs are in {out}: run the same command to resume.",
+            file=sys.stderr,
+        )
+        return 130
+    print(f"{new} runs done, {skipped} already in {out}")
+    print(
+        f"{args.field:>14} {'controller':<18} {'allocator':<14} {'status':<8} {'pos max mm':>10} "
+        f"{'peak tau':>9} {'sat':>5}"
+    )
+    for row in read_sweep(out):
+        print(
+            f"{row['sweep_value']:14.4g} {row['controller']:<18} {row['allocator'] or '-':<14} "
+            f"{row['status'][:8]:<8} {row['position_error_max_m'] * 1e3:10.3f} "
+            f"{row['peak_torque_ratio']:9.3f} {row['saturated_ticks']:5d}"
+        )
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from coop_qp.simulation.log import RunLog
     from coop_qp.visualization import write_html
@@ -172,6 +216,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write all metrics to this JSON file")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser(
+        "sweep", help="vary one task field; results go to a JSON-lines file as they finish"
+    )
+    p.add_argument("task", help="task name in tasks/ or a path")
+    p.add_argument("field", help="dotted field, e.g. object.mass or robots.0.base.xyz.0")
+    p.add_argument("values", help="a:b:n (n values from a to b) or v1,v2,...")
+    p.add_argument("--out", required=True, help="JSON-lines output; rerun to resume")
+    p.add_argument("--allocators", help="comma-separated allocators (default: the task's)")
+    p.add_argument("--controllers", help="comma-separated controllers (default: the task's)")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("replay", help="write the HTML replay of a saved run")
     p.add_argument("run", help="a run log saved with 'coop-qp run --save'")
