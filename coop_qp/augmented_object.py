@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from coop_qp.exceptions import SingularConfigurationError
 from coop_qp.rigid_object import OperationalTerms
@@ -26,6 +27,8 @@ from coop_qp.robot import ArmTerms
 from coop_qp.spatial import cross, twist_shift
 
 MAX_CONDITION = 1e10
+_EYE6 = np.eye(6)
+_potrf, _potrs = lapack.dpotrf, lapack.dpotrs
 
 
 @dataclass(frozen=True)
@@ -83,20 +86,17 @@ def effector_terms(
             raise SingularConfigurationError("joint-space inertia", np.inf, robot_name) from exc
         A_inv = L_inv.T @ L_inv
     Lambda_inv = arm.J @ A_inv @ arm.J.T
-    # Cholesky of J A^-1 J^T: fails if it is not positive definite; the spread of its pivots
-    # bounds the condition number from below and costs nothing more.
-    try:
-        L = np.linalg.cholesky(Lambda_inv)
-    except np.linalg.LinAlgError as exc:
-        raise SingularConfigurationError(
-            "J A^-1 J^T at the object point", np.inf, robot_name
-        ) from exc
-    pivots = np.diag(L)
+    # Cholesky of J A^-1 J^T (LAPACK directly: numpy's wrappers cost ~8x more at 6x6). It
+    # fails if the matrix is not positive definite; the spread of its pivots bounds the
+    # condition number from below and costs nothing more.
+    chol, info = _potrf(Lambda_inv, lower=1)
+    if info != 0:
+        raise SingularConfigurationError("J A^-1 J^T at the object point", np.inf, robot_name)
+    pivots = np.diagonal(chol)
     cond = float((pivots.max() / pivots.min()) ** 2)
     if not np.isfinite(cond) or cond > MAX_CONDITION:
         raise SingularConfigurationError("J A^-1 J^T at the object point", cond, robot_name)
-    L_inv = np.linalg.inv(L)
-    Lambda = L_inv.T @ L_inv
+    Lambda, _ = _potrs(chol, _EYE6, lower=1)
     Lambda = 0.5 * (Lambda + Lambda.T)
     Jbar = A_inv @ arm.J.T @ Lambda
     mu = Lambda @ (arm.J @ (A_inv @ arm.b) - arm.Jdot_qd)
