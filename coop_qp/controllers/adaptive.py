@@ -1,0 +1,411 @@
+"""Adaptive control of two arms carrying an unknown object, with internal-force control.
+
+The adaptive paper (``docs/adaptive.md``, NOTES.md), sections 2-4, in the provably stable
+Slotine-Li form. Coordinates: hand 1's pose and twist ``nu_1 = [v_1; w]`` at grasp point 1,
+world axes. With ``e = [p_1 - p_1d; log3(R_1 R_1d^T)]`` [m; rad], ``R_e = R_1 R_1d^T``:
+
+    nu_r  = [v_1d - lambda e_p; R_e w_d - lambda_R e_R]          reference twist
+    a_r   = d/dt nu_r (exact, along the measured motion)
+    s     = nu_1 - nu_r                                          sliding twist
+    v     = Y(z, nu, nu_r, a_r) theta_hat - K_D s                object command at p_1
+    theta_hat' = -Gamma Y^T s, projected on {J(theta) >= 0}      adaptation (projection)
+    [u_m1, u_m2] = minimum-norm split of v (corrected 4.19-4.20)
+    u_f   = P (f_d - K_fp e_f - K_fI int e_f),  e_f = P F_c - f_d    internal force (4.3)
+    u_i   = Lambda_i a_r,i + mu_i - 1/2 dLambda_i/dt s_i + u_mi + u_fi     hand i
+    Gamma_i = J_i^T u_i + g_i + (I - J_i^T Jbar_i^T) Gamma_i0 + D_i qd_i   joint torques
+
+``a_r,i``, ``nu_r,i`` are the reference moved rigidly to hand i (``T_i``), ``s_i = nu_i - nu_r,i``;
+``Gamma_i0`` holds the initial posture of a redundant arm in its null space. With the
+object's true dynamics ``Y(z, nu, nu_r, a_r) theta = H_o a_r + C_o nu_r + g_o`` (``C_o`` of
+Niemeyer-Slotine, ``dH_o/dt - 2 C_o`` skew), the closed loop is
+``sum_i T_i^T (Lambda_i s_i' + 1/2 dLambda_i/dt s_i) + H_o s' + C_o s = Y theta_tilde - K_D s``,
+and ``V = sum_i 1/2 s_i^T Lambda_i s_i + 1/2 s^T H_o s + 1/2 theta_tilde^T Gamma^-1 theta_tilde``
+has ``dV/dt = -s^T K_D s`` (the projection is orthogonal in the ``Gamma^-1`` metric onto a
+convex set that holds the truth, the physically consistent parameters, so it cannot increase
+V; :class:`coop_qp.regressor.ConsistentProjection`). So ``s -> 0``, ``e -> 0`` and
+the estimates stay bounded; they converge to the truth only if the motion excites them.
+``u_f`` lies in ``null(W)`` (``W P = 0``), so it does not enter the motion loop.
+
+The object's state comes from arm 1's kinematics; the internal wrench from the hands'
+wrist wrenches ``F_c`` (``TeamState.grasp_wrenches``, one tick old). ``summary`` also
+reports the true parameters of the task: they are never used to compute a torque.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.augmented_object import effector_terms, null_space_projector
+from coop_qp.closed_chain import OperationalInertiaRate, hand_maps
+from coop_qp.config import param
+from coop_qp.controllers.augmented_object import operational_reference
+from coop_qp.controllers.compensation import passive_compensation, reference_joint_velocity
+from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.grasp_two_arm import internal_projector, min_norm_split, squeeze_wrench
+from coop_qp.regressor import (
+    ConsistentProjection,
+    inertial_from_parameters,
+    is_physically_consistent,
+    object_regressor,
+)
+from coop_qp.rigid_object import InertialParameters
+from coop_qp.spatial import cross
+from coop_qp.team import Team, TeamState
+from coop_qp.trajectory import Reference, Trajectory
+
+if TYPE_CHECKING:
+    from coop_qp.scenario import Scenario
+    from coop_qp.simulation.log import RunLog
+
+REPORT_WINDOW = 2.0  # [s] first/last windows of the force figures, as in coop_qp.metrics
+
+
+@dataclass(frozen=True)
+class AdaptiveParams:
+    """Gains of the adaptive controller (``[controller]`` table, ``type = "adaptive"``)."""
+
+    lam: float = param(10.0, unit="1/s", positive=True, help="position error bandwidth lambda")
+    lam_rot: float = param(10.0, unit="1/s", positive=True, help="orientation error bandwidth")
+    kd: float = param(300.0, unit="N s/m", positive=True, help="K_D on the sliding velocity")
+    kd_rot: float = param(30.0, unit="N m s/rad", positive=True, help="K_D on the sliding spin")
+    adaptation: bool = param(True, help="adapt the object parameters (false: fixed belief)")
+    gamma: float = param(
+        10.0, unit="kg^2/J", nonnegative=True, help="adaptation gain of the mass (Gamma scale)"
+    )
+    gamma_length: float = param(
+        0.45,
+        unit="m",
+        positive=True,
+        help="length l of the adaptation metric: m c gets gamma l^2/2, the inertia ~gamma l^4",
+    )
+    projection: bool = param(
+        True, help="project the estimates onto the physically consistent set (J >= 0)"
+    )
+    f_d: float = param(20.0, unit="N", help="squeeze along the line between the grasps")
+    f_d_amplitude: float = param(0.0, unit="N", help="amplitude of a sine added to f_d")
+    f_d_frequency: float = param(0.5, unit="Hz", positive=True, help="frequency of that sine")
+    f_d_ramp: float = param(0.5, unit="s", nonnegative=True, help="fade-in of f_d")
+    force_control: bool = param(True, help="PI on the internal wrench (false: feedforward only)")
+    kf_p: float = param(0.3, nonnegative=True, help="proportional internal-force gain, < 1")
+    kf_i: float = param(50.0, unit="1/s", nonnegative=True, help="integral internal-force gain")
+    null_damping: float = param(
+        2.0, unit="N m s/rad", nonnegative=True, help="joint damping in the null space"
+    )
+    posture_gain: float = param(
+        20.0, unit="N m/rad", nonnegative=True, help="pull to the initial posture, null space"
+    )
+    friction_compensation: bool = param(True, help="cancel the URDF joint damping and friction")
+
+    def __post_init__(self) -> None:
+        if self.kf_p >= 1.0:
+            raise ValueError(
+                f"kf_p = {self.kf_p} must be below 1: the wrist wrenches are one tick old, and "
+                "a proportional gain of 1 or more makes the internal-force loop oscillate."
+            )
+
+
+@dataclass(frozen=True)
+class DesiredSqueeze:
+    """``f_d(t) = w(t) (f_0 + a sin(2 pi f t))`` [N], ``w`` a linear fade-in over ``ramp`` [s]."""
+
+    force: float
+    amplitude: float = 0.0
+    frequency: float = 0.5
+    ramp: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        w = 1.0 if self.ramp <= 0 else min(max(t / self.ramp, 0.0), 1.0)
+        return w * (self.force + self.amplitude * np.sin(2 * np.pi * self.frequency * t))
+
+
+@dataclass(frozen=True)
+class SlidingReference:
+    """Slotine-Li reference at grasp point 1, world axes.
+
+    Attributes:
+        error: ``e = [p_1 - p_1d; log3(R_1 R_1d^T)]`` [m; rad].
+        nu_r: reference twist [m/s; rad/s].
+        a_r: its time derivative along the measured motion [m/s^2; rad/s^2].
+        s: ``nu_1 - nu_r`` [m/s; rad/s].
+    """
+
+    error: np.ndarray
+    nu_r: np.ndarray
+    a_r: np.ndarray
+    s: np.ndarray
+
+
+def sliding_reference(
+    pose: pin.SE3,
+    twist: np.ndarray,
+    desired: pin.SE3,
+    nu_d: np.ndarray,
+    a_d: np.ndarray,
+    lam: np.ndarray,
+) -> SlidingReference:
+    """``nu_r``, ``a_r`` and ``s`` of the Slotine-Li law (module docstring).
+
+    ``s = 0`` gives ``e_p' = -lambda e_p`` and ``e_R' = -lambda_R e_R`` exactly (the left
+    Jacobian of SO(3) maps ``e_R`` to itself).
+
+    Args:
+        pose, twist: measured hand-1 placement and twist ``[v; w]``, world axes.
+        desired: desired hand-1 placement; ``nu_d``, ``a_d`` its twist and acceleration.
+        lam: (6,) ``[lambda] * 3 + [lambda_R] * 3`` [1/s].
+    """
+    R_e = pose.rotation @ desired.rotation.T
+    e = np.concatenate([pose.translation - desired.translation, pin.log3(R_e)])
+    w, w_d = twist[3:], nu_d[3:]
+    Rw_d = R_e @ w_d
+    nu_r = np.concatenate([nu_d[:3] - lam[:3] * e[:3], Rw_d - lam[3:] * e[3:]])
+    # d/dt log3(R_e) = Jlog3(R_e) R_e^T (w - R_e w_d): R_e turns at w - R_e w_d (world).
+    e_R_dot = pin.Jlog3(R_e) @ (R_e.T @ (w - Rw_d))
+    a_r = np.concatenate(
+        [
+            a_d[:3] - lam[:3] * (twist[:3] - nu_d[:3]),
+            cross(w, Rw_d) + R_e @ a_d[3:] - lam[3:] * e_R_dot,
+        ]
+    )
+    return SlidingReference(error=e, nu_r=nu_r, a_r=a_r, s=twist - nu_r)
+
+
+def split_internal_error(
+    wrenches: np.ndarray, p_1: np.ndarray, p_2: np.ndarray, f_d: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(P F_c, P F_c - f_d)`` (12,) each: the measured internal wrench and its error."""
+    internal = internal_projector(p_1, p_2) @ np.asarray(wrenches, dtype=float).reshape(12)
+    return internal, internal - squeeze_wrench(p_1, p_2, f_d)
+
+
+@dataclass(frozen=True)
+class AdaptiveCommand:
+    """The object- and hand-level commands of one tick (world axes, for inspection).
+
+    Attributes:
+        reference: the Slotine-Li reference at grasp point 1.
+        v: (6,) object command about grasp point 1 [N; N m].
+        motion: (12,) ``[u_m1; u_m2]``, the minimum-norm split of ``v``.
+        internal: (12,) ``u_f``, the internal-force command, in ``null(W)``.
+    """
+
+    reference: SlidingReference
+    v: np.ndarray
+    motion: np.ndarray
+    internal: np.ndarray
+
+
+class AdaptiveController(Controller):
+    """Slotine-Li adaptive motion control with feedforward + PI internal-force control.
+
+    Args:
+        team: two arms, their grasps and the believed object (the initial estimate).
+        trajectory: desired object motion.
+        params: gains and bounds.
+        truth: the task's true object, for :meth:`summary` only.
+    """
+
+    name = "adaptive"
+
+    def __init__(
+        self,
+        team: Team,
+        trajectory: Trajectory,
+        params: AdaptiveParams | None = None,
+        truth: InertialParameters | None = None,
+    ) -> None:
+        if team.n_arms != 2:
+            raise ValueError(
+                f"the adaptive controller is for two arms (paper, section 2), got {team.n_arms}."
+            )
+        self.team = team
+        self.trajectory = trajectory
+        self.params = p = params or AdaptiveParams()
+        self.truth = truth
+        self._theta_true = None if truth is None else truth.as_vector()
+        belief = team.object.inertial
+        self.theta0 = belief.as_vector()
+        self.metric = ConsistentProjection(p.gamma, p.gamma_length)
+        self.Gamma = self.metric.gain
+        self.lam = np.array([p.lam] * 3 + [p.lam_rot] * 3)
+        self.K_D = np.array([p.kd] * 3 + [p.kd_rot] * 3)
+        self.f_d = DesiredSqueeze(p.f_d, p.f_d_amplitude, p.f_d_frequency, p.f_d_ramp)
+        self.grasp_point_1 = team.grasps[0].translation.copy()  # hand 1 in the object frame
+        self.rates = [OperationalInertiaRate(a.model, a.ee_frame) for a in team.arms]
+        self.q_posture = [a.home for a in team.arms]
+        self.theta = self.theta0.copy()
+        self.force_integral = np.zeros(12)
+        self._t_prev: float | None = None
+        self.last: AdaptiveCommand | None = None
+
+    def reset(self, state: TeamState) -> None:
+        self.q_posture = [np.array(q, dtype=float) for q in state.q]
+        self.theta = self.theta0.copy()
+        self.force_integral = np.zeros(12)
+        self._t_prev = None
+
+    def desired_hand(self, ref: Reference) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+        """Hand 1's desired placement, twist and acceleration from the object reference."""
+        _, nu_d, a_d = operational_reference(ref, self.grasp_point_1)
+        return ref.pose * self.team.grasps[0], nu_d, a_d
+
+    def compute(self, t: float, state: TeamState) -> ControlOutput:
+        p = self.params
+        team = self.team
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        hands = team.hand_terms(state)
+        effectors = [effector_terms(h, a.name) for h, a in zip(hands, team.arms, strict=True)]
+        hand_1 = hands[0]
+        obj = team.object_state(hand_1, 0)
+        ref = self.trajectory(t)
+        desired, nu_d, a_d = self.desired_hand(ref)
+        sr = sliding_reference(hand_1.pose, hand_1.twist, desired, nu_d, a_d, self.lam)
+
+        # Object level, at grasp point 1.
+        points = team.grasp_points(hands)
+        p_1, p_2 = points
+        w = hand_1.twist[3:]
+        Y = object_regressor(
+            obj.pose.rotation, obj.pose.translation - p_1, hand_1.twist, sr.nu_r, sr.a_r
+        )
+        v = Y @ self.theta - self.K_D * sr.s
+        split = min_norm_split(v, p_1, p_2)
+
+        # Internal wrench: feedforward + PI (4.3), from the (one tick old) wrist wrenches.
+        f_d = self.f_d(t)
+        P = internal_projector(p_1, p_2)
+        f_target = squeeze_wrench(p_1, p_2, f_d)
+        correction = np.zeros(12)
+        internal = np.full(12, np.nan)
+        if state.grasp_wrenches is not None and p.force_control:
+            internal, e_f = split_internal_error(state.grasp_wrenches, p_1, p_2, f_d)
+            self.force_integral += e_f * dt
+            correction = p.kf_p * e_f + p.kf_i * self.force_integral
+        u_f = P @ (f_target - correction)
+
+        # Hand level: each arm's own dynamics, then joint torques.
+        T, _ = hand_maps(points, w)
+        torques = []
+        for i, (robot, e) in enumerate(zip(team.arms, effectors, strict=True)):
+            r_i = points[i] - p_1
+            nu_r_i = T[i] @ sr.nu_r
+            a_r_i = T[i] @ sr.a_r
+            a_r_i[:3] += cross(sr.nu_r[3:], cross(w, r_i))
+            s_i = hands[i].twist - nu_r_i
+            q, qd = state.q[i], state.qd[i]
+            Lambda_dot = self.rates[i](q, qd, e)
+            u_m = split.u_1 if i == 0 else split.u_2
+            u_i = e.Lambda @ a_r_i + e.mu - 0.5 * Lambda_dot @ s_i + u_m + u_f[6 * i : 6 * i + 6]
+            tau = e.arm.J.T @ u_i + e.arm.g
+            if robot.is_redundant:
+                tau0 = -p.null_damping * qd + p.posture_gain * (self.q_posture[i] - q)
+                tau = tau + null_space_projector(e, e.Jbar) @ tau0
+            qd_ref = reference_joint_velocity(e.arm.J, nu_r_i) if np.any(robot.friction) else None
+            tau = tau + passive_compensation(robot, qd, qd_ref, p.friction_compensation)
+            torques.append(tau)
+
+        self.last = AdaptiveCommand(sr, v, split.stacked, u_f)
+
+        # Adaptation, explicit Euler, after the torques used this tick's estimate.
+        if p.adaptation and dt > 0:
+            self.theta = self.theta - self.Gamma @ (Y.T @ sr.s) * dt
+            if p.projection:
+                self.theta = self.metric.project(self.theta)
+
+        m_hat, com_hat, _ = inertial_from_parameters(self.theta)
+        info: dict[str, float | np.ndarray] = {
+            "theta_hat": self.theta.copy(),
+            "mass_hat": m_hat,
+            "com_hat": com_hat,
+            "hand_error": sr.error,
+            "sliding": sr.s,
+            "internal_wrench": internal,
+            "f_d": f_d,
+        }
+        if self._theta_true is not None:  # for plots of the run; the law never reads it
+            info["theta_true"] = self._theta_true
+        return ControlOutput(torques=tuple(torques), reference=ref, info=info)
+
+    # -- report ---------------------------------------------------------------------------
+
+    def summary(self, log: RunLog) -> dict[str, Any]:
+        """Final estimates, truth, and the internal-force error measured from the welds."""
+        out: dict[str, Any] = {"adaptation": self.params.adaptation}
+        theta = log.extra.get("theta_hat")
+        if theta is not None and len(theta):
+            final = theta[-1]
+            m, c, inertia = inertial_from_parameters(final)
+            out["estimates"] = {"mass_kg": m, "com_m": c, "inertia_kgm2": inertia}
+            out["estimates_physically_consistent"] = is_physically_consistent(final)
+            out["mass_estimate_kg"] = m
+        if self.truth is not None:
+            t = self.truth
+            out["truth"] = {"mass_kg": t.mass, "com_m": t.com, "inertia_kgm2": t.inertia}
+            out["mass_true_kg"] = t.mass
+            if "mass_estimate_kg" in out:
+                out["mass_error_relative"] = abs(out["mass_estimate_kg"] - t.mass) / t.mass
+        out.update(internal_force_figures(log, self.f_d))
+        return out
+
+
+def internal_force_figures(log: RunLog, f_d: Callable[[float], float]) -> dict[str, float]:
+    """RMS internal-force error [N] (and moment [N m]) over the first and last 2 s.
+
+    Per tick: ``e_f = P F_c - f_d`` with ``F_c`` the weld wrenches MuJoCo applied (the log)
+    and ``P`` of the logged grasp points; its size is the RMS over the two grasps of the
+    force (moment) part; then RMS over the window.
+    """
+    n = log.ticks
+    if n == 0 or len(log.arms) != 2:
+        return {}
+    f_err = np.zeros(n)
+    m_err = np.zeros(n)
+    grasps = [pin.SE3(a.grasp[:3, :3], a.grasp[:3, 3]) for a in log.arms]
+    for k in range(n):
+        pose = pin.SE3(log.object_pose[k][:3, :3], log.object_pose[k][:3, 3])
+        p_1, p_2 = (pose * grasps[0]).translation, (pose * grasps[1]).translation
+        _, e = split_internal_error(log.grasp_wrenches[k], p_1, p_2, f_d(float(log.t[k])))
+        e = e.reshape(2, 6)
+        f_err[k] = np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))
+        m_err[k] = np.sqrt(np.mean(np.sum(e[:, 3:] ** 2, axis=1)))
+    t = log.t
+    first = t < t[0] + REPORT_WINDOW
+    last = t > t[-1] - REPORT_WINDOW
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
+
+    return {
+        "f_d_N": float(abs(f_d(float(t[-1])))),
+        "internal_force_error_rms_N": rms(f_err[last]),
+        "internal_force_error_rms_first_N": rms(f_err[first]),
+        "internal_moment_error_rms_Nm": rms(m_err[last]),
+    }
+
+
+def _build(
+    team: Team, trajectory: Trajectory, _alloc: object, params: AdaptiveParams, sc: Scenario
+) -> AdaptiveController:
+    return AdaptiveController(team, trajectory, params, truth=sc.object.inertial)
+
+
+def _register() -> None:
+    from coop_qp.controllers import ControllerEntry, register_controller
+
+    register_controller(
+        "adaptive",
+        ControllerEntry(
+            params=AdaptiveParams,
+            build=_build,  # type: ignore[arg-type]
+            uses_allocator=False,
+            summary="Slotine-Li adaptive control of two arms and an unknown object, PI squeeze",
+        ),
+    )
+
+
+_register()
