@@ -1,0 +1,244 @@
+"""Plots of a closed-loop run: tracking error, internal force and, for the adaptive
+controller, the parameter estimates against the truth.
+
+``coop-qp run TASK --plot DIR`` calls :func:`plot_run`. Everything comes from the
+:class:`~coop_qp.simulation.log.RunLog`: the object poses and weld wrenches measured in
+MuJoCo, the commanded torques, and the controller's per-tick ``info`` series
+(``theta_hat``, ``theta_true``, ``f_d`` for the adaptive controller). Matplotlib is imported
+inside :func:`plot_run` with the Agg backend, so importing this module costs nothing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coop_qp.grasp import internal_magnitudes
+from coop_qp.grasp_two_arm import internal_projector
+from coop_qp.metrics import WINDOW, tracking_errors
+from coop_qp.simulation.log import RunLog
+
+_AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
+
+
+def _as_log(result_or_log: Any) -> RunLog:
+    log = getattr(result_or_log, "log", result_or_log)
+    if not isinstance(log, RunLog):
+        raise TypeError(
+            f"plot_run needs a RunLog or a RunResult, got {type(result_or_log).__name__}."
+        )
+    return log
+
+
+def grasp_points(log: RunLog) -> np.ndarray:
+    """(T, N, 3) hand frame origins [m], world: the object pose composed with each grasp."""
+    R, p = log.object_pose[:, :3, :3], log.object_pose[:, :3, 3]
+    return np.stack([p + R @ a.grasp[:3, 3] for a in log.arms], axis=1)
+
+
+def squeeze_series(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """Two-arm runs: per tick the squeeze [N] (internal force along the line between the
+    grasps, positive pushing the hands' grip together, from ``P F_c``) and the rest of the
+    internal force, ``|P F_c - squeeze|`` RMS over the hands [N]."""
+    pts = grasp_points(log)
+    squeeze = np.zeros(log.ticks)
+    rest = np.zeros(log.ticks)
+    for k in range(log.ticks):
+        p_1, p_2 = pts[k]
+        f = (internal_projector(p_1, p_2) @ log.grasp_wrenches[k].reshape(12)).reshape(2, 6)
+        d = (p_2 - p_1) / np.linalg.norm(p_2 - p_1)
+        squeeze[k] = 0.5 * (f[0, :3] - f[1, :3]) @ d
+        e = f[:, :3] - np.outer([1.0, -1.0], squeeze[k] * d)
+        rest[k] = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+    return squeeze, rest
+
+
+def estimates_series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """From ``theta`` (T, 10): mass (T,) [kg], com (T, 3) [m], inertia about the com
+    (T, 3, 3) [kg m^2], object frame (same algebra as :mod:`coop_qp.regressor`)."""
+    m = theta[:, 0]
+    c = theta[:, 1:4] / m[:, None]
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz = theta[:, 4:].T
+    I_o = np.stack(
+        [
+            np.stack([Ixx, Ixy, Ixz], -1),
+            np.stack([Ixy, Iyy, Iyz], -1),
+            np.stack([Ixz, Iyz, Izz], -1),
+        ],
+        axis=1,
+    )
+    cc = np.einsum("ti,tj->tij", c, c)
+    # I_c = I_o + m [c x]^2 = I_o - m (|c|^2 I - c c^T)
+    I_c = I_o - m[:, None, None] * (np.sum(c * c, axis=1)[:, None, None] * np.eye(3) - cc)
+    return m, c, I_c
+
+
+def _windows(ax: Any, t: np.ndarray) -> None:
+    """Shade the first and last ``WINDOW`` seconds (when they do not overlap)."""
+    if t.size and t[-1] - t[0] > 2 * WINDOW:
+        ax.axvspan(t[0], t[0] + WINDOW, color="0.9", zorder=0)
+        ax.axvspan(t[-1] - WINDOW, t[-1], color="0.9", zorder=0)
+
+
+def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
+    """Write a PNG summary of a run into ``directory`` and return its path(s).
+
+    Panels: the object's tracking error (position [mm], orientation [mrad], log scale,
+    RMS over the first and last 2 s shaded); the internal force measured from MuJoCo's
+    welds against the desired squeeze ``f_d``; then, for the adaptive controller, the
+    estimated mass, centre of mass and inertia against the truth (dashed); for other
+    controllers, each arm's largest ``|tau| / limit``.
+
+    Args:
+        result_or_log: a :class:`~coop_qp.api.RunResult` or a
+            :class:`~coop_qp.simulation.log.RunLog`.
+        directory: where to write (created if needed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = _as_log(result_or_log)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    t = log.t
+    theta = log.extra.get("theta_hat")
+    adaptive = theta is not None and theta.ndim == 2 and theta.shape[1] == 10
+    n_panels = 5 if adaptive else 3
+    fig, axes = plt.subplots(n_panels, 1, figsize=(10, 2.3 * n_panels + 0.8), sharex=True)
+    title = f"{log.task}: controller {log.controller}"
+    if log.allocator:
+        title += f", allocator {log.allocator}"
+    if log.status != "ok":
+        title += f" -- {log.status}"
+    fig.suptitle(title, fontsize=12)
+
+    # 1. Tracking error of the object frame (MuJoCo) against the desired one.
+    ax = axes[0]
+    pos, rot = tracking_errors(log)
+    positive = np.concatenate([pos[pos > 0], rot[rot > 0]]) * 1e3
+    floor = max(1e-4, 0.3 * float(np.percentile(positive, 5))) if positive.size else 1e-4
+    ax.semilogy(t, np.maximum(pos * 1e3, floor), color="tab:blue", lw=1, label="position [mm]")
+    ax.semilogy(
+        t, np.maximum(rot * 1e3, floor), color="tab:orange", lw=1, label="orientation [mrad]"
+    )
+    _windows(ax, t)
+    if t.size:
+        first = pos[t < t[0] + WINDOW]
+        last = pos[t > t[-1] - WINDOW]
+        rms_first = float(np.sqrt(np.mean(first**2))) * 1e3
+        rms_last = float(np.sqrt(np.mean(last**2))) * 1e3
+        ax.text(0.01, 0.04, f"RMS first {WINDOW:.0f} s: {rms_first:.3g} mm", transform=ax.transAxes)
+        ax.text(
+            0.99,
+            0.04,
+            f"RMS last {WINDOW:.0f} s: {rms_last:.3g} mm",
+            transform=ax.transAxes,
+            ha="right",
+        )
+    ax.set_ylim(bottom=floor)
+    ax.set_ylabel("object error")
+    ax.set_title("Object tracking error (grey: the first and last 2 s)", fontsize=10, loc="left")
+    ax.legend(loc="upper right", fontsize=8)
+
+    # 2. Internal force from the weld wrenches.
+    ax = axes[1]
+    if len(log.arms) == 2 and log.ticks:
+        squeeze, rest = squeeze_series(log)
+        ax.plot(
+            t,
+            squeeze,
+            color="tab:blue",
+            lw=1,
+            label="measured squeeze $P F_c$ along the grasp line",
+        )
+        if "f_d" in log.extra:
+            ax.plot(t, log.extra["f_d"][:, 0], "k--", lw=1, label="desired $f_d$")
+        ax.plot(t, rest, color="tab:red", lw=0.8, label="other internal force (shear) RMS")
+        ax.set_title(
+            "Internal force, paper's projector $P$ on MuJoCo's weld wrenches",
+            fontsize=10,
+            loc="left",
+        )
+    else:
+        f = np.array([internal_magnitudes(w)[0] for w in log.internal_wrenches])
+        ax.plot(t, f, color="tab:blue", lw=1, label="internal force RMS over grasps")
+        ax.set_title(
+            "Internal force (non-squeezing split of the weld wrenches)", fontsize=10, loc="left"
+        )
+    ax.set_ylabel("[N]")
+    ax.legend(loc="best", fontsize=8)
+
+    if adaptive:
+        assert theta is not None
+        m, c, I_c = estimates_series(theta)
+        truth = log.extra.get("theta_true")
+        mt = ct = It = None
+        if truth is not None and len(truth):
+            mt, ct, It = estimates_series(truth[:1])
+        # 3. Mass.
+        ax = axes[2]
+        ax.plot(t, m, color="tab:blue", lw=1.2, label="estimate")
+        if mt is not None:
+            ax.axhline(mt[0], color="k", ls="--", lw=1, label="truth")
+            ax.axhspan(
+                0.9 * mt[0], 1.1 * mt[0], color="tab:green", alpha=0.12, label="truth +-10 %"
+            )
+        ax.set_ylabel("mass [kg]")
+        ax.set_title("Estimated mass (starts at the belief)", fontsize=10, loc="left")
+        ax.legend(loc="lower right", fontsize=8)
+        # 4. Centre of mass.
+        ax = axes[3]
+        for j, (name, col) in enumerate(zip("xyz", _AXIS_COLOURS, strict=True)):
+            ax.plot(t, c[:, j] * 100, color=col, lw=1.2, label=f"$c_{name}$")
+            if ct is not None:
+                ax.axhline(ct[0, j] * 100, color=col, ls="--", lw=1)
+        ax.set_ylabel("com [cm]")
+        ax.set_title(
+            "Estimated centre of mass, object frame (dashed: truth)", fontsize=10, loc="left"
+        )
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+        # 5. Inertia about the com.
+        ax = axes[4]
+        for j, (name, col) in enumerate(zip(("xx", "yy", "zz"), _AXIS_COLOURS, strict=True)):
+            ax.plot(t, I_c[:, j, j] * 1e3, color=col, lw=1.2, label=f"$I_{{{name}}}$")
+            if It is not None:
+                ax.axhline(It[0, j, j] * 1e3, color=col, ls="--", lw=1)
+        for (a, b), name in (((0, 1), "xy"), ((0, 2), "xz"), ((1, 2), "yz")):
+            ax.plot(
+                t,
+                I_c[:, a, b] * 1e3,
+                color="0.5",
+                lw=0.7,
+                label=f"$I_{{{name}}}$" if name == "xy" else None,
+            )
+        ax.set_ylabel("[g m$^2$]")
+        ax.set_title(
+            "Estimated inertia about the com, object axes (dashed: truth; grey: products)",
+            fontsize=10,
+            loc="left",
+        )
+        ax.legend(loc="upper right", fontsize=8, ncol=4)
+    else:
+        ax = axes[2]
+        for rec, tau in zip(log.arms, log.tau, strict=True):
+            ax.plot(t, np.max(np.abs(tau) / rec.torque_limit, axis=1), lw=1, label=rec.name)
+        ax.axhline(1.0, color="k", ls="--", lw=1, label="limit")
+        ax.set_ylabel("max |tau|/limit")
+        ax.set_title("Largest joint torque ratio per arm (commanded)", fontsize=10, loc="left")
+        ax.legend(loc="best", fontsize=8)
+
+    axes[-1].set_xlabel("time [s]")
+    if t.size > 1:
+        axes[-1].set_xlim(t[0], t[-1])
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    name = f"{log.task or 'run'}_{log.controller}".replace("/", "_")
+    path = directory / f"{name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
