@@ -109,8 +109,10 @@ def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory: pytest.TempPathFactory) -> tuple[RunLog, Path]:
-    """A 2 s two-Panda run written as a replay page."""
-    log = demo_log(duration=2.0)
+    """A real 2 s closed-loop run of the default task (MuJoCo), written as a replay page."""
+    from coop_qp.api import run
+
+    log = run("two_panda_box", duration=2.0).log
     path = write_html(log, tmp_path_factory.mktemp("replay") / "replay.html", fps=FPS)
     return log, path
 
@@ -136,7 +138,7 @@ def test_replay_renders_arms_object_and_arrows_with_the_runs_frames(
     attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1)))
     assert attrs.get("status") == "ready", attrs.get("error", attrs)
     expected = 1 + math.floor((log.t[-1] - log.t[0]) * FPS + 1e-9)
-    assert expected == 61
+    assert expected == 60  # t = 0 ... 1.999 s at 30 fps
     assert attrs["frames"] == str(expected)  # keys per track, as three.js parsed them
     assert attrs["expected-frames"] == str(expected)
     assert int(attrs["tracks"]) > 20
@@ -148,20 +150,30 @@ def test_replay_renders_arms_object_and_arrows_with_the_runs_frames(
     assert counts["object"] > 5000, counts
     assert counts["arm"] > 8000, counts
     assert counts["force"] > 300, counts
+
+
+def test_replay_draws_internal_force_arrows(tmp_path: Path) -> None:
+    """Squeezing forces are drawn (purple): a synthetic run with a 15-23 N squeeze, since the
+    default task's internal force (about 1.4 N) is a few pixels long."""
+    path = write_html(demo_log(duration=0.5), tmp_path / "demo.html", fps=FPS)
+    chromium(path.as_uri() + "#frame=0", tmp_path / "demo.png")
+    counts = {k: int(v.sum()) for k, v in classify(_pixels(tmp_path / "demo.png")).items()}
     assert counts["internal"] > 150, counts
+    assert counts["force"] > 300, counts
 
 
 def test_replay_animation_moves_the_object(
     replay: tuple[RunLog, Path], frame0: tuple[str, Path], tmp_path: Path
 ) -> None:
-    """At the middle frame the box is drawn higher than at frame 0 (the demo lifts it 8 cm)."""
-    chromium(replay[1].as_uri() + "#frame=30", tmp_path / "frame30.png")
-    rows = []
-    for shot in (frame0[1], tmp_path / "frame30.png"):
+    """At the last frame the box is drawn elsewhere than at frame 0 (the task moves it
+    0.15 m forward and turns it by then)."""
+    chromium(replay[1].as_uri() + "#frame=59", tmp_path / "frame59.png")
+    centres = []
+    for shot in (frame0[1], tmp_path / "frame59.png"):
         mask = classify(_pixels(shot))["object"]
         assert mask.sum() > 5000
-        rows.append(np.nonzero(mask)[0].mean())
-    assert rows[0] - rows[1] > 10  # image rows grow downwards: higher box, smaller row
+        centres.append(np.array(np.nonzero(mask)).mean(axis=1))
+    assert np.linalg.norm(centres[0] - centres[1]) > 10  # pixels
 
 
 def test_live_page_renders_the_streamed_scene(tmp_path: Path) -> None:
