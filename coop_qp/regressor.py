@@ -34,10 +34,12 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from coop_qp.rigid_object import GRAVITY, InertialParameters
 from coop_qp.spatial import cross, skew
 
+_potrf = lapack.dpotrf
 N_PARAMETERS = 10
 PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -45,31 +47,35 @@ PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", 
 def inertia_regressor(x: np.ndarray) -> np.ndarray:
     """``Phi(x)`` (6, 10) with ``M_b(theta) x = Phi(x) theta``, ``x = [v; w]`` (body frame).
 
-    ``M_b x = [m v + w x h; h x v + I_o w]`` with ``h = m c``, ``I_o`` about the origin.
+    ``M_b x = [m v + w x h; h x v + I_o w]`` with ``h = m c``, ``I_o`` about the origin and
+    ``I = [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]`` (Pinocchio's order).
     """
-    v, w = x[:3], x[3:]
-    Phi = np.zeros((6, N_PARAMETERS))
-    Phi[:3, 0] = v
-    Phi[:3, 1:4] = skew(w)
-    Phi[3:, 1:4] = -skew(v)
-    wx, wy, wz = w
-    # I_o w with I = [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]], Pinocchio's order.
-    Phi[3:, 4:] = [
-        [wx, wy, 0.0, wz, 0.0, 0.0],
-        [0.0, wx, wy, 0.0, wz, 0.0],
-        [0.0, 0.0, 0.0, wx, wy, wz],
-    ]
-    return Phi
+    vx, vy, vz, wx, wy, wz = x
+    return np.array(
+        [
+            [vx, 0.0, -wz, wy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [vy, wz, 0.0, -wx, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [vz, -wy, wx, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, vz, -vy, wx, wy, 0.0, wz, 0.0, 0.0],
+            [0.0, -vz, 0.0, vx, 0.0, wx, wy, 0.0, wz, 0.0],
+            [0.0, vy, -vx, 0.0, 0.0, 0.0, 0.0, wx, wy, wz],
+        ]
+    )
 
 
 def force_cross(nu: np.ndarray) -> np.ndarray:
     """``[nu x*]`` (6, 6): acts on wrenches ``[f; n]``, ``nu x* F = [w x f; v x f + w x n]``."""
-    X = np.zeros((6, 6))
-    W = skew(nu[3:])
-    X[:3, :3] = W
-    X[3:, 3:] = W
-    X[3:, :3] = skew(nu[:3])
-    return X
+    vx, vy, vz, wx, wy, wz = nu
+    return np.array(
+        [
+            [0.0, -wz, wy, 0.0, 0.0, 0.0],
+            [wz, 0.0, -wx, 0.0, 0.0, 0.0],
+            [-wy, wx, 0.0, 0.0, 0.0, 0.0],
+            [0.0, -vz, vy, 0.0, -wz, wy],
+            [vz, 0.0, -vx, wz, 0.0, -wx],
+            [-vy, vx, 0.0, -wy, wx, 0.0],
+        ]
+    )
 
 
 def motion_cross(nu: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -86,12 +92,10 @@ def body_regressor(nu: np.ndarray, nu_r: np.ndarray, a_r: np.ndarray) -> np.ndar
         nu_r: a reference body twist.
         a_r: a reference body acceleration (gravity included by the caller if wanted).
     """
-    return (
-        inertia_regressor(a_r)
-        + 0.5 * force_cross(nu) @ inertia_regressor(nu_r)
-        + 0.5 * inertia_regressor(motion_cross(nu, nu_r))
-        + 0.5 * force_cross(nu_r) @ inertia_regressor(nu)
-    )
+    # M_b a_r + 1/2 M_b (nu x nu_r) share one Phi (Phi is linear in its argument).
+    Y = inertia_regressor(a_r + 0.5 * motion_cross(nu, nu_r))
+    Y += 0.5 * (force_cross(nu) @ inertia_regressor(nu_r) + force_cross(nu_r) @ inertia_regressor(nu))
+    return Y
 
 
 def object_regressor(
@@ -123,26 +127,19 @@ def object_regressor(
     a_r = np.asarray(a_r, dtype=float)
     w, w_r = nu[3:], nu_r[3:]
     Rt = R.T
-
-    def to_body(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([Rt @ x[:3], Rt @ x[3:]])
-
-    # S(r): twist at p -> twist at the origin (world axes).
-    v_o = nu[:3] + cross(w, r)
+    # S(r): twist at p -> twist at the origin (world axes); then body axes.
     v_ro = nu_r[:3] + cross(w_r, r)
-    nu_b = to_body(np.concatenate([v_o, w]))
-    nu_rb = to_body(np.concatenate([v_ro, w_r]))
-    # a_rb = G a_r + Gdot nu_r (derivation in the module docstring), then gravity.
+    nu_b = np.concatenate([Rt @ (nu[:3] + cross(w, r)), Rt @ w])
+    nu_rb = np.concatenate([Rt @ v_ro, Rt @ w_r])
+    # a_rb = G a_r + Gdot nu_r (derivation in the module docstring), gravity as -g.
     a_o = a_r[:3] + cross(a_r[3:], r) - cross(w, v_ro) + cross(w_r, cross(w, r))
-    a_rb = to_body(
-        np.concatenate([a_o - np.asarray(gravity, dtype=float), a_r[3:] - cross(w, w_r)])
-    )
+    a_o = a_o - np.asarray(gravity, dtype=float)
+    a_rb = np.concatenate([Rt @ a_o, Rt @ (a_r[3:] - cross(w, w_r))])
     Yb = body_regressor(nu_b, nu_rb, a_rb)
     # G^T = S(r)^T X_R: rotate to world axes, then move the moment from the origin to p.
     Y = np.empty_like(Yb)
     Y[:3] = R @ Yb[:3]
-    Y[3:] = R @ Yb[3:]
-    Y[3:] += skew(r) @ Y[:3]
+    Y[3:] = R @ Yb[3:] + skew(r) @ Y[:3]
     return Y
 
 
@@ -246,8 +243,8 @@ class ConsistentProjection:
     def project(self, theta: npt.ArrayLike) -> np.ndarray:
         """The nearest physically consistent ``theta`` in the adaptation metric."""
         Jl = self.scaled(theta)
-        eig, V = np.linalg.eigh(Jl)
-        if eig[0] >= 0.0:
+        if _potrf(Jl)[1] == 0:  # positive definite: a rigid body already (cheap test)
             return np.asarray(theta, dtype=float).copy()
+        eig, V = np.linalg.eigh(Jl)
         Jl = (V * np.maximum(eig, 0.0)) @ V.T
         return parameters_from_pseudo_inertia(Jl / self._d[:, None] / self._d[None, :])
