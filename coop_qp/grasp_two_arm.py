@@ -26,11 +26,13 @@ All arrays are world-aligned; wrenches are ``[N; N m]``, positions ``[m]``.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from coop_qp.grasp import grasp_matrix, non_squeezing_inverse
 from coop_qp.spatial import skew, wrench_shift
 
 
@@ -93,6 +95,30 @@ def internal_projector(p_1: npt.ArrayLike, p_2: npt.ArrayLike) -> np.ndarray:
     P[9:12, 0:3] = -0.5 * D
     P[9:12, 3:6] = -0.5 * I3
     return P
+
+
+class InternalSplit(enum.Enum):
+    """Which complement of ``null(W)`` defines the manipulating part of the grasp wrenches.
+
+    ``PAPER``: ``range(W_A^+)``, each hand carries half of the object wrench as if alone
+    (section 2.3). ``NON_SQUEEZING``: Erhart and Hirche (T-RO 2015), the wrenches that
+    accelerate equal virtual shares of the object as one rigid body
+    (:func:`coop_qp.grasp.non_squeezing_inverse`). Both are free of the centre of mass; they
+    differ by a bending pair: holding a weight ``F`` with ``W_A^+`` means opposite wrist
+    moments ``+-1/4 (p_2 - p_1) x F``, which the non-squeezing split counts as internal.
+    """
+
+    PAPER = "paper"
+    NON_SQUEEZING = "non_squeezing"
+
+
+def projector(split: InternalSplit, p_1: npt.ArrayLike, p_2: npt.ArrayLike) -> np.ndarray:
+    """``P`` (12, 12) onto ``null(W)`` along the manipulating wrenches of ``split``."""
+    if split is InternalSplit.PAPER:
+        return internal_projector(p_1, p_2)
+    pts = np.array([_point(p_1, "p_1"), _point(p_2, "p_2")])
+    ref = pts.mean(axis=0)
+    return np.eye(12) - non_squeezing_inverse(pts, ref) @ grasp_matrix(pts, ref)
 
 
 def squeeze_wrench(p_1: npt.ArrayLike, p_2: npt.ArrayLike, force: float) -> np.ndarray:

@@ -8,11 +8,13 @@ from scipy.optimize import minimize
 
 from coop_qp.api import make_scene
 from coop_qp.grasp_two_arm import (
+    InternalSplit,
     grasp_inverse_two,
     grasp_matrix_two,
     internal_projector,
     min_norm_split,
     paper_weight,
+    projector,
     squeeze_wrench,
     transfer_matrix,
     weighted_right_inverse,
@@ -157,3 +159,28 @@ def test_internal_wrench_measured_in_mujoco(task: str, request: pytest.FixtureRe
     np.testing.assert_allclose(F_c, u, atol=0.05)  # static: the hands apply what they command
     np.testing.assert_allclose(internal_projector(p_1, p_2) @ F_c, f_d, atol=0.05)
     np.testing.assert_allclose(scene.data.qacc, 0.0, atol=1e-2)
+
+
+def test_non_squeezing_projector_and_the_bending_pair(rng: np.random.Generator) -> None:
+    """Both projectors annihilate W and keep a squeeze; holding a weight, W_A^+'s share is the
+    non-squeezing one plus opposite wrist moments +-1/4 (p_2 - p_1) x F."""
+    p_1, p_2, com = _grasps(rng)
+    P_ns = projector(InternalSplit.NON_SQUEEZING, p_1, p_2)
+    np.testing.assert_allclose(
+        projector(InternalSplit.PAPER, p_1, p_2), internal_projector(p_1, p_2)
+    )
+    for c in (com, com + rng.normal(size=3)):
+        np.testing.assert_allclose(grasp_matrix_two(p_1, p_2, c) @ P_ns, 0.0, atol=1e-12)
+    np.testing.assert_allclose(P_ns @ P_ns, P_ns, atol=1e-12)
+    f = squeeze_wrench(p_1, p_2, 20.0)
+    np.testing.assert_allclose(P_ns @ f, f, atol=1e-12)
+    # Hold a weight F at the midpoint of the grasps: paper share minus non-squeezing share.
+    mid = 0.5 * (p_1 + p_2)
+    F = np.array([0.0, 0.0, 30.0, 0.0, 0.0, 0.0])
+    paper = grasp_inverse_two(p_1, p_2, mid) @ F
+    W = grasp_matrix_two(p_1, p_2, mid)
+    non_squeezing = (np.eye(12) - P_ns) @ np.linalg.lstsq(W, F, rcond=None)[0]
+    bend = 0.25 * np.cross(p_2 - p_1, F[:3])
+    np.testing.assert_allclose(
+        paper - non_squeezing, np.r_[0, 0, 0, bend, 0, 0, 0, -bend], atol=1e-9
+    )
