@@ -20,7 +20,7 @@ from coop_qp.controllers.adaptive import (
     sliding_reference,
 )
 from coop_qp.exceptions import ScenarioError
-from coop_qp.grasp_two_arm import internal_projector, squeeze_wrench
+from coop_qp.grasp_two_arm import InternalSplit, internal_projector, squeeze_wrench
 from coop_qp.scenario import Scenario, load_scenario
 from coop_qp.team import TeamState
 from coop_qp.trajectory import Hold, SumOfSines
@@ -160,7 +160,7 @@ def test_lyapunov_function_decreases_in_mujoco() -> None:
         V[-1] += 0.5 * e @ Gamma_inv @ e
     V = np.array(V)
     assert V[-1] < 0.5 * V[0]
-    assert np.max(np.diff(V)) <= 1e-3 * V[0]
+    assert np.max(np.diff(V)) <= 1e-6 * V[0]  # strictly decreasing in practice
 
 
 def test_parameters_are_checked() -> None:
@@ -171,6 +171,14 @@ def test_parameters_are_checked() -> None:
         "task.toml: field 'controller': kf_p = 1.5 must be below 1: the wrist wrenches are one "
         "tick old, and a proportional gain of 1 or more makes the internal-force loop oscillate."
     )
+    with pytest.raises(ScenarioError) as bad_split:
+        from_table(AdaptiveParams, {"internal_split": "moore_penrose"}, "task.toml", "controller.")
+    assert str(bad_split.value) == (
+        "task.toml: field 'controller.internal_split': got 'moore_penrose'; allowed: 'paper', "
+        "'non_squeezing'."
+    )
+    split = from_table(AdaptiveParams, {"internal_split": "non_squeezing"}, "t.toml", "c.")
+    assert split.internal_split is InternalSplit.NON_SQUEEZING
     with pytest.raises(ScenarioError, match="Did you mean 'gamma'"):
         from_table(AdaptiveParams, {"gama": 1.0}, "task.toml", "controller.")
     with pytest.raises(ScenarioError) as bad_kd:

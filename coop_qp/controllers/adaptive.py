@@ -11,6 +11,7 @@ world axes. With ``e = [p_1 - p_1d; log3(R_1 R_1d^T)]`` [m; rad], ``R_e = R_1 R_
     theta_hat' = -Gamma Y^T s, projected on {J(theta) >= 0}      adaptation (projection)
     [u_m1, u_m2] = minimum-norm split of v (corrected 4.19-4.20)
     u_f   = P (f_d - K_fp e_f - K_fI int e_f),  e_f = P F_c - f_d    internal force (4.3)
+            (P: the paper's I - W_A^+ W, or Erhart-Hirche's, ``internal_split``)
     u_i   = Lambda_i a_r,i + mu_i - 1/2 dLambda_i/dt s_i + u_mi + u_fi     hand i
     Gamma_i = J_i^T u_i + g_i + (I - J_i^T Jbar_i^T) Gamma_i0 + D_i qd_i   joint torques
 
@@ -46,7 +47,7 @@ from coop_qp.config import param
 from coop_qp.controllers.augmented_object import operational_reference
 from coop_qp.controllers.compensation import passive_compensation, reference_joint_velocity
 from coop_qp.controllers.controller import Controller, ControlOutput
-from coop_qp.grasp_two_arm import internal_projector, min_norm_split, squeeze_wrench
+from coop_qp.grasp_two_arm import InternalSplit, min_norm_split, projector, squeeze_wrench
 from coop_qp.regressor import (
     ConsistentProjection,
     inertial_from_parameters,
@@ -90,6 +91,11 @@ class AdaptiveParams:
     f_d_amplitude: float = param(0.0, unit="N", help="amplitude of a sine added to f_d")
     f_d_frequency: float = param(0.5, unit="Hz", positive=True, help="frequency of that sine")
     f_d_ramp: float = param(0.5, unit="s", nonnegative=True, help="fade-in of f_d")
+    internal_split: InternalSplit = param(
+        InternalSplit.PAPER,
+        help="internal wrench definition: 'paper' (P = I - W_A^+ W) or 'non_squeezing' "
+        "(Erhart-Hirche)",
+    )
     force_control: bool = param(True, help="PI on the internal wrench (false: feedforward only)")
     kf_p: float = param(0.3, nonnegative=True, help="proportional internal-force gain, < 1")
     kf_i: float = param(50.0, unit="1/s", nonnegative=True, help="integral internal-force gain")
@@ -174,12 +180,18 @@ def sliding_reference(
     return SlidingReference(error=e, nu_r=nu_r, a_r=a_r, s=twist - nu_r)
 
 
-def split_internal_error(
-    wrenches: np.ndarray, p_1: np.ndarray, p_2: np.ndarray, f_d: float
+def internal_error(
+    wrenches: np.ndarray, P: np.ndarray, target: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(P F_c, P F_c - f_d)`` (12,) each: the measured internal wrench and its error."""
-    internal = internal_projector(p_1, p_2) @ np.asarray(wrenches, dtype=float).reshape(12)
-    return internal, internal - squeeze_wrench(p_1, p_2, f_d)
+    """``(P F_c, P F_c - f_d)`` (12,) each: the measured internal wrench and its error.
+
+    Args:
+        wrenches: (2, 6) grasp wrenches ``F_c`` [N; N m], about each grasp point.
+        P: (12, 12) :func:`~coop_qp.grasp_two_arm.internal_projector` of the grasps.
+        target: (12,) the desired internal wrench ``f_d`` (a squeeze).
+    """
+    internal = P @ np.asarray(wrenches, dtype=float).reshape(12)
+    return internal, internal - target
 
 
 @dataclass(frozen=True)
@@ -278,12 +290,12 @@ class AdaptiveController(Controller):
 
         # Internal wrench: feedforward + PI (4.3), from the (one tick old) wrist wrenches.
         f_d = self.f_d(t)
-        P = internal_projector(p_1, p_2)
+        P = projector(p.internal_split, p_1, p_2)
         f_target = squeeze_wrench(p_1, p_2, f_d)
         correction = np.zeros(12)
         internal = np.full(12, np.nan)
         if state.grasp_wrenches is not None and p.force_control:
-            internal, e_f = split_internal_error(state.grasp_wrenches, p_1, p_2, f_d)
+            internal, e_f = internal_error(state.grasp_wrenches, P, f_target)
             self.force_integral += e_f * dt
             correction = p.kf_p * e_f + p.kf_i * self.force_integral
         u_f = P @ (f_target - correction)
@@ -335,7 +347,10 @@ class AdaptiveController(Controller):
 
     def summary(self, log: RunLog) -> dict[str, Any]:
         """Final estimates, truth, and the internal-force error measured from the welds."""
-        out: dict[str, Any] = {"adaptation": self.params.adaptation}
+        out: dict[str, Any] = {
+            "adaptation": self.params.adaptation,
+            "internal_split": self.params.internal_split.value,
+        }
         theta = log.extra.get("theta_hat")
         if theta is not None and len(theta):
             final = theta[-1]
@@ -349,16 +364,18 @@ class AdaptiveController(Controller):
             out["mass_true_kg"] = t.mass
             if "mass_estimate_kg" in out:
                 out["mass_error_relative"] = abs(out["mass_estimate_kg"] - t.mass) / t.mass
-        out.update(internal_force_figures(log, self.f_d))
+        out.update(internal_force_figures(log, self.f_d, self.params.internal_split))
         return out
 
 
-def internal_force_figures(log: RunLog, f_d: Callable[[float], float]) -> dict[str, float]:
+def internal_force_figures(
+    log: RunLog, f_d: Callable[[float], float], split: InternalSplit = InternalSplit.PAPER
+) -> dict[str, float]:
     """RMS internal-force error [N] (and moment [N m]) over the first and last 2 s.
 
     Per tick: ``e_f = P F_c - f_d`` with ``F_c`` the weld wrenches MuJoCo applied (the log)
-    and ``P`` of the logged grasp points; its size is the RMS over the two grasps of the
-    force (moment) part; then RMS over the window.
+    and ``P`` (of ``split``) of the logged grasp points; its size is the RMS over the two
+    grasps of the force (moment) part; then RMS over the window.
     """
     n = log.ticks
     if n == 0 or len(log.arms) != 2:
@@ -369,7 +386,8 @@ def internal_force_figures(log: RunLog, f_d: Callable[[float], float]) -> dict[s
     for k in range(n):
         pose = pin.SE3(log.object_pose[k][:3, :3], log.object_pose[k][:3, 3])
         p_1, p_2 = (pose * grasps[0]).translation, (pose * grasps[1]).translation
-        _, e = split_internal_error(log.grasp_wrenches[k], p_1, p_2, f_d(float(log.t[k])))
+        target = squeeze_wrench(p_1, p_2, f_d(float(log.t[k])))
+        _, e = internal_error(log.grasp_wrenches[k], projector(split, p_1, p_2), target)
         e = e.reshape(2, 6)
         f_err[k] = np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))
         m_err[k] = np.sqrt(np.mean(np.sum(e[:, 3:] ** 2, axis=1)))
@@ -380,8 +398,9 @@ def internal_force_figures(log: RunLog, f_d: Callable[[float], float]) -> dict[s
     def rms(x: np.ndarray) -> float:
         return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
 
+    f_d_last = np.array([f_d(float(x)) for x in t[last]])
     return {
-        "f_d_N": float(abs(f_d(float(t[-1])))),
+        "f_d_N": rms(f_d_last),
         "internal_force_error_rms_N": rms(f_err[last]),
         "internal_force_error_rms_first_N": rms(f_err[first]),
         "internal_moment_error_rms_Nm": rms(m_err[last]),
