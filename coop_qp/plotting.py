@@ -38,21 +38,34 @@ def grasp_points(log: RunLog) -> np.ndarray:
     return np.stack([p + R @ a.grasp[:3, 3] for a in log.arms], axis=1)
 
 
-def squeeze_series(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
-    """Two-arm runs: per tick the squeeze [N] (internal force along the line between the
-    grasps, positive pushing the hands' grip together, from ``P F_c``) and the rest of the
-    internal force, ``|P F_c - squeeze|`` RMS over the hands [N]."""
+def squeeze_series(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two-arm runs, per tick: the squeeze [N] (internal force along the line between the
+    grasps, positive when the hands push towards each other), the rest of the internal
+    force (shear) and the internal moment, each RMS over the two hands [N], [N m].
+
+    The internal wrench is the controller's own measurement (``info["internal_wrench"]``,
+    its projector applied to the wrist wrenches) when the log has it, else the paper's
+    ``P`` applied to the weld wrenches MuJoCo reports.
+    """
     pts = grasp_points(log)
-    squeeze = np.zeros(log.ticks)
-    rest = np.zeros(log.ticks)
+    logged = log.extra.get("internal_wrench")
+    squeeze = np.full(log.ticks, np.nan)
+    shear = np.full(log.ticks, np.nan)
+    moment = np.full(log.ticks, np.nan)
     for k in range(log.ticks):
         p_1, p_2 = pts[k]
-        f = (internal_projector(p_1, p_2) @ log.grasp_wrenches[k].reshape(12)).reshape(2, 6)
+        if logged is not None:
+            f = logged[k].reshape(2, 6)
+        else:
+            f = (internal_projector(p_1, p_2) @ log.grasp_wrenches[k].reshape(12)).reshape(2, 6)
+        if not np.all(np.isfinite(f)):
+            continue
         d = (p_2 - p_1) / np.linalg.norm(p_2 - p_1)
         squeeze[k] = 0.5 * (f[0, :3] - f[1, :3]) @ d
         e = f[:, :3] - np.outer([1.0, -1.0], squeeze[k] * d)
-        rest[k] = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
-    return squeeze, rest
+        shear[k] = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+        moment[k] = float(np.sqrt(np.mean(np.sum(f[:, 3:] ** 2, axis=1))))
+    return squeeze, shear, moment
 
 
 def estimates_series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,30 +160,24 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
     # 2. Internal force from the weld wrenches.
     ax = axes[1]
     if len(log.arms) == 2 and log.ticks:
-        squeeze, rest = squeeze_series(log)
-        ax.plot(
-            t,
-            squeeze,
-            color="tab:blue",
-            lw=1,
-            label="measured squeeze $P F_c$ along the grasp line",
-        )
+        squeeze, shear, moment = squeeze_series(log)
+        ax.plot(t, squeeze, color="tab:blue", lw=1, label="squeeze along the grasp line [N]")
         if "f_d" in log.extra:
-            ax.plot(t, log.extra["f_d"][:, 0], "k--", lw=1, label="desired $f_d$")
-        ax.plot(t, rest, color="tab:red", lw=0.8, label="other internal force (shear) RMS")
-        ax.set_title(
-            "Internal force, paper's projector $P$ on MuJoCo's weld wrenches",
-            fontsize=10,
-            loc="left",
-        )
+            ax.plot(t, log.extra["f_d"][:, 0], "k--", lw=1, label="desired squeeze $f_d$ [N]")
+        ax.plot(t, shear, color="tab:red", lw=0.8, label="other internal force, RMS [N]")
+        ax.plot(t, moment, color="tab:purple", lw=0.8, label="internal moment, RMS [N m]")
+        source = "controller's projector on the wrist (weld) wrenches"
+        if "internal_wrench" not in log.extra:
+            source = "paper's projector $P$ on MuJoCo's weld wrenches"
+        ax.set_title(f"Internal wrench ({source})", fontsize=10, loc="left")
     else:
         f = np.array([internal_magnitudes(w)[0] for w in log.internal_wrenches])
         ax.plot(t, f, color="tab:blue", lw=1, label="internal force RMS over grasps")
         ax.set_title(
             "Internal force (non-squeezing split of the weld wrenches)", fontsize=10, loc="left"
         )
-    ax.set_ylabel("[N]")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_ylabel("[N], [N m]")
+    ax.legend(loc="center right", fontsize=8)
 
     if adaptive:
         assert theta is not None
