@@ -87,8 +87,12 @@ def test_closed_chain_matches_rigid_constrained_dynamics(
         np.testing.assert_allclose(cc.H, cc.H.T, atol=1e-9)
         assert np.linalg.eigvalsh(cc.H)[0] > 0
         np.testing.assert_allclose(cc.T[1] @ hands[0].arm.twist, hands[1].arm.twist, atol=1e-9)
-        # T_2 is not constant: without Tdot_2 nu_1 the prediction is off.
-        assert np.linalg.norm(cc.Tdot_nu[1]) > 1e-3
+        # T_2 is not constant (erratum to sec. 3): without Tdot_i nu_1 the prediction is off.
+        n_const_T = cc.n - sum(
+            T.T @ h.Lambda @ Td for T, h, Td in zip(cc.T, hands, cc.Tdot_nu, strict=True)
+        )
+        a_const_T = np.linalg.solve(cc.H, cc.generalized_force(wrenches) - n_const_T)
+        assert np.abs(a_const_T - expected).max() > 1e-4
 
 
 @pytest.mark.parametrize("task", TASKS)
