@@ -27,6 +27,7 @@ All arrays are world-aligned; wrenches are ``[N; N m]``, positions ``[m]``.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,8 @@ from coop_qp.spatial import skew, wrench_shift
 
 def _point(p: npt.ArrayLike, name: str) -> np.ndarray:
     arr = np.asarray(p, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    # A scalar finiteness test (NaN and inf propagate through the sum): ~10x cheaper.
+    if arr.shape != (3,) or not math.isfinite(arr[0] + arr[1] + arr[2]):
         raise ValueError(f"{name} must be 3 finite coordinates [m], got {p!r}.")
     return arr
 

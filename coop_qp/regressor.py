@@ -242,9 +242,10 @@ class ConsistentProjection:
 
     def project(self, theta: npt.ArrayLike) -> np.ndarray:
         """The nearest physically consistent ``theta`` in the adaptation metric."""
-        Jl = self.scaled(theta)
-        if _potrf(Jl)[1] == 0:  # positive definite: a rigid body already (cheap test)
+        J = pseudo_inertia(theta)
+        if _potrf(J)[1] == 0:  # positive definite (so is D J D): a rigid body already
             return np.asarray(theta, dtype=float).copy()
+        Jl = self._d[:, None] * J * self._d[None, :]
         eig, V = np.linalg.eigh(Jl)
         Jl = (V * np.maximum(eig, 0.0)) @ V.T
         return parameters_from_pseudo_inertia(Jl / self._d[:, None] / self._d[None, :])
