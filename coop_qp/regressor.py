@@ -94,7 +94,9 @@ def body_regressor(nu: np.ndarray, nu_r: np.ndarray, a_r: np.ndarray) -> np.ndar
     """
     # M_b a_r + 1/2 M_b (nu x nu_r) share one Phi (Phi is linear in its argument).
     Y = inertia_regressor(a_r + 0.5 * motion_cross(nu, nu_r))
-    Y += 0.5 * (force_cross(nu) @ inertia_regressor(nu_r) + force_cross(nu_r) @ inertia_regressor(nu))
+    Y += 0.5 * (
+        force_cross(nu) @ inertia_regressor(nu_r) + force_cross(nu_r) @ inertia_regressor(nu)
+    )
     return Y
 
 
