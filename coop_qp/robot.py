@@ -125,6 +125,9 @@ class Robot:
         self.damping = np.array(self.model.damping, dtype=float)  # [N m s/rad]
         self.friction = np.array(self.model.friction, dtype=float)  # [N m] dry friction
         self._zero = np.zeros(self.nv)
+        # Older Pinocchio releases fill only the upper triangle of M: find out once.
+        pin.computeAllTerms(self.model, self.data, self.home, self._zero)
+        self._fill_lower = not np.allclose(self.data.M, self.data.M.T)
 
     @property
     def joint_names(self) -> list[str]:
@@ -203,19 +206,20 @@ class Robot:
         model, data = self.model, self.data
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        pin.forwardKinematics(model, data, q, qd, self._zero)
+        # One pass for M, nle, g, joint Jacobians and the zero-acceleration kinematics.
+        pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacement(model, data, frame)
         Jdot_qd = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
         twist = pin.getFrameVelocity(model, data, frame, _LWA).vector
-        pin.computeJointJacobians(model, data, q)
         J = pin.getFrameJacobian(model, data, frame, _LWA)
-        A = pin.crba(model, data, q).copy()  # Pinocchio >= 3.4 fills both triangles
-        nle = pin.nonLinearEffects(model, data, q, qd)
-        g = pin.computeGeneralizedGravity(model, data, q)
+        g = data.g.copy()
+        A = data.M.copy()
+        if self._fill_lower:
+            A = np.triu(A) + np.triu(A, 1).T
         return ArmTerms(
             A=A,
-            b=nle - g,
-            g=g.copy(),
+            b=data.nle - g,
+            g=g,
             J=J.copy(),
             Jdot_qd=Jdot_qd.copy(),
             pose=data.oMf[frame].copy(),
