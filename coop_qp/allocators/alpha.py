@@ -39,6 +39,10 @@ def effort_ratios(problem: AllocationProblem) -> np.ndarray:
 def alpha_from_ratios(r: npt.ArrayLike) -> np.ndarray:
     """Shares ``alpha`` (N,) from effort ratios ``r`` (N,), edge cases as in the module doc."""
     r = np.asarray(r, dtype=float)
+    rmin = r.min()
+    if rmin > 0.0 and r.max() < np.inf:  # the common case, without the edge-case checks
+        inv = 1.0 / r
+        return inv / inv.sum()
     if np.any(r < 0) or np.any(np.isnan(r)):
         raise ValueError(f"effort ratios must be non-negative, got {r}.")
     finite = np.isfinite(r)
