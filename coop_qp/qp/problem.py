@@ -87,6 +87,7 @@ class QPProblem:
     eq_blocks: tuple[Block, ...] = ()
     in_blocks: tuple[Block, ...] = ()
     variables: tuple[Block, ...] = ()
+    _has_box: bool = field(init=False, repr=False, compare=False, default=False)
 
     def __post_init__(self) -> None:
         n = self.g.shape[0]
@@ -111,6 +112,8 @@ class QPProblem:
                 or any(a.stop != b.start for a, b in zip(blocks, blocks[1:], strict=False))
             ):
                 raise ValueError(f"QPProblem.{name} must cover rows 0..{rows} contiguously.")
+        has_box = bool(np.isfinite(self.lb).any() or np.isfinite(self.ub).any())
+        object.__setattr__(self, "_has_box", has_box)
 
     @property
     def n(self) -> int:
@@ -126,7 +129,7 @@ class QPProblem:
 
     @property
     def has_box(self) -> bool:
-        return bool(np.any(np.isfinite(self.lb)) or np.any(np.isfinite(self.ub)))
+        return self._has_box
 
     def variable(self, name: str) -> slice:
         """The slice of the variable block ``name``."""
@@ -146,23 +149,17 @@ class Residuals:
     Attributes:
         primal: largest violation of ``A x = b``, ``l <= C x <= u``, ``lb <= x <= ub``.
         dual: ``|H x + g + A^T y + C^T z + z_box|``.
-        complementarity: largest ``|z_k| * distance of row k to the bound its sign selects``.
-        dual_sign: largest wrong-sign multiplier (``z > 0`` on a row with no upper bound...).
+        complementarity: largest ``|z_k| * (distance of row k to the bound its sign
+            selects)``; a multiplier on a side without a bound counts with distance 1.
     """
 
     primal: float
     dual: float
     complementarity: float
-    dual_sign: float
 
     def ok(self, primal: float, dual: float) -> bool:
-        """All four within tolerances (complementarity and sign checked against ``dual``)."""
-        return bool(
-            self.primal <= primal
-            and self.dual <= dual
-            and self.complementarity <= dual
-            and self.dual_sign <= dual
-        )
+        """Primal residual within ``primal``, dual residual and complementarity within ``dual``."""
+        return bool(self.primal <= primal and self.dual <= dual and self.complementarity <= dual)
 
 
 def kkt_residuals(
@@ -178,36 +175,25 @@ def kkt_residuals(
     amount (torques divided by their limits, internal wrenches by their bounds).
     """
     p = problem
-    primal = 0.0
-    if p.n_eq:
-        primal = max(primal, float(np.max(np.abs(p.A @ x - p.b))))
-    Cx = p.C @ x if p.n_in else np.zeros(0)
-    if p.n_in:
-        primal = max(primal, float(np.max(np.maximum(p.l - Cx, 0.0))))
-        primal = max(primal, float(np.max(np.maximum(Cx - p.u, 0.0))))
-    primal = max(primal, float(np.max(np.maximum(p.lb - x, 0.0), initial=0.0)))
-    primal = max(primal, float(np.max(np.maximum(x - p.ub, 0.0), initial=0.0)))
-    grad = p.H @ x + p.g + z_box
-    if p.n_eq:
-        grad = grad + p.A.T @ y
-    if p.n_in:
-        grad = grad + p.C.T @ z
+    Cx = p.C @ x
+    primal = max(
+        0.0,
+        float(np.max(np.abs(p.A @ x - p.b), initial=0.0)),
+        float(np.max(np.concatenate([p.l - Cx, Cx - p.u, p.lb - x, x - p.ub]), initial=0.0)),
+    )
+    grad = p.H @ x + p.g + z_box + p.A.T @ y + p.C.T @ z
     dual = float(np.max(np.abs(grad), initial=0.0))
-
-    def _comp(values: np.ndarray, mult: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-        upper = np.where(mult > 0, mult * np.where(np.isfinite(hi), hi - values, INF), 0.0)
-        lower = np.where(mult < 0, -mult * np.where(np.isfinite(lo), values - lo, INF), 0.0)
-        return float(np.max(np.abs(np.concatenate([upper, lower])), initial=0.0))
-
-    def _sign(mult: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-        bad = np.where(np.isfinite(hi), 0.0, np.maximum(mult, 0.0)) + np.where(
-            np.isfinite(lo), 0.0, np.maximum(-mult, 0.0)
-        )
-        return float(np.max(bad, initial=0.0))
-
-    comp = max(_comp(Cx, z, p.l, p.u), _comp(x, z_box, p.lb, p.ub))
-    sign = max(_sign(z, p.l, p.u), _sign(z_box, p.lb, p.ub))
-    return Residuals(primal=primal, dual=dual, complementarity=comp, dual_sign=sign)
+    values = np.concatenate([Cx, x])
+    mult = np.concatenate([z, z_box])
+    hi = np.concatenate([p.u, p.ub])
+    lo = np.concatenate([p.l, p.lb])
+    # On a side without a bound a multiplier must be zero: count its size (distance 1).
+    gap_hi = np.where(np.isfinite(hi), np.abs(hi - values), 1.0)
+    gap_lo = np.where(np.isfinite(lo), np.abs(values - lo), 1.0)
+    upper = np.maximum(mult, 0.0) * gap_hi
+    lower = np.maximum(-mult, 0.0) * gap_lo
+    comp = float(max(np.max(upper, initial=0.0), np.max(lower, initial=0.0)))
+    return Residuals(primal=primal, dual=dual, complementarity=comp)
 
 
 @dataclass(frozen=True)

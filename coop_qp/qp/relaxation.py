@@ -133,9 +133,7 @@ class RelaxingSolver:
         slack_weight: cost of a unit slack at the first priority.
     """
 
-    def __init__(
-        self, factory: Callable[[], QPSolver], slack_weight: float = SLACK_WEIGHT
-    ) -> None:
+    def __init__(self, factory: Callable[[], QPSolver], slack_weight: float = SLACK_WEIGHT) -> None:
         self.factory = factory
         self.slack_weight = slack_weight
         self._solvers: dict[tuple[Priority, ...], QPSolver] = {}

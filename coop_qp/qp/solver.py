@@ -162,44 +162,52 @@ class ProxQPSolver(QPSolver):
             args += [p.lb, p.ub]
         return args
 
-    def _run(self, p: QPProblem, cold: bool) -> tuple[bool, str, float]:
+    def _load(self, p: QPProblem, cold: bool) -> None:
+        """Build or update the solver with ``p``. The initial-guess mode must be set before
+        ``update``: switching it from cold to warm after an update leaves ProxQP 0.8 in a
+        state where the next solve runs to ``max_iter`` (1.5 million inner iterations)."""
         from proxsuite import proxqp
 
-        qp = self._qp
         guess = proxqp.InitialGuess
-        qp.settings.initial_guess = (
-            guess.EQUALITY_CONSTRAINED_INITIAL_GUESS if cold else guess.WARM_START_WITH_PREVIOUS_RESULT
+        mode = (
+            guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            if cold
+            else guess.WARM_START_WITH_PREVIOUS_RESULT
         )
-        start = time.perf_counter()
-        qp.solve()
-        seconds = time.perf_counter() - start
-        status = qp.results.info.status
-        return status == proxqp.QPSolverOutput.PROXQP_SOLVED, str(status).split(".")[-1], seconds
+        dims = (p.n, p.n_eq, p.n_in, p.has_box)
+        if self._qp is None or dims != self._dims:
+            self._qp = proxqp.dense.QP(p.n, p.n_eq, p.n_in, box_constraints=p.has_box)
+            self._settings(self._qp)
+            self._qp.settings.initial_guess = mode
+            self._qp.init(*self._args(p))
+            self._dims = dims
+            self._warm = False
+            self.builds += 1
+        else:
+            self._qp.settings.initial_guess = mode
+            self._qp.update(*self._args(p), update_preconditioner=self.update_preconditioner)
+
+    def _run(self) -> tuple[bool, str]:
+        from proxsuite import proxqp
+
+        self._qp.solve()
+        status = self._qp.results.info.status
+        return status == proxqp.QPSolverOutput.PROXQP_SOLVED, str(status).split(".")[-1]
 
     def solve(self, problem: QPProblem) -> QPSolution:
-        from proxsuite import proxqp
-
         p = problem
-        dims = (p.n, p.n_eq, p.n_in, p.has_box)
         start = time.perf_counter()
         try:
-            if self._qp is None or dims != self._dims:
-                self._qp = proxqp.dense.QP(p.n, p.n_eq, p.n_in, box_constraints=p.has_box)
-                self._settings(self._qp)
-                self._qp.init(*self._args(p))
-                self._dims = dims
-                self._warm = False
-                self.builds += 1
-            else:
-                self._qp.update(*self._args(p), update_preconditioner=self.update_preconditioner)
-            setup = time.perf_counter() - start
-            solved, status, seconds = self._run(p, cold=not self._warm)
+            warm = self._warm and self._qp is not None
+            self._load(p, cold=not warm)
+            solved, status = self._run()
             iterations = int(self._qp.results.info.iter)
-            sol = self._solution(p, solved, status, iterations, setup + seconds)
-            if not sol.found and self._warm:
-                solved, status, more = self._run(p, cold=True)
+            sol = self._solution(p, solved, status, iterations, time.perf_counter() - start)
+            if not sol.found and warm:
+                self._load(p, cold=True)
+                solved, status = self._run()
                 iterations += int(self._qp.results.info.iter)
-                sol = self._solution(p, solved, status, iterations, setup + seconds + more)
+                sol = self._solution(p, solved, status, iterations, time.perf_counter() - start)
         except (RuntimeError, ValueError, TypeError) as exc:
             self._qp = None  # rebuild next time
             self._warm = False
@@ -249,10 +257,24 @@ BACKEND_SETTINGS: dict[Backend, dict[str, Any]] = {
         "max_iter": 40000,
         "polishing": True,
         "verbose": False,
+        "raise_error": False,
     },
     Backend.CLARABEL: {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
     Backend.PIQP: {"eps_abs": 1e-10, "eps_rel": 0.0},
 }
+
+
+SPARSE_BACKENDS = frozenset({Backend.OSQP, Backend.CLARABEL})  # they take CSC matrices
+
+
+def _iterations(extras: Any) -> int:
+    """Iteration count from a qpsolvers ``Solution.extras`` where the backend reports one."""
+    if not isinstance(extras, dict):
+        return 0
+    if "iterations" in extras:  # quadprog: [iterations, ...]
+        return int(np.ravel(extras["iterations"])[0])
+    info = extras.get("info")
+    return int(getattr(info, "iter", 0) or 0)
 
 
 @dataclass(frozen=True)
@@ -308,16 +330,23 @@ class QpsolversSolver(QPSolver):
         p = problem
         start = time.perf_counter()
         rows = one_sided(p)
+        P, G, A = p.H, rows.G, p.A
+        if self.backend in SPARSE_BACKENDS:
+            from scipy import sparse
+
+            P, G, A = sparse.csc_matrix(P), sparse.csc_matrix(G), sparse.csc_matrix(A)
         qp = qpsolvers.Problem(
-            P=p.H,
+            P=P,
             q=p.g,
-            G=rows.G if rows.G.shape[0] else None,
+            G=G if rows.G.shape[0] else None,
             h=rows.h if rows.G.shape[0] else None,
-            A=p.A if p.n_eq else None,
+            A=A if p.n_eq else None,
             b=p.b if p.n_eq else None,
         )
         try:
-            sol = qpsolvers.solve_problem(qp, solver=self.backend.value, **BACKEND_SETTINGS[self.backend])
+            sol = qpsolvers.solve_problem(
+                qp, solver=self.backend.value, **BACKEND_SETTINGS[self.backend]
+            )
             solved = bool(sol.found) and sol.x is not None
         except Exception as exc:  # noqa: BLE001 - any backend error is a failed solve
             sol, solved = None, False
@@ -345,7 +374,7 @@ class QpsolversSolver(QPSolver):
                     k += idx.size
         elif sol is not None:
             status = "not solved"
-        iterations = int(getattr(sol, "extras", {}).get("iter", 0) or 0) if sol is not None else 0
+        iterations = _iterations(sol.extras) if sol is not None else 0
         return _checked(p, x, y, z, z_box, solved, status, iterations, seconds, self.tolerances)
 
 
