@@ -26,8 +26,8 @@ import numpy as np
 from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
 from coop_qp.allocators.alpha import AlphaAllocator
 from coop_qp.qp.builder import ProblemBuilder
-from coop_qp.qp.constraints import independent_rows, internal_scales
-from coop_qp.qp.model import internal_projector
+from coop_qp.qp.constraints import internal_scales
+from coop_qp.qp.model import independent_rows, internal_projector
 from coop_qp.qp.problem import Block, Priority, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
 from coop_qp.qp.solver import Backend, Tolerances, make_solver
@@ -49,7 +49,6 @@ class QPAllocatorSettings:
         internal_moment: bound on each internal moment component [N m].
         solver: backend.
         tolerances: solver tolerances.
-        slack_weight: cost of a unit slack when a constraint gives way.
     """
 
     effort_weight: float = 1.0
@@ -58,7 +57,6 @@ class QPAllocatorSettings:
     internal_moment: float | None = 5.0
     solver: Backend = Backend.PROXQP
     tolerances: Tolerances = field(default_factory=Tolerances)
-    slack_weight: float = 1e5
 
 
 @dataclass
@@ -83,8 +81,13 @@ class AllocatorStats:
         }
 
 
-def allocation_problem(problem: AllocationProblem, settings: QPAllocatorSettings) -> QPProblem:
-    """The allocation QP of one tick (module docstring)."""
+def allocation_problem(
+    problem: AllocationProblem,
+    settings: QPAllocatorSettings,
+    internal_rows: np.ndarray | None = None,
+) -> QPProblem:
+    """The allocation QP of one tick (module docstring); ``internal_rows`` are the bounded
+    rows of the internal-wrench projector (default :func:`independent_rows`)."""
     n_arms = problem.n_arms
     n = 6 * n_arms
     F = [slice(6 * i, 6 * i + 6) for i in range(n_arms)]
@@ -112,7 +115,7 @@ def allocation_problem(problem: AllocationProblem, settings: QPAllocatorSettings
         pts = np.asarray(problem.grasp_points, dtype=float)
         P = internal_projector(pts)
         R = P / internal_scales(n_arms, settings.internal_force, settings.internal_moment)[:, None]
-        keep = independent_rows(R)
+        keep = independent_rows(P) if internal_rows is None else internal_rows
         shift = np.zeros((n, n))
         own = np.zeros(n)
         for i in range(n_arms):
@@ -139,12 +142,15 @@ class QPAllocator(Allocator):
     def __init__(self, settings: QPAllocatorSettings | None = None) -> None:
         self.settings = settings or QPAllocatorSettings()
         s = self.settings
-        self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances), s.slack_weight)
+        self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
         self.stats = AllocatorStats()
         self._fallback = AlphaAllocator()
+        self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
 
     def allocate(self, problem: AllocationProblem) -> Allocation:
-        qp = allocation_problem(problem, self.settings)
+        if self._rows is None:
+            self._rows = independent_rows(internal_projector(problem.grasp_points))
+        qp = allocation_problem(problem, self.settings, self._rows)
         result = self.solver.solve(qp)
         st = self.stats
         st.calls += 1

@@ -154,29 +154,13 @@ def internal_scales(n_arms: int, force: float, moment: float) -> np.ndarray:
     return np.tile(np.r_[np.full(3, force), np.full(3, moment)], n_arms)
 
 
-def independent_rows(R: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """Indices of the rows of ``R`` to keep for symmetric bounds ``|R x| <= 1``: drops zero
-    rows and rows equal to +-an earlier kept one (for two arms the internal forces are
-    opposite, and degenerate duplicate rows trouble the active-set solvers)."""
-    norms = np.einsum("ij,ij->i", R, R)
-    gram = R @ R.T
-    scale = max(float(np.max(norms, initial=0.0)), 1.0) * tol**2
-    # |r_j -+ r_k|^2 = |r_j|^2 + |r_k|^2 -+ 2 r_j . r_k
-    same = (norms[:, None] + norms[None, :] - 2.0 * np.abs(gram)) <= scale
-    keep: list[int] = []
-    for j in np.flatnonzero(norms > scale):
-        if not same[j, keep].any():
-            keep.append(int(j))
-    return np.array(keep, dtype=int)
-
-
 def add_internal_wrench_bounds(
     b: ProblemBuilder, layout: Layout, tick: TickModel, force: float, moment: float
 ) -> None:
     """``|(P F)_k| <= bound_k`` per grasp and world axis: internal force within ``force`` [N],
     internal moment within ``moment`` [N m] (priority ``INTERNAL_WRENCH``)."""
     R = tick.object.internal / internal_scales(tick.n_arms, force, moment)[:, None]
-    keep = independent_rows(R)
+    keep = tick.object.internal_rows
     M = np.zeros((keep.size, layout.n))
     M[:, layout.wrenches] = R[keep]
     ones = np.ones(keep.size)

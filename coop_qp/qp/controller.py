@@ -29,7 +29,7 @@ from coop_qp.qp.formulation import (
     make_layout,
 )
 from coop_qp.qp.layout import TorqueFormulation
-from coop_qp.qp.model import TickModel, internal_projector, tick_model
+from coop_qp.qp.model import TickModel, independent_rows, internal_projector, tick_model
 from coop_qp.qp.problem import Priority, QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
 from coop_qp.qp.solver import Backend, Tolerances, make_solver
@@ -98,10 +98,7 @@ class QPParams:
         Backend.PROXQP, help="proxqp (persistent, warm started) or daqp, quadprog, osqp, ..."
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
-    max_iter: int = param(1000, positive=True, help="ProxQP iteration cap per solve")
-    slack_weight: float = param(
-        1e5, unit="-", positive=True, help="cost of a unit slack when a constraint gives way"
-    )
+    max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
     operational_point: np.ndarray | None = param(
         None, unit="m", length=3, help="object-frame point controlled; default the centre of mass"
     )
@@ -162,10 +159,11 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances), p.slack_weight)
+        self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances))
         self.q_posture = [a.home for a in team.arms]
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = internal_projector(np.array([g.translation for g in team.grasps]))
+        self.internal_rows = independent_rows(self.internal_body)
         self.recorder: list[QPProblem] | None = None
         self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
         self.last: RelaxedSolution | None = None
@@ -188,6 +186,7 @@ class QPController(Controller):
             self.q_posture,
             self.params.friction_compensation,
             self.internal_body,
+            self.internal_rows,
         )
 
     def _fallback(self, tick: TickModel) -> tuple[np.ndarray, ...]:
@@ -222,9 +221,7 @@ class QPController(Controller):
             torques = self._fallback(tick)
         if result.level != 0:
             self.relaxations.append((t, result.level, result.relaxed))
-        relaxed_mask = np.array(
-            [float(result.level > 0 and p in result.allowed) for p in RELAXATION_ORDER]
-        )
+        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
         ratio = max(
             float(np.max(np.abs(tau) / a.torque_limit))
             for tau, a in zip(torques, tick.arms, strict=True)

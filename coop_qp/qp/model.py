@@ -32,6 +32,31 @@ def internal_projector(grasp_points: np.ndarray) -> np.ndarray:
     return np.eye(W.shape[1]) - non_squeezing_inverse(pts, ref) @ W
 
 
+def independent_rows(P: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Rows of ``P`` (6N, 6N) to bound: every grasp's internal force and moment rows, minus
+    the 3-row blocks that are zero or equal to +- an earlier kept block of the same kind.
+
+    For two arms the internal forces are opposite (``f_2 = -f_1``): bounding both would add
+    duplicate rows, which make the active-set solvers' problems degenerate. Whole blocks
+    are compared, so the answer does not change when the object rotates (``R`` mixes the
+    rows of a block only) and the QP keeps its dimensions from tick to tick.
+    """
+    scale = tol * max(float(np.max(np.abs(P), initial=0.0)), 1e-300)
+    blocks = P.reshape(-1, 3, P.shape[1])
+    kept: list[int] = []
+    for j, block in enumerate(blocks):
+        if np.max(np.abs(block)) <= scale:
+            continue
+        if any(
+            k % 2 == j % 2
+            and min(np.max(np.abs(block - blocks[k])), np.max(np.abs(block + blocks[k]))) <= scale
+            for k in kept
+        ):
+            continue
+        kept.append(j)
+    return np.concatenate([np.arange(3 * j, 3 * j + 3) for j in kept]) if kept else np.zeros(0, int)
+
+
 def rotate_projector(P_body: np.ndarray, R: np.ndarray) -> np.ndarray:
     """``P`` in world axes from ``P`` computed with the grasp points in the object frame.
 
@@ -95,6 +120,7 @@ class ObjectModel:
         mass: believed mass [kg] (scales the Newton-Euler rows).
         internal: (6N, 6N) ``P = I - W^+ W``, the internal part ``P F`` of the stacked grasp
             wrenches (:func:`internal_projector`).
+        internal_rows: the rows of ``P`` that are bounded (:func:`independent_rows`).
     """
 
     terms: OperationalTerms
@@ -105,6 +131,7 @@ class ObjectModel:
     error: np.ndarray
     mass: float
     internal: np.ndarray
+    internal_rows: np.ndarray
 
     @property
     def lever_arms(self) -> np.ndarray:
@@ -143,6 +170,7 @@ def tick_model(
     q_posture: Sequence[np.ndarray],
     friction_compensation: bool = True,
     internal_body: np.ndarray | None = None,
+    internal_rows: np.ndarray | None = None,
 ) -> TickModel:
     """The QP's view of the team at one tick.
 
@@ -156,6 +184,7 @@ def tick_model(
         friction_compensation: cancel the URDF dry friction feed-forward.
         internal_body: the internal-wrench projector for the grasp points in the object
             frame (:func:`rotate_projector`); None: computed from the measured grasp points.
+        internal_rows: the rows of the projector to bound; None: :func:`independent_rows`.
     """
     hands = team.hand_terms(state)
     obj = team.object_state(hands[0], 0)
@@ -183,6 +212,8 @@ def tick_model(
         internal = internal_projector(grasp_points)
     else:
         internal = rotate_projector(internal_body, R)
+    if internal_rows is None:
+        internal_rows = independent_rows(internal)
     obj_model = ObjectModel(
         terms=load,
         point=p,
@@ -192,5 +223,6 @@ def tick_model(
         error=error,
         mass=team.object.mass,
         internal=internal,
+        internal_rows=internal_rows,
     )
     return TickModel(tuple(arms), obj_model, reference, nu)

@@ -88,6 +88,7 @@ class QPProblem:
     in_blocks: tuple[Block, ...] = ()
     variables: tuple[Block, ...] = ()
     _has_box: bool = field(init=False, repr=False, compare=False, default=False)
+    _bounds: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self) -> None:
         n = self.g.shape[0]
@@ -114,6 +115,10 @@ class QPProblem:
                 raise ValueError(f"QPProblem.{name} must cover rows 0..{rows} contiguously.")
         has_box = bool(np.isfinite(self.lb).any() or np.isfinite(self.ub).any())
         object.__setattr__(self, "_has_box", has_box)
+        # Stacked bounds of [C x; x] and where they are finite, for kkt_residuals.
+        hi = np.concatenate([self.u, self.ub])
+        lo = np.concatenate([self.l, self.lb])
+        object.__setattr__(self, "_bounds", (hi, lo, np.isfinite(hi), np.isfinite(lo)))
 
     @property
     def n(self) -> int:
@@ -151,15 +156,21 @@ class Residuals:
         dual: ``|H x + g + A^T y + C^T z + z_box|``.
         complementarity: largest ``|z_k| * (distance of row k to the bound its sign
             selects)``; a multiplier on a side without a bound counts with distance 1.
+        scale: ``max(1, |g|, |y|, |z|, |z_box|)``, the size of the terms the dual residual
+            and the complementarity are made of.
     """
 
     primal: float
     dual: float
     complementarity: float
+    scale: float = 1.0
 
     def ok(self, primal: float, dual: float) -> bool:
-        """Primal residual within ``primal``, dual residual and complementarity within ``dual``."""
-        return bool(self.primal <= primal and self.dual <= dual and self.complementarity <= dual)
+        """Primal residual within ``primal`` (absolute: the rows are scaled); dual residual
+        and complementarity within ``dual`` relative to :attr:`scale` (a relaxed problem's
+        slack weights make multipliers of 1e6)."""
+        d = dual * self.scale
+        return bool(self.primal <= primal and self.dual <= d and self.complementarity <= d)
 
 
 def kkt_residuals(
@@ -172,28 +183,28 @@ def kkt_residuals(
     """KKT residuals of ``(x, y, z, z_box)`` for ``problem``, computed independently of any solver.
 
     Row scales matter: the builder writes every block in units where 1 is a meaningful
-    amount (torques divided by their limits, internal wrenches by their bounds).
+    amount (torques divided by their limits, internal wrenches by their bounds). Non-finite
+    inputs give NaN residuals, which no tolerance accepts.
     """
     p = problem
     Cx = p.C @ x
-    primal = max(
-        0.0,
-        float(np.max(np.abs(p.A @ x - p.b), initial=0.0)),
-        float(np.max(np.concatenate([p.l - Cx, Cx - p.u, p.lb - x, x - p.ub]), initial=0.0)),
-    )
-    grad = p.H @ x + p.g + z_box + p.A.T @ y + p.C.T @ z
-    dual = float(np.max(np.abs(grad), initial=0.0))
     values = np.concatenate([Cx, x])
+    hi, lo, gap_hi, gap_lo = p._bounds
+    primal = np.max(
+        np.concatenate([_ZERO, np.abs(p.A @ x - p.b), lo - values, values - hi]), initial=0.0
+    )
+    dual = np.max(np.abs(p.H @ x + p.g + z_box + p.A.T @ y + p.C.T @ z), initial=0.0)
     mult = np.concatenate([z, z_box])
-    hi = np.concatenate([p.u, p.ub])
-    lo = np.concatenate([p.l, p.lb])
-    # On a side without a bound a multiplier must be zero: count its size (distance 1).
-    gap_hi = np.where(np.isfinite(hi), np.abs(hi - values), 1.0)
-    gap_lo = np.where(np.isfinite(lo), np.abs(values - lo), 1.0)
-    upper = np.maximum(mult, 0.0) * gap_hi
-    lower = np.maximum(-mult, 0.0) * gap_lo
-    comp = float(max(np.max(upper, initial=0.0), np.max(lower, initial=0.0)))
-    return Residuals(primal=primal, dual=dual, complementarity=comp)
+    # On a side without a bound a multiplier must be zero: it counts with distance 1.
+    upper = np.maximum(mult, 0.0) * np.where(gap_hi, np.abs(hi - values), 1.0)
+    lower = np.maximum(-mult, 0.0) * np.where(gap_lo, np.abs(values - lo), 1.0)
+    comp = np.max(np.concatenate([_ZERO, upper, lower]))
+    scale = np.max(np.abs(np.concatenate([_ONE, p.g, y, mult])))
+    return Residuals(float(primal), float(dual), float(comp), float(scale))
+
+
+_ZERO = np.zeros(1)
+_ONE = np.ones(1)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Relaxation of infeasible QPs with slacks, in a fixed priority order.
+"""Relaxation of infeasible QPs, in a fixed priority order, by least violation.
 
 Near the torque limits a QP can be infeasible: the internal-wrench bounds, the joint
 limits or (minimax variant) the tracking equality ask for more than the torque limits
@@ -13,22 +13,36 @@ allow. The controller must not crash; it relaxes constraints, lowest priority fi
 
 The dynamics, the rigid grasps and the torque limits never give way.
 
-The hard problem is solved first. If it fails, level k adds a slack ``s`` to every row of
-the blocks of the first k priorities (``A x + s = b``, ``l <= C x + s <= u``) with the cost
-``w_r |s|^2``, ``w_r = slack_weight * 10^r`` growing with the priority rank ``r``, and is
-solved; the first level that solves is kept. Each level has its own persistent solver
-(its dimensions differ). Rows are scaled so that a slack of 1 is a whole bound's worth.
+The hard problem is solved first. If it fails, the relaxable rows give way by least
+violation, one priority at a time from the highest down (rows are scaled, so violations
+are in meaningful units). A slack ``s`` on a row reads ``A x + s = b`` or
+``l <= C x + s <= u``. The stage of priority ``r`` minimizes ``|s_r|^2`` subject to
+
+* the hard rows, and the rows of the higher priorities that did not need to give way
+  (no slack: they stay exact);
+* the rows of the higher priorities that did give way, with their slack anchored at its
+  least violation ``s*`` by ``W |s - s*|^2`` (``W = 1e4``);
+* the rows of the lower priorities with free slacks (cost ``mu |s|^2``).
+
+So a row gives way only if every point that keeps the rows above it also violates it,
+and only about as far as needed. The last stage optimizes the original cost with the
+same anchored slacks ("best near the least violation"). Every stage is feasible when
+the hard rows are, and well conditioned: boxing each slack within its least violation
+instead (exact in principle) leaves a feasible set so thin that ProxQP declares it
+infeasible, and a single penalty with weights 1e13 leaves no solver converging. If the
+last stage fails, the last least-violation point is used: it meets every hard row,
+torque limits included. Each stage keeps its own persistent solver.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from coop_qp.qp.problem import INF, Block, Priority, QPProblem, QPSolution
-from coop_qp.qp.solver import QPSolver
+from coop_qp.qp.solver import ProxQPSolver, QPSolver
 
 RELAXATION_ORDER: tuple[Priority, ...] = (
     Priority.SQUEEZE,
@@ -36,61 +50,65 @@ RELAXATION_ORDER: tuple[Priority, ...] = (
     Priority.INTERNAL_WRENCH,
     Priority.JOINT_LIMITS,
 )
-SLACK_WEIGHT = 1e5  # cost of a slack of one (scaled) unit at the first priority
-VIOLATION_TOL = 1e-6  # a slack above this (scaled units) is reported as a relaxation
+REGULARIZATION = 1e-10  # mu on x and on the free slacks: keeps every stage strictly convex
+ANCHOR_WEIGHT = 1e4  # W: holds a given-way row at its least violation in later stages
+VIOLATION_TOL = 1e-5  # a slack above this (scaled units) counts as a violated row
 
 
-def with_slacks(
-    problem: QPProblem, priorities: Sequence[Priority], weight: float = SLACK_WEIGHT
-) -> QPProblem:
-    """``problem`` with a slack variable on every row of the blocks of ``priorities``.
+@dataclass(frozen=True)
+class SlackSet:
+    """Slack variables on some rows: ``eq`` rows of ``A`` then ``ineq`` rows of ``C``,
+    with the quadratic weight and the anchor of each (cost ``w (s - anchor)^2``)."""
 
-    The slacks are appended after the original variables as one block per relaxed
-    constraint block, named ``"slack:<block name>"``.
-    """
-    rank = {p: k for k, p in enumerate(RELAXATION_ORDER)}
-    eq_rows: list[np.ndarray] = []
-    in_rows: list[np.ndarray] = []
-    weights: list[np.ndarray] = []
-    names: list[tuple[str, int]] = []
-    for blocks, rows in ((problem.eq_blocks, eq_rows), (problem.in_blocks, in_rows)):
-        for b in blocks:
-            if b.priority in priorities and b.size:
-                rows.append(np.arange(b.start, b.stop))
-                weights.append(np.full(b.size, weight * 10.0 ** rank.get(b.priority, 0)))
-                names.append((b.name, b.size))
-    n, n_e = problem.n, sum(r.size for r in eq_rows)
-    n_s = n_e + sum(r.size for r in in_rows)
-    if n_s == 0:
-        return problem
-    H = np.zeros((n + n_s, n + n_s))
-    H[:n, :n] = problem.H
-    H[n:, n:] = np.diag(2.0 * np.concatenate(weights))
-    A = np.zeros((problem.n_eq, n + n_s))
+    eq: np.ndarray
+    ineq: np.ndarray
+    weight: np.ndarray
+    anchor: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.eq.size + self.ineq.size)
+
+
+def with_slacks(problem: QPProblem, slacks: SlackSet, H: np.ndarray, g: np.ndarray) -> QPProblem:
+    """``problem``'s rows with the slacks of ``slacks`` appended to the variables, cost
+    ``1/2 x^T H x + g^T x + sum w (s - anchor)^2``."""
+    n, k = problem.n, slacks.size
+    n_e = slacks.eq.size
+    Hs = np.zeros((n + k, n + k))
+    Hs[:n, :n] = H
+    Hs[np.arange(n, n + k), np.arange(n, n + k)] = 2.0 * slacks.weight
+    A = np.zeros((problem.n_eq, n + k))
     A[:, :n] = problem.A
-    if eq_rows:
-        idx = np.concatenate(eq_rows)
-        A[idx, n + np.arange(n_e)] = 1.0
-    C = np.zeros((problem.n_in, n + n_s))
+    A[slacks.eq, n + np.arange(n_e)] = 1.0
+    C = np.zeros((problem.n_in, n + k))
     C[:, :n] = problem.C
-    if in_rows:
-        idx = np.concatenate(in_rows)
-        C[idx, n + n_e + np.arange(n_s - n_e)] = 1.0
-    variables = list(problem.variables)
-    start = n
-    for name, size in names:
-        variables.append(Block(f"slack:{name}", start, start + size))
-        start += size
+    C[slacks.ineq, n + n_e + np.arange(k - n_e)] = 1.0
     return replace(
         problem,
-        H=H,
-        g=np.concatenate([problem.g, np.zeros(n_s)]),
+        H=Hs,
+        g=np.concatenate([g, -2.0 * slacks.weight * slacks.anchor]),
         A=A,
         C=C,
-        lb=np.concatenate([problem.lb, np.full(n_s, -INF)]),
-        ub=np.concatenate([problem.ub, np.full(n_s, INF)]),
-        variables=tuple(variables),
+        lb=np.concatenate([problem.lb, np.full(k, -INF)]),
+        ub=np.concatenate([problem.ub, np.full(k, INF)]),
+        variables=problem.variables + (Block("slacks", n, n + k),),
     )
+
+
+def relaxable_rows(problem: QPProblem) -> dict[Priority, tuple[np.ndarray, np.ndarray]]:
+    """Per relaxable priority present, its ``(eq rows, ineq rows)``."""
+    out: dict[Priority, tuple[np.ndarray, np.ndarray]] = {}
+    for p in RELAXATION_ORDER:
+        eq = [np.arange(b.start, b.stop) for b in problem.eq_blocks if b.priority is p]
+        ineq = [np.arange(b.start, b.stop) for b in problem.in_blocks if b.priority is p]
+        if any(r.size for r in eq + ineq):
+            out[p] = (_cat(eq), _cat(ineq))
+    return out
+
+
+def _cat(rows: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(rows) if rows else np.zeros(0, dtype=int)
 
 
 @dataclass(frozen=True)
@@ -98,19 +116,22 @@ class RelaxedSolution:
     """The outcome of :meth:`RelaxingSolver.solve`.
 
     Attributes:
-        solution: the accepted solution (``x`` trimmed to the original variables), or the
-            last failed attempt.
-        level: 0 if the hard problem solved, k if the k-th relaxation did, -1 if none did.
-        relaxed: names of the blocks whose slacks are non-zero (violated constraints).
-        allowed: the priorities given slacks at the accepted level.
-        attempts: solutions of every attempt, in order.
+        solution: the accepted solution (``x`` over the original variables), or the last
+            failed attempt.
+        level: 0: the hard problem solved; 1: relaxed (best near the least violation);
+            2: the least-violation point (the last stage failed); -1: nothing solved.
+        relaxed: names of the blocks with a row that gave way.
+        violation: the largest violation of each relaxable block (scaled units).
+        attempts: every solve of this tick, in order.
+        priorities: the priorities of the blocks in ``relaxed``.
     """
 
     solution: QPSolution
     level: int
     relaxed: tuple[str, ...]
-    allowed: tuple[Priority, ...]
+    violation: dict[str, float]
     attempts: tuple[QPSolution, ...]
+    priorities: tuple[Priority, ...] = ()
 
     @property
     def found(self) -> bool:
@@ -126,49 +147,120 @@ class RelaxedSolution:
 
 
 class RelaxingSolver:
-    """Solve the hard problem, then relax in :data:`RELAXATION_ORDER` until one solves.
+    """Solve the hard problem; if it fails, relax by least violation (module docstring).
 
     Args:
-        factory: makes one persistent solver per relaxation level.
-        slack_weight: cost of a unit slack at the first priority.
+        factory: makes one persistent solver per stage.
     """
 
-    def __init__(self, factory: Callable[[], QPSolver], slack_weight: float = SLACK_WEIGHT) -> None:
+    def __init__(self, factory: Callable[[], QPSolver]) -> None:
         self.factory = factory
-        self.slack_weight = slack_weight
-        self._solvers: dict[tuple[Priority, ...], QPSolver] = {}
+        self._solvers: dict[str, QPSolver] = {}
 
-    def _solver(self, key: tuple[Priority, ...]) -> QPSolver:
+    def _solver(self, key: str) -> QPSolver:
         if key not in self._solvers:
-            self._solvers[key] = self.factory()
+            solver = self.factory()
+            if key.startswith("least") and isinstance(solver, ProxQPSolver):
+                # Nearly linear programs: ProxQP's duality-gap test would run them to
+                # max_iter; the KKT check (complementarity) judges the answer instead.
+                solver.check_duality_gap = False
+            self._solvers[key] = solver
         return self._solvers[key]
 
     def solve(self, problem: QPProblem) -> RelaxedSolution:
-        first = self._solver(()).solve(problem)
+        first = self._solver("hard").solve(problem)
         if first.found:
-            return RelaxedSolution(first, 0, (), (), (first,))
-        present = {b.priority for b in (*problem.eq_blocks, *problem.in_blocks) if b.size}
-        levels = [p for p in RELAXATION_ORDER if p in present]
+            return RelaxedSolution(first, 0, (), {}, (first,))
         attempts = [first]
+        rows = relaxable_rows(problem)
+        if not rows:
+            return RelaxedSolution(first, -1, (), {}, (first,))
         n = problem.n
-        for k in range(1, len(levels) + 1):
-            allowed = tuple(levels[:k])
-            relaxed_problem = with_slacks(problem, allowed, self.slack_weight)
-            sol = self._solver(allowed).solve(relaxed_problem)
+        mu_H = 2.0 * REGULARIZATION * np.eye(n)
+        # Rows that gave way so far, with their least violation: (eq rows, ineq rows, s*).
+        given: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        point: tuple[QPSolution, SlackSet] | None = None
+        order = list(rows)
+        for r, priority in reversed(list(enumerate(order))):
+            eq_r, in_r = rows[priority]
+            lower = [rows[p] for p in order[:r]]
+            slacks = _stack(
+                [(eq_r, in_r, 1.0, None)]
+                + [(e, i, REGULARIZATION, None) for e, i in lower]
+                + [(e, i, ANCHOR_WEIGHT, s) for e, i, s in given]
+            )
+            sol = self._solver(f"least:{priority.name}").solve(
+                with_slacks(problem, slacks, mu_H, np.zeros(n))
+            )
             attempts.append(sol)
             if not sol.found:
-                continue
-            violated = tuple(
-                v.name.removeprefix("slack:")
-                for v in relaxed_problem.variables
-                if v.name.startswith("slack:")
-                and float(np.max(np.abs(sol.x[v.rows]), initial=0.0)) > VIOLATION_TOL
-            )
-            trimmed = replace(
-                sol,
-                x=sol.x[:n],
-                z_box=sol.z_box[:n],
-                relaxed=violated,
-            )
-            return RelaxedSolution(trimmed, k, violated, allowed, tuple(attempts))
-        return RelaxedSolution(attempts[-1], -1, (), (), tuple(attempts))
+                break
+            point = (sol, slacks)
+            # Part 0 of the stack: its eq slacks lead the eq ones, its ineq ones the ineq ones.
+            n_e = n + slacks.eq.size
+            s = np.concatenate([sol.x[n : n + eq_r.size], sol.x[n_e : n_e + in_r.size]])
+            hit = np.abs(s) > VIOLATION_TOL
+            if np.any(hit):
+                given.append((eq_r[hit[: eq_r.size]], in_r[hit[eq_r.size :]], s[hit]))
+        else:
+            slacks = _stack([(e, i, ANCHOR_WEIGHT, s) for e, i, s in given])
+            best = self._solver("best").solve(with_slacks(problem, slacks, problem.H, problem.g))
+            attempts.append(best)
+            if best.found:
+                return self._result(problem, best, slacks, 1, attempts)
+        if point is None:
+            return RelaxedSolution(attempts[-1], -1, (), {}, tuple(attempts))
+        return self._result(problem, point[0], point[1], 2, attempts)
+
+    @staticmethod
+    def _result(
+        problem: QPProblem,
+        sol: QPSolution,
+        slacks: SlackSet,
+        level: int,
+        attempts: list[QPSolution],
+    ) -> RelaxedSolution:
+        n = problem.n
+        s = sol.x[n:]
+        n_e = slacks.eq.size
+        violation: dict[str, float] = {}
+        names, priorities = [], []
+        for blocks, rows, values in (
+            (problem.eq_blocks, slacks.eq, s[:n_e]),
+            (problem.in_blocks, slacks.ineq, s[n_e:]),
+        ):
+            for b in blocks:
+                if b.priority not in RELAXATION_ORDER:
+                    continue
+                inside = (rows >= b.start) & (rows < b.stop)
+                v = float(np.max(np.abs(values[inside]), initial=0.0))
+                violation[b.name] = max(violation.get(b.name, 0.0), v)
+                if v > VIOLATION_TOL and b.name not in names:
+                    names.append(b.name)
+                    if b.priority not in priorities:
+                        priorities.append(b.priority)
+        order = tuple(p for p in RELAXATION_ORDER if p in priorities)
+        out = replace(sol, x=sol.x[:n], z_box=sol.z_box[:n], relaxed=tuple(names))
+        return RelaxedSolution(out, level, tuple(names), violation, tuple(attempts), order)
+
+
+def _stack(
+    parts: list[tuple[np.ndarray, np.ndarray, float, np.ndarray | None]],
+) -> SlackSet:
+    """One :class:`SlackSet` from ``(eq rows, ineq rows, weight, anchor or None)`` parts;
+    an anchor vector lists the eq rows' values then the ineq rows'."""
+    eq, ineq, w_eq, w_in, a_eq, a_in = [], [], [], [], [], []
+    for e, i, w, anchor in parts:
+        a = np.zeros(e.size + i.size) if anchor is None else anchor
+        eq.append(e)
+        ineq.append(i)
+        w_eq.append(np.full(e.size, w))
+        w_in.append(np.full(i.size, w))
+        a_eq.append(a[: e.size])
+        a_in.append(a[e.size :])
+    return SlackSet(
+        eq=_cat(eq),
+        ineq=_cat(ineq),
+        weight=np.concatenate(w_eq + w_in) if parts else np.zeros(0),
+        anchor=np.concatenate(a_eq + a_in) if parts else np.zeros(0),
+    )

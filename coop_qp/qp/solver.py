@@ -10,12 +10,14 @@ rad/s^2), so an absolute ``eps_abs = 1e-9`` with the duality-gap check on makes 
 returned active set the right one (tested against quadprog and daqp on QPs recorded from
 closed-loop runs). Independently of what a solver says, :func:`~coop_qp.qp.problem.kkt_residuals`
 is evaluated on its answer and a solution is accepted only if the residuals pass
-``Tolerances.check_primal`` / ``check_dual``.
+``Tolerances.check_primal`` / ``check_dual`` (for ProxQP, also an iterate returned at
+``max_iter``: the KKT conditions, not the solver's status, define a solution).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import Enum
@@ -46,14 +48,19 @@ class Tolerances:
         eps_abs: ProxQP absolute stopping tolerance on the primal, dual residuals and the
             duality gap (units of the scaled problem).
         max_iter: ProxQP iteration cap per solve.
+        max_iter_in: ProxQP inner-iteration cap per outer iteration (ProxQP's default,
+            1500, lets an infeasible QP run 600 000 iterations, seconds, before giving up).
         check_primal: largest accepted primal residual of any answer.
-        check_dual: largest accepted dual residual, complementarity and multiplier sign error.
+        check_dual: largest accepted dual residual and complementarity (a multiplier on a
+            row that is not active, or of the wrong sign), relative to the size of the
+            cost gradient and the multipliers (:class:`~coop_qp.qp.problem.Residuals`).
     """
 
     eps_abs: float = 1e-9
-    max_iter: int = 1000
+    max_iter: int = 300
+    max_iter_in: int = 100
     check_primal: float = 1e-6
-    check_dual: float = 1e-5
+    check_dual: float = 1e-6
 
     def __post_init__(self) -> None:
         for name in ("eps_abs", "check_primal", "check_dual"):
@@ -76,13 +83,8 @@ def _checked(
     seconds: float,
     tol: Tolerances,
 ) -> QPSolution:
-    finite = bool(
-        np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(z))
-    ) and bool(np.all(np.isfinite(z_box)))
-    if not finite:
-        x, y, z, z_box = (np.nan_to_num(v) for v in (x, y, z, z_box))
     res = kkt_residuals(problem, x, y, z, z_box)
-    found = solved and finite and res.ok(tol.check_primal, tol.check_dual)
+    found = solved and res.ok(tol.check_primal, tol.check_dual)
     return QPSolution(
         x=x,
         y=y,
@@ -120,6 +122,10 @@ class ProxQPSolver(QPSolver):
         tolerances: stopping and acceptance tolerances.
         update_preconditioner: recompute ProxQP's Ruiz equilibration every tick (slower;
             the problem's scales barely change between ticks, so off by default).
+
+    Attributes:
+        check_duality_gap: also stop on the duality gap (default; at the same ``eps_abs``
+            it makes the torques 40x more accurate on the recorded QPs).
     """
 
     backend = Backend.PROXQP
@@ -129,6 +135,7 @@ class ProxQPSolver(QPSolver):
     ) -> None:
         super().__init__(tolerances)
         self.update_preconditioner = update_preconditioner
+        self.check_duality_gap = True
         self._qp: Any = None
         self._dims: tuple[int, int, int, bool] | None = None
         self._warm = False
@@ -141,7 +148,8 @@ class ProxQPSolver(QPSolver):
         s.eps_abs = self.tolerances.eps_abs
         s.eps_rel = 0.0
         s.max_iter = self.tolerances.max_iter
-        s.check_duality_gap = True
+        s.max_iter_in = self.tolerances.max_iter_in
+        s.check_duality_gap = self.check_duality_gap
         s.eps_duality_gap_abs = self.tolerances.eps_abs
         s.eps_duality_gap_rel = 0.0
         s.verbose = False
@@ -188,11 +196,17 @@ class ProxQPSolver(QPSolver):
             self._qp.update(*self._args(p), update_preconditioner=self.update_preconditioner)
 
     def _run(self) -> tuple[bool, str]:
+        """Solve; a candidate is any iterate ProxQP did not prove infeasible. Whether it is
+        accepted is decided by the KKT check: at ``max_iter`` on a nearly linear program
+        (the relaxation stages) ProxQP's duality-gap test can lag far behind residuals
+        that are already at 1e-10."""
         from proxsuite import proxqp
 
         self._qp.solve()
         status = self._qp.results.info.status
-        return status == proxqp.QPSolverOutput.PROXQP_SOLVED, str(status).split(".")[-1]
+        out = proxqp.QPSolverOutput
+        candidate = status in (out.PROXQP_SOLVED, out.PROXQP_MAX_ITER_REACHED)
+        return candidate, str(status).split(".")[-1]
 
     def solve(self, problem: QPProblem) -> QPSolution:
         p = problem
@@ -344,9 +358,11 @@ class QpsolversSolver(QPSolver):
             b=p.b if p.n_eq else None,
         )
         try:
-            sol = qpsolvers.solve_problem(
-                qp, solver=self.backend.value, **BACKEND_SETTINGS[self.backend]
-            )
+            with warnings.catch_warnings():  # e.g. "AlmostSolved": the KKT check judges
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(
+                    qp, solver=self.backend.value, **BACKEND_SETTINGS[self.backend]
+                )
             solved = bool(sol.found) and sol.x is not None
         except Exception as exc:  # noqa: BLE001 - any backend error is a failed solve
             sol, solved = None, False
