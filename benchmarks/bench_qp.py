@@ -11,7 +11,8 @@ the qpsolvers backends called afresh each time), so all figures come from one ru
 machine. Times are wall times of one solve including the problem update (ProxQP) or the
 conversion to qpsolvers' form. Torque errors are relative to quadprog (active-set, exact
 up to rounding): ``max |tau - tau_quadprog| / max |tau_quadprog|``. ``cond`` is the
-condition number of the KKT matrix of the active set at quadprog's solution (median).
+condition numbers of the KKT matrix of the active set at quadprog's solution and of
+the reduced Hessian on that active set's null space (medians).
 Prints markdown tables.
 """
 
@@ -64,8 +65,9 @@ def record(task: str, variant: str, duration: float | None) -> tuple[QPControlle
     return ctrl, ticks
 
 
-def kkt_condition(p: QPProblem, s: QPSolution, tol: float = 1e-9) -> float:
-    """Condition number of the KKT matrix of the active set at ``s``."""
+def conditioning(p: QPProblem, s: QPSolution, tol: float = 1e-9) -> tuple[float, float]:
+    """Condition numbers of the KKT matrix of the active set at ``s`` and of the reduced
+    Hessian ``Z^T H Z`` (``Z`` an orthonormal basis of the active constraints' null space)."""
     rows = [p.A]
     if p.n_in:
         rows.append(p.C[np.abs(s.z) > tol])
@@ -74,7 +76,10 @@ def kkt_condition(p: QPProblem, s: QPSolution, tol: float = 1e-9) -> float:
     G = np.vstack(rows)
     m = G.shape[0]
     K = np.block([[p.H, G.T], [G, np.zeros((m, m))]])
-    return float(np.linalg.cond(K))
+    _, sv, Vt = np.linalg.svd(G)
+    rank = int(np.sum(sv > 1e-10 * sv[0]))
+    Z = Vt[rank:].T
+    return float(np.linalg.cond(K)), float(np.linalg.cond(Z.T @ p.H @ Z))
 
 
 def percentile(x: list[float], q: float) -> float:
@@ -112,7 +117,8 @@ def main() -> None:
             for tk, s in zip(ticks, ref, strict=True)
         ]
         ref_torques[formulation.value] = ref_tau
-        cond = float(np.median([kkt_condition(p, s) for p, s in zip(problems, ref, strict=True)]))
+        conds = np.array([conditioning(p, s) for p, s in zip(problems, ref, strict=True)])
+        cond_kkt, cond_reduced = np.median(conds, axis=0)
         solvers: list[tuple[str, QPSolver]] = []
         for name in args.backends.split(","):
             if name == "proxqp":
@@ -146,7 +152,7 @@ def main() -> None:
             )
         print(
             f"- {formulation.value}: {dims}; build {build_us:.0f} us per QP; "
-            f"median KKT condition number {cond:.3g}"
+            f"condition numbers (median): KKT {cond_kkt:.3g}, reduced Hessian {cond_reduced:.3g}"
         )
     diff = max(
         float(np.max(np.abs(a - b)) / np.max(np.abs(b)))

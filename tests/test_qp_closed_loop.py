@@ -111,13 +111,13 @@ def test_heavy_task_qp_allocator_within_limits():
 
 
 def test_heavy_task_minimax():
-    """The minimax QP: within the limits, tracking, and a lower peak than the weighted QP's
-    0.94 on the same task."""
+    """The minimax QP: within the limits, tracking, and a peak well below the weighted QP's
+    0.94 on the same task (0.78)."""
     m = api.run("heavy_two_panda", controller="qp_minimax").metrics
     assert m.status == "ok" and m.saturated_ticks == 0
-    assert m.peak_torque_ratio < 0.94
+    assert m.peak_torque_ratio < 0.85
     assert m.position_error_max_m < 1e-4
-    assert m.extra["qp_failed_ticks"] == 0
+    assert m.extra["qp_failed_ticks"] == 0 and m.extra["qp_relaxed_ticks"] == 0
 
 
 def test_default_task_tracks_at_least_as_well_as_augmented_object():

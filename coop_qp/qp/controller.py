@@ -68,7 +68,11 @@ class QPParams:
         1e-6, unit="s^4/rad^2", nonnegative=True, help="weight of |x|^2 (scaled variables)"
     )
     peak_weight: float = param(
-        1.0, unit="-", positive=True, help="qp_minimax: weight of the peak torque ratio t"
+        100.0,
+        unit="-",
+        positive=True,
+        help="qp_minimax: weight of the peak torque ratio t (>> effort_weight: the effort "
+        "only breaks ties)",
     )
     internal_wrench_bounds: bool = param(True, help="bound the internal wrench")
     internal_force_max: float = param(

@@ -28,6 +28,8 @@ import numpy as np
 from coop_qp.exceptions import SolverError
 from coop_qp.qp.problem import QPProblem, QPSolution, kkt_residuals
 
+INFEASIBILITY_TOL = 1e-8  # ProxQP's eps_primal_inf / eps_dual_inf
+
 
 class Backend(Enum):
     """Which QP solver runs: ProxQP directly (persistent, warm started) or via qpsolvers."""
@@ -149,6 +151,10 @@ class ProxQPSolver(QPSolver):
         s.eps_rel = 0.0
         s.max_iter = self.tolerances.max_iter
         s.max_iter_in = self.tolerances.max_iter_in
+        # ProxQP's default 1e-4 declares feasible minimax QPs (a linear cost of 100 on t)
+        # primal infeasible after 5 iterations; 1e-8 lets them solve (23 iterations).
+        s.eps_primal_inf = INFEASIBILITY_TOL
+        s.eps_dual_inf = INFEASIBILITY_TOL
         s.check_duality_gap = self.check_duality_gap
         s.eps_duality_gap_abs = self.tolerances.eps_abs
         s.eps_duality_gap_rel = 0.0

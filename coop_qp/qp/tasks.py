@@ -31,7 +31,9 @@ class CostWeights:
         posture_kp: posture stiffness [1/s^2]; posture_kd: posture damping [1/s].
         regularization: weight of ``|qdd|^2`` [s^4/rad^2], ``|F / (m g)|^2`` [-], ``|a|^2``
             [s^4/m^2] and ``|t|^2`` [-]: keeps the Hessian positive definite.
-        peak: minimax variant, weight of the linear cost on ``t`` [-].
+        peak: minimax variant, weight of the linear cost on ``t`` [-]; it must dominate
+            the effort term (which then only breaks ties), else the sum of squares trades
+            against the peak: on the heavy task weight 1 leaves a peak of 0.91, 100 gives 0.78.
     """
 
     tracking: np.ndarray
@@ -40,7 +42,7 @@ class CostWeights:
     posture_kp: float = 25.0
     posture_kd: float = 10.0
     regularization: float = 1e-6
-    peak: float = 1.0
+    peak: float = 100.0
 
 
 def add_tracking(b: ProblemBuilder, layout: Layout, tick: TickModel, weights: np.ndarray) -> None:
