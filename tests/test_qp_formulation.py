@@ -5,6 +5,7 @@ alpha allocation, finite kinematics."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
@@ -226,3 +227,23 @@ def test_minimax_beats_alpha_where_alpha_exceeds_a_limit():
 
 def _split(v: np.ndarray, dofs: list[int]) -> tuple[np.ndarray, ...]:
     return tuple(np.split(v, np.cumsum(dofs)[:-1]))
+
+
+def test_task_file_parameters_are_checked():
+    """A bad QP parameter in a task file names the file, the field and what is allowed."""
+    import tomllib
+
+    from coop_qp.exceptions import ScenarioError
+    from coop_qp.scenario import find_task, parse_scenario
+
+    data = tomllib.loads(find_task("heavy_two_panda").read_text())
+    cases = [
+        ("internal_margin", 1.5, "field 'controller': internal_margin must be in [0, 1), got 1.5"),
+        ("torques", "implicit", "'controller.torques': got 'implicit'; allowed: 'eliminated'"),
+        ("solver", "gurobi", "'controller.solver': got 'gurobi'; allowed: 'proxqp', 'daqp'"),
+        ("solvr", "daqp", "'controller.solvr': unknown field. Did you mean 'solver'?"),
+    ]
+    for key, value, message in cases:
+        table = {**data, "controller": {**data["controller"], key: value}}
+        with pytest.raises(ScenarioError, match=re.escape(message)):
+            parse_scenario(table, "heavy.toml")

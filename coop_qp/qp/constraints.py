@@ -7,7 +7,6 @@ wrenches by their bounds, the object's Newton-Euler rows by its weight ``m g``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -237,7 +236,3 @@ def add_joint_limits(
         np.concatenate(hi),
         Priority.JOINT_LIMITS,
     )
-
-
-def stacked(values: Sequence[np.ndarray]) -> np.ndarray:
-    return np.concatenate([np.asarray(v, dtype=float) for v in values])

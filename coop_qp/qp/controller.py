@@ -108,6 +108,15 @@ class QPParams:
     )
     friction_compensation: bool = param(True, help="cancel the URDF joint friction feed-forward")
 
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.internal_margin < 1.0:
+            raise ValueError(
+                f"internal_margin must be in [0, 1), got {self.internal_margin!r}; it is the "
+                f"fraction of the internal-wrench bounds kept free (0.01 = 1 %)."
+            )
+        if self.squeeze is not None and not np.isfinite(self.squeeze):
+            raise ValueError(f"squeeze must be a finite force [N], got {self.squeeze!r}.")
+
 
 def settings_from_params(params: QPParams, variant: Variant) -> FormulationSettings:
     """The formulation a parameter table describes."""

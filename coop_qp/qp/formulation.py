@@ -19,7 +19,7 @@ from coop_qp.qp import tasks
 from coop_qp.qp.builder import ProblemBuilder
 from coop_qp.qp.layout import Layout, TorqueFormulation
 from coop_qp.qp.model import TickModel
-from coop_qp.qp.problem import QPProblem, QPSolution
+from coop_qp.qp.problem import QPProblem
 
 
 class Variant(Enum):
@@ -117,9 +117,3 @@ def decode(layout: Layout, tick: TickModel, x: np.ndarray) -> Decoded:
         wrenches=np.array([x[sl] for sl in layout.F]),
         acceleration=x[layout.a].copy(),
     )
-
-
-def solution_torques(
-    layout: Layout, tick: TickModel, solution: QPSolution
-) -> tuple[np.ndarray, ...]:
-    return decode(layout, tick, solution.x).torques
