@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -63,3 +64,7 @@ class Allocator(ABC):
     @abstractmethod
     def allocate(self, problem: AllocationProblem) -> Allocation:
         """Per-arm wrenches with ``sum = problem.F_o``."""
+
+    def summary(self) -> dict[str, Any]:
+        """Allocator figures for a run's metrics (e.g. QP iterations); none by default."""
+        return {}

@@ -25,6 +25,7 @@ The object's state comes from arm 0's kinematics and its grasp.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from coop_qp.rigid_object import object_terms
 from coop_qp.spatial import cross, pose_error
 from coop_qp.team import Team, TeamState
 from coop_qp.trajectory import Reference, Trajectory
+
+if TYPE_CHECKING:
+    from coop_qp.simulation.log import RunLog
 
 
 @dataclass(frozen=True)
@@ -189,6 +193,10 @@ class AugmentedObjectController(Controller):
             e.arm.J.T @ w + base
             for e, w, base in zip(cmd.effectors, wrenches, cmd.problem.base_torques, strict=True)
         )
+
+    def summary(self, log: RunLog) -> dict[str, Any]:
+        """The allocator's own figures (e.g. the QP allocator's iterations)."""
+        return self.allocator.summary()
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         cmd, ref, _ = self.object_command(t, state)

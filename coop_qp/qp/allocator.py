@@ -147,6 +147,10 @@ class QPAllocator(Allocator):
         self._fallback = AlphaAllocator()
         self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
 
+    def summary(self) -> dict[str, float | int]:
+        """Calls, relaxed and failed solves, iterations and solve time of this run."""
+        return self.stats.summary()
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
         if self._rows is None:
             self._rows = independent_rows(internal_projector(problem.grasp_points))
