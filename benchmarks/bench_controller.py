@@ -41,7 +41,8 @@ def bench_task(task: str, repeats: int) -> list[tuple[str, str, float, float]]:
     recorded = run(task, duration=1.5).log  # states along a real run
     ticks = np.linspace(0, recorded.ticks - 1, 64).astype(int)
     states = [
-        TeamState(tuple(q[k] for q in recorded.q), tuple(qd[k] for qd in recorded.qd)) for k in ticks
+        TeamState(tuple(q[k] for q in recorded.q), tuple(qd[k] for qd in recorded.qd))
+        for k in ticks
     ]
     times = [float(recorded.t[k]) for k in ticks]
     for allocator in ("alpha", "equal", "non_squeezing"):
@@ -59,13 +60,27 @@ def bench_task(task: str, repeats: int) -> list[tuple[str, str, float, float]]:
     rows.append((task, "Pinocchio terms, all arms", *timeit(lambda: team.hand_terms(s), repeats)))
     hands = team.hand_terms(s)
     point = team.object.com
-    rows.append((task, "effector terms at the object, all arms", *timeit(lambda: team.effectors_at(hands, point), repeats)))
+    rows.append(
+        (
+            task,
+            "effector terms at the object, all arms",
+            *timeit(lambda: team.effectors_at(hands, point), repeats),
+        )
+    )
     obj = team.object_state(hands[0])
-    rows.append((task, "object terms", *timeit(lambda: object_terms(team.object.inertial, obj.pose, obj.twist[3:]), repeats)))
+    rows.append(
+        (
+            task,
+            "object terms",
+            *timeit(lambda: object_terms(team.object.inertial, obj.pose, obj.twist[3:]), repeats),
+        )
+    )
     scene = make_scene(a)
     for i, q in enumerate(a.q0):
         scene.set_arm_state(i, q)
-    rows.append((task, "MuJoCo mj_step", *timeit(lambda: mujoco.mj_step(scene.model, scene.data), repeats)))
+    rows.append(
+        (task, "MuJoCo mj_step", *timeit(lambda: mujoco.mj_step(scene.model, scene.data), repeats))
+    )
     rows.append((task, "weld wrench read-out", *timeit(scene.grasp_wrenches, repeats)))
     return rows
 

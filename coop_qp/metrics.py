@@ -124,21 +124,27 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
 
 def format_summary(m: Metrics) -> str:
     """A short, readable summary of a run for the terminal."""
+    mm = 1e3
     lines = [
         f"task {m.task}: controller {m.controller}"
         + (f", allocator {m.allocator}" if m.allocator else "")
         + f" -- status {m.status}",
         f"  {m.ticks} ticks ({m.duration_s:.2f} s simulated)",
-        f"  object position error   rms {m.position_error_rms_m * 1e3:8.3f} mm   max {m.position_error_max_m * 1e3:8.3f} mm",
-        f"  object orientation err  rms {m.orientation_error_rms_rad:8.5f} rad  max {m.orientation_error_max_rad:8.5f} rad",
-        f"  internal wrench (welds) rms {m.internal_force_rms_N:8.3f} N    {m.internal_torque_rms_Nm:8.3f} N m",
+        f"  object position error   rms {m.position_error_rms_m * mm:8.3f} mm   "
+        f"max {m.position_error_max_m * mm:8.3f} mm",
+        f"  object orientation err  rms {m.orientation_error_rms_rad:8.5f} rad  "
+        f"max {m.orientation_error_max_rad:8.5f} rad",
+        f"  internal wrench (welds) rms {m.internal_force_rms_N:8.3f} N    "
+        f"{m.internal_torque_rms_Nm:8.3f} N m",
         f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}",
-        f"  controller tick median {m.tick_time_median_us:.0f} us   p99 {m.tick_time_p99_us:.0f} us",
+        f"  controller tick median {m.tick_time_median_us:.0f} us   "
+        f"p99 {m.tick_time_p99_us:.0f} us",
         "  arm            peak |tau|/limit (joint)   rms |tau|/limit",
     ]
     for name, a in m.arms.items():
         lines.append(
-            f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      {a.rms_torque_ratio:10.3f}"
+            f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      "
+            f"{a.rms_torque_ratio:10.3f}"
         )
     for key, value in m.extra.items():
         if isinstance(value, float):

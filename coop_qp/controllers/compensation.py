@@ -29,5 +29,5 @@ def passive_compensation(
 
 
 def reference_joint_velocity(J: np.ndarray, twist: np.ndarray) -> np.ndarray:
-    """Joint velocity [rad/s] that produces ``twist`` at the point of Jacobian ``J`` (least norm)."""
+    """Joint velocity [rad/s] giving ``twist`` at the point of Jacobian ``J`` (least norm)."""
     return np.linalg.lstsq(J, twist, rcond=None)[0]
