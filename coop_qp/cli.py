@@ -19,19 +19,12 @@ from typing import Any
 import numpy as np
 
 from coop_qp.exceptions import CoopQPError
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot write {type(value).__name__} as JSON")
+from coop_qp.metrics import json_default
 
 
 def write_json(path: Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
+    path.write_text(json.dumps(data, indent=2, default=json_default) + "\n")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -152,3 +152,12 @@ def format_summary(m: Metrics) -> str:
         elif isinstance(value, int | str):
             lines.append(f"  {key}: {value}")
     return "\n".join(lines)
+
+
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy arrays and scalars in metrics."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} as JSON")

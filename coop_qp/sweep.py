@@ -15,9 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from coop_qp.exceptions import ScenarioError
+from coop_qp.metrics import json_default
 from coop_qp.scenario import Scenario, find_task, parse_scenario
 
 
@@ -116,7 +115,7 @@ def run_sweep(
                     "sweep_value": p.value,
                     **result.metrics.to_dict(),
                 }
-                f.write(json.dumps(row, default=_plain) + "\n")
+                f.write(json.dumps(row, default=json_default) + "\n")
                 f.flush()
                 count += 1
                 if bar is not None:
@@ -125,14 +124,6 @@ def run_sweep(
         if bar is not None:
             bar.close()
     return count, len(points) - len(todo)
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot write {type(value).__name__} as JSON")
 
 
 def read_sweep(out: Path) -> list[dict[str, Any]]:
