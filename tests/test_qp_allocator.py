@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from qp_stubs import BrokenSolver
 
 from coop_qp.allocators import ALLOCATORS, AllocationProblem, AlphaAllocator
 from coop_qp.assembly import assemble
@@ -15,8 +16,7 @@ from coop_qp.controllers import check_allocator
 from coop_qp.controllers.augmented_object import AugmentedObjectController
 from coop_qp.grasp import split_wrenches
 from coop_qp.qp.allocator import QPAllocator, QPAllocatorSettings, allocation_problem
-from coop_qp.qp.problem import QPProblem, QPSolution, Residuals
-from coop_qp.qp.solver import Backend, QPSolver, make_solver
+from coop_qp.qp.solver import Backend, make_solver
 from coop_qp.scenario import load_scenario
 from coop_qp.spatial import wrench_shift
 from coop_qp.team import TeamState
@@ -124,15 +124,7 @@ def test_impossible_f_o_gives_way_not_the_limits(heavy_problems):
     assert np.linalg.norm(a.wrenches.sum(axis=0) - big.F_o) > 0.1 * np.linalg.norm(big.F_o)
 
 
-class _Broken(QPSolver):
-    backend = Backend.PROXQP
-
-    def solve(self, problem: QPProblem) -> QPSolution:
-        z = np.zeros(problem.n)
-        res = Residuals(np.inf, np.inf, np.inf)
-        return QPSolution(
-            z, np.zeros(problem.n_eq), np.zeros(problem.n_in), z, False, "broken", 0, 1.0, res
-        )
+_Broken = BrokenSolver
 
 
 def test_falls_back_to_alpha_when_nothing_solves(heavy_problems):

@@ -7,13 +7,14 @@ import dataclasses
 
 import numpy as np
 import pytest
+from qp_stubs import BrokenSolver
 
 from coop_qp.assembly import Assembly
 from coop_qp.qp.controller import MinimaxQPController, QPController, QPParams, qp_summary
 from coop_qp.qp.formulation import build_problem, decode
-from coop_qp.qp.problem import Priority, QPProblem, QPSolution, Residuals
+from coop_qp.qp.problem import Priority
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxingSolver, relaxable_rows
-from coop_qp.qp.solver import Backend, QPSolver, make_solver
+from coop_qp.qp.solver import Backend, make_solver
 from coop_qp.qp.tasks import null_projector
 from coop_qp.team import TeamState
 from coop_qp.trajectory import Reference
@@ -146,17 +147,7 @@ def test_tracking_gives_way_to_joint_limits(panda_task):
     assert out.info["qp_peak_ratio"] < 0.9
 
 
-class _Broken(QPSolver):
-    """A backend that never solves."""
-
-    backend = Backend.PROXQP
-
-    def solve(self, problem: QPProblem) -> QPSolution:
-        z = np.zeros(problem.n)
-        res = Residuals(np.inf, np.inf, np.inf)
-        return QPSolution(
-            z, np.zeros(problem.n_eq), np.zeros(problem.n_in), z, False, "broken", 0, 1.0, res
-        )
+_Broken = BrokenSolver
 
 
 def test_failed_ticks_keep_the_last_feasible_torques(panda_task):

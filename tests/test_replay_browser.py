@@ -14,12 +14,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from coop_qp.robot import Robot
 from coop_qp.simulation.log import RunLog
-from coop_qp.visualization import LiveViewer, demo_log, write_html
+from coop_qp.visualization import LiveViewer, demo_log, feed_log, write_html
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = [
@@ -180,20 +178,7 @@ def test_live_page_renders_the_streamed_scene(tmp_path: Path) -> None:
     """The live viewer's meshcat page (localhost server) shows the arms, the box and arrows."""
     log = demo_log(duration=0.2)
     viewer = LiveViewer(realtime_factor=None)
-    arms = [Robot(a.model, pin.SE3(a.base), a.name) for a in log.arms]
-    viewer.on_start(arms, log.object_size, [pin.SE3(a.grasp) for a in log.arms])
-    limits = [a.torque_limit for a in log.arms]
-    for k in range(log.ticks):
-        viewer.on_tick(
-            float(log.t[k]),
-            [q[k] for q in log.q],
-            pin.SE3(log.object_pose[k]),
-            log.grasp_wrenches[k],
-            log.internal_wrenches[k],
-            [tau[k] for tau in log.tau],
-            limits,
-        )
-    viewer.on_end("ok")
+    feed_log(viewer, log)
     assert viewer.url.startswith("http://127.0.0.1:")
     chromium(viewer.url, tmp_path / "live.png")
     counts = {k: int(m.sum()) for k, m in classify(_pixels(tmp_path / "live.png")).items()}

@@ -40,6 +40,7 @@ from coop_qp.visualization.animation import animation_command
 from coop_qp.visualization.arm_visual import ArmVisual
 from coop_qp.visualization.arrows import ArrowShape, arrow_pose, rotation_onto
 from coop_qp.visualization.meshes import ShapeKind, load_stl, urdf_collision_shapes
+from coop_qp.visualization.observer import feed_log
 
 MISSING_MESHCAT = (
     "the live viewer needs the optional dependency 'meshcat', which is not installed. "
@@ -505,20 +506,7 @@ class _FakeClock:
 
 
 def _feed(viewer: LiveViewer, log: RunLog) -> None:
-    scene_arms = [Robot(a.model, pin.SE3(a.base), a.name) for a in log.arms]
-    viewer.on_start(scene_arms, log.object_size, [pin.SE3(a.grasp) for a in log.arms])
-    limits = [a.torque_limit for a in log.arms]
-    for k in range(log.ticks):
-        viewer.on_tick(
-            float(log.t[k]),
-            [q[k] for q in log.q],
-            pin.SE3(log.object_pose[k]),
-            log.grasp_wrenches[k],
-            log.internal_wrenches[k],
-            [tau[k] for tau in log.tau],
-            limits,
-        )
-    viewer.on_end("ok")
+    feed_log(viewer, log)
 
 
 def test_live_viewer_is_rate_limited_and_paced_to_real_time(log: RunLog) -> None:

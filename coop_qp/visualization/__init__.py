@@ -17,7 +17,7 @@ from coop_qp.visualization.arrows import ArrowShape, nice_force_scale
 from coop_qp.visualization.colors import torque_ratio_colours
 from coop_qp.visualization.demo import demo_log
 from coop_qp.visualization.live import LiveViewer
-from coop_qp.visualization.observer import RunObserver
+from coop_qp.visualization.observer import RunObserver, feed_log
 from coop_qp.visualization.replay import render_html, write_html
 from coop_qp.visualization.scene import SceneFrame, SceneStyle, TeamScene, TeamState
 
@@ -31,6 +31,7 @@ __all__ = [
     "TeamScene",
     "TeamState",
     "demo_log",
+    "feed_log",
     "frame_count",
     "frame_ticks",
     "log_frames",

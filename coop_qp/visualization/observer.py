@@ -8,12 +8,15 @@ without changing the controller's timing measurements.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 
 from coop_qp.robot import Robot
+
+if TYPE_CHECKING:
+    from coop_qp.simulation.log import RunLog
 
 
 @runtime_checkable
@@ -57,3 +60,21 @@ class RunObserver(Protocol):
     def on_end(self, status: str) -> None:
         """The run is over: "ok" or what went wrong."""
         ...
+
+
+def feed_log(observer: RunObserver, log: RunLog) -> None:
+    """Play a saved run through an observer, tick by tick (e.g. into a live viewer)."""
+    arms = [Robot(a.model, pin.SE3(a.base), a.name) for a in log.arms]
+    observer.on_start(arms, log.object_size, [pin.SE3(a.grasp) for a in log.arms])
+    limits = [a.torque_limit for a in log.arms]
+    for k in range(log.ticks):
+        observer.on_tick(
+            float(log.t[k]),
+            [q[k] for q in log.q],
+            pin.SE3(log.object_pose[k]),
+            log.grasp_wrenches[k],
+            log.internal_wrenches[k],
+            [tau[k] for tau in log.tau],
+            limits,
+        )
+    observer.on_end(log.status)
