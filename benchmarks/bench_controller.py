@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 
 from coop_qp.api import make_scene, run
-from coop_qp.assembly import assemble
-from coop_qp.rigid_object import object_terms
-from coop_qp.scenario import load_scenario
-from coop_qp.team import TeamState
+from coop_qp.models.rigid_object import object_terms
+from coop_qp.models.team import TeamState
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import load_scenario
 
 
 def timeit(fn: Callable[[], object], repeats: int) -> tuple[float, float]:

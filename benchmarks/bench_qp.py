@@ -25,14 +25,14 @@ import time
 import numpy as np
 
 from coop_qp.api import make_scene
-from coop_qp.assembly import assemble
-from coop_qp.qp.controller import QPController
-from coop_qp.qp.formulation import build_problem, decode, make_layout
-from coop_qp.qp.layout import TorqueFormulation
-from coop_qp.qp.model import TickModel
+from coop_qp.controllers.qp import QPController
+from coop_qp.qp.cooperative.formulation import build_problem, decode, make_layout
+from coop_qp.qp.cooperative.layout import TorqueFormulation
+from coop_qp.qp.cooperative.model import TickModel
 from coop_qp.qp.problem import QPProblem, QPSolution
 from coop_qp.qp.solver import Backend, QPSolver, Tolerances, make_solver
-from coop_qp.scenario import load_scenario
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
 
 BACKENDS = ("proxqp", "daqp", "quadprog", "osqp", "clarabel", "piqp")

@@ -8,11 +8,11 @@ Quick start::
 """
 
 from coop_qp.api import RunResult, run
+from coop_qp.arms.robot import Robot
 from coop_qp.exceptions import CoopQPError
-from coop_qp.rigid_object import InertialParameters, RigidObject
-from coop_qp.robot import Robot
-from coop_qp.scenario import Scenario, load_scenario
-from coop_qp.team import Team, TeamState
+from coop_qp.models.rigid_object import InertialParameters, RigidObject
+from coop_qp.models.team import Team, TeamState
+from coop_qp.scenario.task_file import Scenario, load_scenario
 
 __version__ = "0.1.0"
 

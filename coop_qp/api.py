@@ -6,12 +6,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from coop_qp.assembly import Assembly, assemble
 from coop_qp.metrics import Metrics, compute_metrics
-from coop_qp.scenario import DEFAULT_TASK, Scenario, load_scenario
+from coop_qp.scenario.assembly import Assembly, assemble
+from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
 from coop_qp.simulation.log import RunLog
+from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
-from coop_qp.simulation.scene import Scene
 
 
 @dataclass(frozen=True)

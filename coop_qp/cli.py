@@ -157,8 +157,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
-    from coop_qp.robot import Robot
-    from coop_qp.robot_catalog import known_robots
+    from coop_qp.arms.catalog import known_robots
+    from coop_qp.arms.robot import Robot
 
     print(f"{'name':<10} {'joints':>6}  {'redundant':<9}  {'end effector':<16} description")
     for name in known_robots():
@@ -171,7 +171,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_tasks(args: argparse.Namespace) -> int:
-    from coop_qp.scenario import find_task, known_tasks, load_scenario
+    from coop_qp.scenario.task_file import find_task, known_tasks, load_scenario
 
     for name in known_tasks():
         sc = load_scenario(find_task(name))
@@ -181,7 +181,7 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from coop_qp.scenario import DEFAULT_TASK
+    from coop_qp.scenario.task_file import DEFAULT_TASK
 
     parser = argparse.ArgumentParser(
         prog="coop-qp",

@@ -2,7 +2,7 @@
 
 Tracking errors compare the object frame measured in MuJoCo (free body) with the desired
 one. Internal wrenches are the null-space part of the weld wrenches measured in MuJoCo
-(non-squeezing decomposition, :mod:`coop_qp.grasp`); per tick their size is the RMS over
+(non-squeezing decomposition, :mod:`coop_qp.models.grasp`); per tick their size is the RMS over
 grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded torques
 (before MuJoCo clamps them at the actuator limits).
 """

@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from coop_qp.grasp import internal_magnitudes
-from coop_qp.grasp_two_arm import internal_projector
 from coop_qp.metrics import WINDOW, tracking_errors
+from coop_qp.models.grasp import internal_magnitudes, paper_projector
 from coop_qp.simulation.log import RunLog
 
 _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
@@ -57,7 +56,7 @@ def squeeze_series(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if logged is not None:
             f = logged[k].reshape(2, 6)
         else:
-            f = (internal_projector(p_1, p_2) @ log.grasp_wrenches[k].reshape(12)).reshape(2, 6)
+            f = (paper_projector(p_1, p_2) @ log.grasp_wrenches[k].reshape(12)).reshape(2, 6)
         if not np.all(np.isfinite(f)):
             continue
         d = (p_2 - p_1) / np.linalg.norm(p_2 - p_1)
@@ -70,7 +69,7 @@ def squeeze_series(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def estimates_series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """From ``theta`` (T, 10): mass (T,) [kg], com (T, 3) [m], inertia about the com
-    (T, 3, 3) [kg m^2], object frame (same algebra as :mod:`coop_qp.regressor`)."""
+    (T, 3, 3) [kg m^2], object frame (same algebra as :mod:`coop_qp.models.regressor`)."""
     m = theta[:, 0]
     c = theta[:, 1:4] / m[:, None]
     Ixx, Ixy, Iyy, Ixz, Iyz, Izz = theta[:, 4:].T

@@ -17,7 +17,7 @@ from typing import Any
 
 from coop_qp.exceptions import ScenarioError
 from coop_qp.metrics import json_default
-from coop_qp.scenario import Scenario, find_task, parse_scenario
+from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from coop_qp.assembly import Assembly, assemble  # noqa: E402
-from coop_qp.scenario import load_scenario  # noqa: E402
+from coop_qp.scenario.assembly import Assembly, assemble  # noqa: E402
+from coop_qp.scenario.task_file import load_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="session")

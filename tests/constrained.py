@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.rigid_object import RigidObject
-from coop_qp.robot import Robot
+from coop_qp.arms.robot import Robot
+from coop_qp.models.rigid_object import RigidObject
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 Each arm produces its own effector dynamics ``Lambda_i F* + mu_i + p_i`` and the share of
 the object's wrench that the non-squeezing inverse ``W^+`` gives its grasp (see
-:mod:`coop_qp.grasp`), moved to the operational point. With an exact model this commands
+:mod:`coop_qp.models.grasp`), moved to the operational point. With an exact model this commands
 no internal wrench at all.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
-from coop_qp.grasp import non_squeezing_inverse
+from coop_qp.models.grasp import non_squeezing_inverse
 from coop_qp.spatial import wrench_shift
 
 

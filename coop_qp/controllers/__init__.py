@@ -11,15 +11,15 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from coop_qp.allocators import ALLOCATORS, Allocator
-from coop_qp.config import from_table
 from coop_qp.controllers.augmented_object import AugmentedObjectController, AugmentedObjectParams
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.exceptions import ScenarioError
-from coop_qp.team import Team
-from coop_qp.trajectory import Trajectory
+from coop_qp.models.team import Team
+from coop_qp.models.trajectory import Trajectory
+from coop_qp.params import from_table
 
 if TYPE_CHECKING:
-    from coop_qp.scenario import Scenario
+    from coop_qp.scenario.task_file import Scenario
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def _load_plugins() -> None:
     """Import optional controller modules that register themselves (adaptive, QP)."""
     import importlib
 
-    for module in ("coop_qp.controllers.adaptive", "coop_qp.qp.controller"):
+    for module in ("coop_qp.controllers.adaptive", "coop_qp.controllers.qp"):
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as exc:

@@ -23,7 +23,7 @@ Niemeyer-Slotine, ``dH_o/dt - 2 C_o`` skew), the closed loop is
 and ``V = sum_i 1/2 s_i^T Lambda_i s_i + 1/2 s^T H_o s + 1/2 theta_tilde^T Gamma^-1 theta_tilde``
 has ``dV/dt = -s^T K_D s`` (the projection is orthogonal in the ``Gamma^-1`` metric onto a
 convex set that holds the truth, the physically consistent parameters, so it cannot increase
-V; :class:`coop_qp.regressor.ConsistentProjection`). So ``s -> 0``, ``e -> 0`` and
+V; :class:`coop_qp.models.regressor.ConsistentProjection`). So ``s -> 0``, ``e -> 0`` and
 the estimates stay bounded; they converge to the truth only if the motion excites them.
 ``u_f`` lies in ``null(W)`` (``W P = 0``), so it does not enter the motion loop.
 
@@ -41,26 +41,26 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.augmented_object import effector_terms, null_space_projector
-from coop_qp.closed_chain import OperationalInertiaRate, hand_maps
-from coop_qp.config import param
-from coop_qp.controllers.augmented_object import operational_reference
-from coop_qp.controllers.compensation import passive_compensation, reference_joint_velocity
+from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
+from coop_qp.arms.operational import effector_terms
 from coop_qp.controllers.controller import Controller, ControlOutput
-from coop_qp.grasp_two_arm import InternalSplit, min_norm_split, projector, squeeze_wrench
-from coop_qp.regressor import (
+from coop_qp.models.augmented_object import null_space_projector
+from coop_qp.models.closed_chain import OperationalInertiaRate, hand_maps
+from coop_qp.models.grasp import InternalSplit, min_norm_split, squeeze_wrench, two_arm_projector
+from coop_qp.models.regressor import (
     ConsistentProjection,
     inertial_from_parameters,
     is_physically_consistent,
     object_regressor,
 )
-from coop_qp.rigid_object import InertialParameters
+from coop_qp.models.rigid_object import InertialParameters
+from coop_qp.models.team import Team, TeamState
+from coop_qp.models.trajectory import Reference, Trajectory, operational_reference
+from coop_qp.params import param
 from coop_qp.spatial import cross
-from coop_qp.team import Team, TeamState
-from coop_qp.trajectory import Reference, Trajectory
 
 if TYPE_CHECKING:
-    from coop_qp.scenario import Scenario
+    from coop_qp.scenario.task_file import Scenario
     from coop_qp.simulation.log import RunLog
 
 REPORT_WINDOW = 2.0  # [s] first/last windows of the force figures, as in coop_qp.metrics
@@ -187,7 +187,7 @@ def internal_error(
 
     Args:
         wrenches: (2, 6) grasp wrenches ``F_c`` [N; N m], about each grasp point.
-        P: (12, 12) :func:`~coop_qp.grasp_two_arm.internal_projector` of the grasps.
+        P: (12, 12) :func:`~coop_qp.models.grasp.paper_projector` of the grasps.
         target: (12,) the desired internal wrench ``f_d`` (a squeeze).
     """
     internal = P @ np.asarray(wrenches, dtype=float).reshape(12)
@@ -290,7 +290,7 @@ class AdaptiveController(Controller):
 
         # Internal wrench: feedforward + PI (4.3), from the (one tick old) wrist wrenches.
         f_d = self.f_d(t)
-        P = projector(p.internal_split, p_1, p_2)
+        P = two_arm_projector(p.internal_split, p_1, p_2)
         f_target = squeeze_wrench(p_1, p_2, f_d)
         correction = np.zeros(12)
         internal = np.full(12, np.nan)
@@ -387,7 +387,7 @@ def internal_force_figures(
         pose = pin.SE3(log.object_pose[k][:3, :3], log.object_pose[k][:3, 3])
         p_1, p_2 = (pose * grasps[0]).translation, (pose * grasps[1]).translation
         target = squeeze_wrench(p_1, p_2, f_d(float(log.t[k])))
-        _, e = internal_error(log.grasp_wrenches[k], projector(split, p_1, p_2), target)
+        _, e = internal_error(log.grasp_wrenches[k], two_arm_projector(split, p_1, p_2), target)
         e = e.reshape(2, 6)
         f_err[k] = np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))
         m_err[k] = np.sqrt(np.mean(np.sum(e[:, 3:] ** 2, axis=1)))

@@ -30,17 +30,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from coop_qp.allocators import AllocationProblem, Allocator
-from coop_qp.augmented_object import (
+from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
+from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.models.augmented_object import (
     augmented_object,
     null_space_projector,
 )
-from coop_qp.config import param
-from coop_qp.controllers.compensation import passive_compensation, reference_joint_velocity
-from coop_qp.controllers.controller import Controller, ControlOutput
-from coop_qp.rigid_object import object_terms
+from coop_qp.models.rigid_object import object_terms
+from coop_qp.models.team import Team, TeamState
+from coop_qp.models.trajectory import Reference, Trajectory, operational_reference
+from coop_qp.params import param
 from coop_qp.spatial import cross, pose_error
-from coop_qp.team import Team, TeamState
-from coop_qp.trajectory import Reference, Trajectory
 
 if TYPE_CHECKING:
     from coop_qp.simulation.log import RunLog
@@ -81,18 +81,6 @@ class ObjectCommand:
     error: np.ndarray
     effectors: list  # list[EffectorTerms]
     Lambda_s: np.ndarray
-
-
-def operational_reference(
-    ref: Reference, point: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Desired position, twist and acceleration of an object-frame point from the frame's."""
-    rc = ref.pose.rotation @ point
-    w, dw = ref.twist[3:], ref.acceleration[3:]
-    p = ref.pose.translation + rc
-    v = np.concatenate([ref.twist[:3] + cross(w, rc), w])
-    a = np.concatenate([ref.acceleration[:3] + cross(dw, rc) + cross(w, cross(w, rc)), dw])
-    return p, v, a
 
 
 class AugmentedObjectController(Controller):
@@ -178,7 +166,7 @@ class AugmentedObjectController(Controller):
             tau = np.zeros(robot.nv) if p.pool_arm_gravity else e.arm.J.T @ e.p
             if robot.is_redundant:
                 # Eq. (53)'s reflected-load inverse equals e.Jbar (Woodbury identity, tested in
-                # tests/test_augmented_object.py), so the cheaper one is used here.
+                # tests/models/test_augmented_object.py), so the cheaper one is used here.
                 tau0 = -p.null_damping * qd + e.arm.g + p.posture_gain * (self.q_posture[i] - q)
                 tau = tau + null_space_projector(e, e.Jbar) @ tau0
             qd_ref = reference_joint_velocity(e.arm.J, nu_d) if np.any(robot.friction) else None

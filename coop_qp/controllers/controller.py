@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coop_qp.team import TeamState
-from coop_qp.trajectory import Reference
+from coop_qp.models.team import TeamState
+from coop_qp.models.trajectory import Reference
 
 if TYPE_CHECKING:  # a data container only: controllers never touch the simulator
     from coop_qp.simulation.log import RunLog

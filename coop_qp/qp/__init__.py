@@ -1,8 +1,7 @@
-"""The whole-body cooperative QP: its problem data model, tasks and constraints, the
-persistent solver with relaxation, the ``qp`` / ``qp_minimax`` controllers and the ``qp``
-allocator (importing :mod:`coop_qp.qp.controller` registers them)."""
+"""A generic QP toolkit: the problem data model with named constraint blocks and KKT
+residuals, a builder, the persistent checked solvers and the prioritized relaxation. It knows
+nothing of robots; the cooperative formulation is in :mod:`coop_qp.qp.cooperative`."""
 
-from coop_qp.qp.layout import Layout, TorqueFormulation
 from coop_qp.qp.problem import Block, Priority, QPProblem, QPSolution, Residuals, kkt_residuals
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
 from coop_qp.qp.solver import Backend, ProxQPSolver, QpsolversSolver, Tolerances, make_solver
@@ -11,7 +10,6 @@ __all__ = [
     "RELAXATION_ORDER",
     "Backend",
     "Block",
-    "Layout",
     "Priority",
     "ProxQPSolver",
     "QPProblem",
@@ -21,7 +19,6 @@ __all__ = [
     "RelaxingSolver",
     "Residuals",
     "Tolerances",
-    "TorqueFormulation",
     "kkt_residuals",
     "make_solver",
 ]

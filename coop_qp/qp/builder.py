@@ -1,7 +1,7 @@
 """Accumulates cost terms and constraint blocks into one :class:`~coop_qp.qp.problem.QPProblem`.
 
-Tasks (:mod:`coop_qp.qp.tasks`) add weighted least-squares terms ``w |M x - m|^2``;
-constraints (:mod:`coop_qp.qp.constraints`) add named row blocks. The builder owns the
+Tasks (:mod:`coop_qp.qp.cooperative.costs`) add weighted least-squares terms ``w |M x - m|^2``;
+constraints (:mod:`coop_qp.qp.cooperative.constraints`) add named row blocks. The builder owns the
 index arithmetic, so the tasks and constraints read like their equations.
 """
 

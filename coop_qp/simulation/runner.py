@@ -17,10 +17,10 @@ import pinocchio as pin
 
 from coop_qp.controllers.controller import Controller
 from coop_qp.exceptions import CoopQPError
-from coop_qp.grasp import split_wrenches
+from coop_qp.models.grasp import split_wrenches
+from coop_qp.models.team import TeamState
 from coop_qp.simulation.log import ArmRecord, RunLog
-from coop_qp.simulation.scene import Scene
-from coop_qp.team import TeamState
+from coop_qp.simulation.mujoco_scene import Scene
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond this a run is declared diverged
 MAX_WELD_VIOLATION = 0.02  # [m or rad]

@@ -12,14 +12,14 @@ Importing this package does not import meshcat; the viewers do, and raise
 See docs/visualization.md for what the colours and arrows mean.
 """
 
+from coop_qp.simulation.observer import RunObserver, feed_log
 from coop_qp.visualization.animation import DEFAULT_FPS, frame_count, frame_ticks, log_frames
 from coop_qp.visualization.arrows import ArrowShape, nice_force_scale
 from coop_qp.visualization.colors import torque_ratio_colours
 from coop_qp.visualization.demo import demo_log
 from coop_qp.visualization.live import LiveViewer
-from coop_qp.visualization.observer import RunObserver, feed_log
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
 from coop_qp.visualization.replay import render_html, write_html
-from coop_qp.visualization.scene import SceneFrame, SceneStyle, TeamScene, TeamState
 
 __all__ = [
     "DEFAULT_FPS",

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.robot import Robot
+from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arrows import nice_force_scale
-from coop_qp.visualization.scene import SceneFrame, SceneStyle, TeamScene, TeamState
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
 
 DEFAULT_FPS = 30.0
 

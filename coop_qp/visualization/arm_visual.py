@@ -1,7 +1,7 @@
 """What the viewer draws of one arm: its links' collision shapes and a ring at each joint.
 
 Each drawn link is a node placed at the link's world placement ``oMf`` (the base pose is
-folded into :class:`~coop_qp.robot.Robot`'s model, so forward kinematics gives world
+folded into :class:`~coop_qp.arms.robot.Robot`'s model, so forward kinematics gives world
 placements directly). The link's collision shapes and the rings of the joints that move
 it are children with constant placements, so a frame of the scene needs one placement per
 link, whatever the number of shapes.
@@ -16,9 +16,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from coop_qp.arms.robot import Robot
+from coop_qp.arms.robot_data import resolve_urdf
 from coop_qp.exceptions import RobotDataError
-from coop_qp.robot import Robot
-from coop_qp.robot_data import resolve_urdf
 from coop_qp.visualization.arrows import rotation_onto
 from coop_qp.visualization.meshes import CollisionShape, urdf_collision_shapes
 

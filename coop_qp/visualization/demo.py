@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.robot import Robot
+from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.spatial import se3
 

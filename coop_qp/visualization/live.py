@@ -1,13 +1,14 @@
 """The live viewer: streams a run to a meshcat page while it runs.
 
-:class:`LiveViewer` is a :class:`~coop_qp.visualization.observer.RunObserver`. It starts
+:class:`LiveViewer` is a :class:`~coop_qp.simulation.observer.RunObserver`. It starts
 (or uses) a meshcat server on localhost and prints the page's URL. Updates are rate
 limited (30 per second of wall time by default) and the run can be paced to real time or
 slower; both happen in ``on_tick``, outside the controller call the runner times. Between
 two updates ``on_tick`` only keeps the running peak of each joint's torque ratio (a few
 microseconds), so that the rings show saturations shorter than an update period.
 
-Everything sent is a meshcat command built by :class:`~coop_qp.visualization.scene.TeamScene`;
+Everything sent is a meshcat command built by
+:class:`~coop_qp.visualization.meshcat_scene.TeamScene`;
 typed arrays go as the msgpack extension types the meshcat viewer decodes.
 """
 
@@ -22,12 +23,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.robot import Robot
+from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import require_meshcat
 from coop_qp.visualization.animation import DEFAULT_FPS, log_commands
-from coop_qp.visualization.scene import SceneFrame, SceneStyle, TeamScene, TeamState
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
 
 
 class _Command:

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.arms.robot_data import resolve_package_uris
 from coop_qp.exceptions import RobotDataError
-from coop_qp.robot_data import resolve_package_uris
 
 _STL_HEADER = 80
 _STL_RECORD = 50  # normal (3 float32), 3 vertices (9 float32), attribute (uint16)

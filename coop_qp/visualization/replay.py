@@ -28,7 +28,7 @@ from coop_qp.visualization import colors
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import viewer_javascript
 from coop_qp.visualization.animation import DEFAULT_FPS, log_commands
-from coop_qp.visualization.scene import LEGEND_ARROW_LENGTH, SceneStyle
+from coop_qp.visualization.meshcat_scene import LEGEND_ARROW_LENGTH, SceneStyle
 
 _LOADER = r"""
 (function () {

@@ -1,5 +1,5 @@
 """Regenerate ``qp_states.npz``: joint states recorded from closed-loop MuJoCo runs of the
-QP controllers, from which ``tests/test_qp_solver.py`` rebuilds a few hundred QPs.
+QP controllers, from which ``tests/qp/test_qp_solver.py`` rebuilds a few hundred QPs.
 
 Run from the repository root: ``python tests/data/make_qp_states.py`` (about 30 s).
 Each set is one run; every ``every``-th tick after ``skip`` seconds is kept. States, not
@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from coop_qp.api import make_scene
-from coop_qp.assembly import assemble
-from coop_qp.rigid_object import InertialParameters, RigidObject, box_inertia
-from coop_qp.scenario import Scenario, load_scenario
+from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import Scenario, load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
 
 # (name, task, controller, torques, mass override [kg] or 0, duration [s], skip [s], every)

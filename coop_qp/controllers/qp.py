@@ -1,0 +1,334 @@
+"""The whole-body cooperative QP controllers ``qp`` and ``qp_minimax``, and their registration
+(with the ``qp`` allocator) in the controller and allocator registries.
+
+Every tick: the team's state -> :func:`~coop_qp.qp.cooperative.model.tick_model` -> one QP over
+accelerations, grasp wrenches and (eliminated or explicit) torques
+(:func:`~coop_qp.qp.cooperative.formulation.build_problem`) -> a persistent solver with relaxation
+(:class:`~coop_qp.qp.relaxation.RelaxingSolver`) -> the commanded torques. If no
+relaxation level solves, the last accepted torques (clipped to the limits) are commanded
+again and the tick counts as failed. See ``docs/qp.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from coop_qp.allocators import register_allocator
+from coop_qp.allocators.qp import QPAllocator
+from coop_qp.controllers import ControllerEntry, register_controller
+from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.models.grasp import non_squeezing_projector
+from coop_qp.models.team import Team, TeamState
+from coop_qp.models.trajectory import Trajectory
+from coop_qp.params import param
+from coop_qp.qp.cooperative.costs import CostWeights
+from coop_qp.qp.cooperative.formulation import (
+    FormulationSettings,
+    Variant,
+    build_problem,
+    decode,
+    make_layout,
+)
+from coop_qp.qp.cooperative.layout import TorqueFormulation
+from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
+from coop_qp.qp.problem import Priority, QPProblem
+from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
+from coop_qp.qp.solver import Backend, Tolerances, make_solver
+
+if TYPE_CHECKING:
+    from coop_qp.scenario.task_file import Scenario
+    from coop_qp.simulation.log import RunLog
+
+
+@dataclass(frozen=True)
+class QPParams:
+    """Parameters of the ``qp`` and ``qp_minimax`` controllers (``[controller]`` table)."""
+
+    kp: float = param(400.0, unit="1/s^2", positive=True, help="object position stiffness")
+    kd: float = param(40.0, unit="1/s", positive=True, help="object position damping")
+    kp_rot: float = param(400.0, unit="1/s^2", positive=True, help="object orientation stiffness")
+    kd_rot: float = param(40.0, unit="1/s", positive=True, help="object orientation damping")
+    tracking_weight: float = param(
+        1e3, unit="s^4/m^2", positive=True, help="weight of the object's linear acceleration error"
+    )
+    tracking_weight_rot: float = param(
+        1e3, unit="s^4/rad^2", positive=True, help="weight of the angular acceleration error"
+    )
+    effort_weight: float = param(
+        1.0, unit="-", nonnegative=True, help="weight of sum (tau/tau_limit)^2"
+    )
+    posture_weight: float = param(
+        1.0, unit="s^4/rad^2", nonnegative=True, help="weight of the null-space posture task"
+    )
+    posture_kp: float = param(25.0, unit="1/s^2", nonnegative=True, help="posture stiffness")
+    posture_kd: float = param(10.0, unit="1/s", nonnegative=True, help="posture damping")
+    regularization: float = param(
+        1e-6, unit="s^4/rad^2", nonnegative=True, help="weight of |x|^2 (scaled variables)"
+    )
+    peak_weight: float = param(
+        100.0,
+        unit="-",
+        positive=True,
+        help="qp_minimax: weight of the peak torque ratio t (>> effort_weight: the effort "
+        "only breaks ties)",
+    )
+    internal_wrench_bounds: bool = param(True, help="bound the internal wrench")
+    internal_force_max: float = param(
+        20.0, unit="N", positive=True, help="bound on each internal force component, per grasp"
+    )
+    internal_moment_max: float = param(
+        5.0, unit="N m", positive=True, help="bound on each internal moment component, per grasp"
+    )
+    internal_margin: float = param(
+        0.01,
+        unit="-",
+        nonnegative=True,
+        help="the QP keeps the internal wrench within (1 - margin) of its bounds, so that the "
+        "wrench measured at the (soft, stabilized) MuJoCo welds stays within them",
+    )
+    squeeze: float | None = param(
+        None, unit="N", help="desired squeeze towards the grasp centroid (equality); off if unset"
+    )
+    joint_limits: bool = param(True, help="joint position/velocity limits as acceleration bounds")
+    joint_limit_horizon: float = param(
+        0.1, unit="s", positive=True, help="horizon of the joint-limit acceleration bounds"
+    )
+    torques: TorqueFormulation = param(
+        TorqueFormulation.ELIMINATED, help="joint torques 'eliminated' or 'explicit' variables"
+    )
+    solver: Backend = param(
+        Backend.PROXQP, help="proxqp (persistent, warm started) or daqp, quadprog, osqp, ..."
+    )
+    eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
+    max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
+    operational_point: np.ndarray | None = param(
+        None, unit="m", length=3, help="object-frame point controlled; default the centre of mass"
+    )
+    friction_compensation: bool = param(True, help="cancel the URDF joint friction feed-forward")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.internal_margin < 1.0:
+            raise ValueError(
+                f"internal_margin must be in [0, 1), got {self.internal_margin!r}; it is the "
+                f"fraction of the internal-wrench bounds kept free (0.01 = 1 %)."
+            )
+        if self.squeeze is not None and not np.isfinite(self.squeeze):
+            raise ValueError(f"squeeze must be a finite force [N], got {self.squeeze!r}.")
+
+
+def settings_from_params(params: QPParams, variant: Variant) -> FormulationSettings:
+    """The formulation a parameter table describes."""
+    p = params
+    weights = CostWeights(
+        tracking=np.array([p.tracking_weight] * 3 + [p.tracking_weight_rot] * 3),
+        effort=p.effort_weight,
+        posture=p.posture_weight,
+        posture_kp=p.posture_kp,
+        posture_kd=p.posture_kd,
+        regularization=p.regularization,
+        peak=p.peak_weight,
+    )
+    bounds = p.internal_wrench_bounds
+    keep = 1.0 - p.internal_margin
+    return FormulationSettings(
+        variant=variant,
+        torques=p.torques,
+        weights=weights,
+        internal_force=keep * p.internal_force_max if bounds else None,
+        internal_moment=keep * p.internal_moment_max if bounds else None,
+        squeeze=p.squeeze,
+        joint_limit_horizon=p.joint_limit_horizon if p.joint_limits else None,
+    )
+
+
+class QPController(Controller):
+    """The weighted whole-body QP (``qp``); :class:`MinimaxQPController` is the minimax one.
+
+    Args:
+        team: arms, grasps and the believed object.
+        trajectory: desired object motion.
+        params: weights, bounds, solver.
+
+    Attributes:
+        recorder: set to a list to append every tick's :class:`QPProblem` (tests, benchmarks).
+        relaxations: ``(t, level, relaxed block names)`` of every relaxed or failed tick.
+    """
+
+    name = "qp"
+    variant = Variant.WEIGHTED
+
+    def __init__(self, team: Team, trajectory: Trajectory, params: QPParams | None = None) -> None:
+        self.team = team
+        self.trajectory = trajectory
+        self.params = params or QPParams()
+        p = self.params
+        self.point = (
+            team.object.com.copy() if p.operational_point is None else np.array(p.operational_point)
+        )
+        self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
+        self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
+        self.settings = settings_from_params(p, self.variant)
+        self.layout = make_layout(team.dofs, self.settings)
+        tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
+        self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances))
+        self.q_posture = [a.home for a in team.arms]
+        # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
+        self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
+        self.internal_rows = independent_rows(self.internal_body)
+        self.recorder: list[QPProblem] | None = None
+        self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
+        self.last: RelaxedSolution | None = None
+        self._last_torques: tuple[np.ndarray, ...] | None = None
+
+    def reset(self, state: TeamState) -> None:
+        self.q_posture = [np.array(q, dtype=float) for q in state.q]
+        self._last_torques = None
+        self.relaxations = []
+
+    def tick(self, t: float, state: TeamState) -> TickModel:
+        """The QP's view of the team at ``t``."""
+        return tick_model(
+            self.team,
+            state,
+            self.trajectory(t),
+            self.point,
+            self.Kp,
+            self.Kd,
+            self.q_posture,
+            self.params.friction_compensation,
+            self.internal_body,
+            self.internal_rows,
+        )
+
+    def _fallback(self, tick: TickModel) -> tuple[np.ndarray, ...]:
+        """Torques when nothing solved: the last accepted ones, else gravity, clipped."""
+        if self._last_torques is not None:
+            base = self._last_torques
+        else:
+            base = tuple(a.terms.g + a.compensation for a in tick.arms)
+        return tuple(
+            np.clip(tau, -a.torque_limit, a.torque_limit)
+            for tau, a in zip(base, tick.arms, strict=True)
+        )
+
+    def compute(self, t: float, state: TeamState) -> ControlOutput:
+        tick = self.tick(t, state)
+        problem = build_problem(self.layout, tick, self.settings)
+        if self.recorder is not None:
+            self.recorder.append(problem)
+        result = self.solver.solve(problem)
+        self.last = result
+        internal = np.full((tick.n_arms, 6), np.nan)
+        if result.found:
+            decoded = decode(self.layout, tick, result.solution.x)
+            internal = (tick.object.internal @ decoded.wrenches.reshape(-1)).reshape(-1, 6)
+            # The solver meets the limits to its tolerance (1e-9 of the limit); clip that away.
+            torques = tuple(
+                np.clip(tau, -a.torque_limit, a.torque_limit)
+                for tau, a in zip(decoded.torques, tick.arms, strict=True)
+            )
+            self._last_torques = torques
+        else:
+            torques = self._fallback(tick)
+        if result.level != 0:
+            self.relaxations.append((t, result.level, result.relaxed))
+        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
+        ratio = max(
+            float(np.max(np.abs(tau) / a.torque_limit))
+            for tau, a in zip(torques, tick.arms, strict=True)
+        )
+        info: dict[str, float | np.ndarray] = {
+            "qp_iterations": float(result.iterations),
+            "qp_solve_time_us": result.solve_time_us,
+            "qp_relaxed": float(result.level > 0),
+            "qp_failed": float(not result.found),
+            "qp_relaxed_priorities": relaxed_mask,
+            "qp_peak_ratio": ratio,
+            "qp_internal_wrench": internal,
+        }
+        return ControlOutput(torques=torques, reference=tick.reference, info=info)
+
+    def summary(self, log: RunLog) -> dict[str, Any]:
+        return qp_summary(log, self.params)
+
+
+class MinimaxQPController(QPController):
+    """``qp_minimax``: minimize the largest ``|tau_ij| / taubar_ij`` over all joints, with the
+    object's desired acceleration as an equality that gives way only when the torque limits
+    cannot meet it."""
+
+    name = "qp_minimax"
+    variant = Variant.MINIMAX
+
+
+def qp_summary(log: RunLog, params: QPParams) -> dict[str, Any]:
+    """QP figures of a run: iterations, solve times, relaxed and failed ticks, and the
+    internal wrench measured in MuJoCo (welds) against its bounds."""
+    ex = log.extra
+    out: dict[str, Any] = {
+        "qp_solver": params.solver.value,
+        "qp_torques": params.torques.value,
+    }
+    if "qp_iterations" in ex and ex["qp_iterations"].size:
+        it = ex["qp_iterations"].reshape(-1)
+        us = ex["qp_solve_time_us"].reshape(-1)
+        out.update(
+            qp_iterations_median=float(np.median(it)),
+            qp_iterations_max=int(np.max(it)),
+            qp_solve_time_median_us=float(np.median(us)),
+            qp_solve_time_p99_us=float(np.percentile(us, 99)),
+            qp_relaxed_ticks=int(np.sum(ex["qp_relaxed"] > 0.5)),
+            qp_failed_ticks=int(np.sum(ex["qp_failed"] > 0.5)),
+        )
+        mask = ex["qp_relaxed_priorities"]
+        for k, prio in enumerate(RELAXATION_ORDER):
+            out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))
+    internal = log.internal_wrenches
+    if internal.size:
+        f_peak = float(np.max(np.abs(internal[:, :, :3])))
+        m_peak = float(np.max(np.abs(internal[:, :, 3:])))
+        out["internal_force_peak_N"] = f_peak
+        out["internal_moment_peak_Nm"] = m_peak
+        if params.internal_wrench_bounds:
+            out["internal_force_bound_N"] = params.internal_force_max
+            out["internal_moment_bound_Nm"] = params.internal_moment_max
+            over = np.any(np.abs(internal[:, :, :3]) > params.internal_force_max, axis=(1, 2)) | (
+                np.any(np.abs(internal[:, :, 3:]) > params.internal_moment_max, axis=(1, 2))
+            )
+            out["internal_bound_exceeded_ticks"] = int(np.sum(over))
+    return out
+
+
+def _build(variant: type[QPController]) -> Any:
+    def build(
+        team: Team, traj: Trajectory, alloc: Any, params: QPParams, sc: Scenario
+    ) -> Controller:
+        return variant(team, traj, params)
+
+    return build
+
+
+register_controller(
+    "qp",
+    ControllerEntry(
+        params=QPParams,
+        build=_build(QPController),
+        uses_allocator=False,
+        summary="whole-body QP: object task, effort and posture costs under torque limits",
+    ),
+)
+register_controller(
+    "qp_minimax",
+    ControllerEntry(
+        params=QPParams,
+        build=_build(MinimaxQPController),
+        uses_allocator=False,
+        summary="whole-body QP minimizing the largest torque ratio |tau|/tau_limit",
+    ),
+)
+register_allocator("qp", QPAllocator)
+
+__all__ = ["MinimaxQPController", "Priority", "QPController", "QPParams", "qp_summary"]

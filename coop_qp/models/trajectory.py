@@ -1,0 +1,165 @@
+"""Desired motions of the object frame.
+
+A trajectory gives, at time t, the desired placement of the object frame, its twist
+``[v; omega]`` (velocity of the frame origin, world axes) and classical acceleration
+``[a; omega_dot]``. Rotations are applied in world axes: ``R(t) = Exp(theta(t)) R_0``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from coop_qp.spatial import cross
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired object frame motion at one instant (world axes)."""
+
+    pose: pin.SE3
+    twist: np.ndarray  # (6,) [m/s; rad/s]
+    acceleration: np.ndarray  # (6,) [m/s^2; rad/s^2]
+
+
+class Trajectory(ABC):
+    """A desired motion of the object frame."""
+
+    @abstractmethod
+    def __call__(self, t: float) -> Reference:
+        """The reference at time ``t`` [s]."""
+
+
+def min_jerk_profile(s: float) -> tuple[float, float, float]:
+    """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside."""
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    x = s**3 * (10 - 15 * s + 6 * s * s)
+    dx = 30 * s * s * (1 - s) ** 2
+    ddx = 60 * s * (1 - s) * (1 - 2 * s)
+    return x, dx, ddx
+
+
+class Hold(Trajectory):
+    """Stay at ``pose``."""
+
+    def __init__(self, pose: pin.SE3) -> None:
+        self.pose = pose.copy()
+
+    def __call__(self, t: float) -> Reference:
+        return Reference(self.pose.copy(), np.zeros(6), np.zeros(6))
+
+
+class MinimumJerk(Trajectory):
+    """Minimum-jerk move by a displacement, then hold.
+
+    Args:
+        start_pose: object frame placement at rest before ``start``.
+        translation: displacement of the frame origin [m], world axes.
+        rotation: rotation vector [rad] applied in world axes (``R = Exp(s theta) R_0``).
+        start: when the move starts [s].
+        duration: how long it takes [s].
+    """
+
+    def __init__(
+        self,
+        start_pose: pin.SE3,
+        translation: npt.ArrayLike,
+        rotation: npt.ArrayLike,
+        start: float,
+        duration: float,
+    ) -> None:
+        if duration <= 0:
+            raise ValueError(f"duration must be positive, got {duration} s.")
+        self.start_pose = start_pose.copy()
+        self.translation = np.asarray(translation, dtype=float)
+        self.rotation = np.asarray(rotation, dtype=float)
+        self.start = float(start)
+        self.duration = float(duration)
+
+    def __call__(self, t: float) -> Reference:
+        x, dx, ddx = min_jerk_profile((t - self.start) / self.duration)
+        T = self.duration
+        R = pin.exp3(x * self.rotation) @ self.start_pose.rotation
+        pose = pin.SE3(R, self.start_pose.translation + x * self.translation)
+        twist = np.concatenate([self.translation, self.rotation]) * (dx / T)
+        acc = np.concatenate([self.translation, self.rotation]) * (ddx / T**2)
+        return Reference(pose, twist, acc)
+
+
+class SumOfSines(Trajectory):
+    """An exciting motion: each coordinate a sum of sines, faded in smoothly.
+
+    ``p(t) = p_0 + w(t) sum_k a_k sin(2 pi f_k t)`` per axis, and the same for the rotation
+    vector ``theta(t)`` with ``R = Exp(theta) R_0``; ``w`` is a minimum-jerk fade-in over
+    ``ramp`` seconds so that the motion starts at rest. The angular velocity is
+    ``omega = J_l(theta) theta_dot`` (left Jacobian of SO(3)); the angular acceleration is
+    its central difference with a 1e-6 s step (error ~1e-10 rad/s^2).
+
+    Args:
+        start_pose: initial placement of the object frame.
+        amplitudes: (6, K) amplitudes [m; rad] of K sines for x, y, z, theta_x, theta_y, theta_z.
+        frequencies: (6, K) frequencies [Hz].
+        ramp: fade-in time [s].
+    """
+
+    def __init__(
+        self,
+        start_pose: pin.SE3,
+        amplitudes: npt.ArrayLike,
+        frequencies: npt.ArrayLike,
+        ramp: float = 1.0,
+    ) -> None:
+        self.start_pose = start_pose.copy()
+        self.amplitudes = np.atleast_2d(np.asarray(amplitudes, dtype=float))
+        self.frequencies = np.atleast_2d(np.asarray(frequencies, dtype=float))
+        if self.amplitudes.shape != self.frequencies.shape or self.amplitudes.shape[0] != 6:
+            raise ValueError(
+                "amplitudes and frequencies must both be (6, K) arrays, got "
+                f"{self.amplitudes.shape} and {self.frequencies.shape}."
+            )
+        self.ramp = float(ramp)
+
+    def _coords(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w = 2 * np.pi * self.frequencies
+        s = (self.amplitudes * np.sin(w * t)).sum(axis=1)
+        ds = (self.amplitudes * w * np.cos(w * t)).sum(axis=1)
+        dds = -(self.amplitudes * w * w * np.sin(w * t)).sum(axis=1)
+        if self.ramp > 0:
+            x, dx, ddx = min_jerk_profile(t / self.ramp)
+            dx, ddx = dx / self.ramp, ddx / self.ramp**2
+            s, ds, dds = x * s, dx * s + x * ds, ddx * s + 2 * dx * ds + x * dds
+        return s, ds, dds
+
+    def _omega(self, t: float) -> np.ndarray:
+        s, ds, _ = self._coords(t)
+        return pin.Jexp3(-s[3:]) @ ds[3:]  # J_l(theta) = J_r(-theta)
+
+    def __call__(self, t: float) -> Reference:
+        s, ds, dds = self._coords(t)
+        R = pin.exp3(s[3:]) @ self.start_pose.rotation
+        pose = pin.SE3(R, self.start_pose.translation + s[:3])
+        h = 1e-6
+        omega = self._omega(t)
+        omega_dot = (self._omega(t + h) - self._omega(t - h)) / (2 * h)
+        return Reference(
+            pose, np.concatenate([ds[:3], omega]), np.concatenate([dds[:3], omega_dot])
+        )
+
+
+def operational_reference(
+    ref: Reference, point: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Desired position, twist and acceleration of an object-frame point from the frame's."""
+    rc = ref.pose.rotation @ point
+    w, dw = ref.twist[3:], ref.acceleration[3:]
+    p = ref.pose.translation + rc
+    v = np.concatenate([ref.twist[:3] + cross(w, rc), w])
+    a = np.concatenate([ref.acceleration[:3] + cross(dw, rc) + cross(w, cross(w, rc)), dw])
+    return p, v, a

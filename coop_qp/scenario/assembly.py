@@ -1,0 +1,123 @@
+"""From a validated :class:`~coop_qp.scenario.task_file.Scenario` to the objects that run it:
+the arms, the team (with the believed object), the initial joint configurations, the
+trajectory and the controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.allocators import ALLOCATORS
+from coop_qp.arms.robot import Robot
+from coop_qp.controllers import Controller, controller_entry, controller_params
+from coop_qp.exceptions import ScenarioError, UnreachableGraspError
+from coop_qp.models.rigid_object import RigidObject
+from coop_qp.models.team import Team
+from coop_qp.models.trajectory import Hold, MinimumJerk, SumOfSines, Trajectory
+from coop_qp.scenario.ik import solve_ik
+from coop_qp.scenario.task_file import SINE_AXES, Scenario
+
+
+@dataclass
+class Assembly:
+    """Everything a run needs, built from a scenario."""
+
+    scenario: Scenario
+    arms: list[Robot]
+    team: Team  # with the believed object
+    q0: list[np.ndarray]
+    trajectory: Trajectory
+    controller: Controller
+
+    @property
+    def truth(self) -> RigidObject:
+        return self.scenario.object
+
+
+def build_trajectory(scenario: Scenario) -> Trajectory:
+    spec = scenario.trajectory
+    start = scenario.object_pose.se3()
+    if spec.type == "hold":
+        return Hold(start)
+    if spec.type == "min_jerk":
+        assert spec.displacement is not None  # checked by the parser
+        d = spec.displacement
+        rotation = pin.log3(pin.rpy.rpyToMatrix(d.rpy))
+        return MinimumJerk(start, d.xyz, rotation, spec.start, spec.time)
+    amplitudes = np.zeros((6, len(spec.sines)))
+    frequencies = np.ones((6, len(spec.sines)))
+    for k, s in enumerate(spec.sines):
+        amplitudes[SINE_AXES.index(s.axis), k] = s.amplitude
+        frequencies[:, k] = s.frequency
+    return SumOfSines(start, amplitudes, frequencies, ramp=spec.ramp)
+
+
+def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndarray]:
+    """q0 of every arm: given in the task, or solved by IK from the grasp."""
+    path = scenario.path or "<task>"
+    obj_pose = scenario.object_pose.se3()
+    out = []
+    for k, (spec, robot) in enumerate(zip(scenario.arms, arms, strict=True)):
+        target = obj_pose * spec.grasp.se3()
+        if spec.q0 is not None:
+            if spec.q0.shape != (robot.nv,):
+                raise ScenarioError(
+                    path,
+                    f"robots[{k}].q0",
+                    f"needs {robot.nv} values for a {spec.model}, got {spec.q0.size}.",
+                )
+            miss = robot.frame_pose(spec.q0).actInv(target)
+            if (
+                np.linalg.norm(miss.translation) > 1e-4
+                or np.linalg.norm(pin.log3(miss.rotation)) > 1e-3
+            ):
+                raise ScenarioError(
+                    path,
+                    f"robots[{k}].q0",
+                    f"puts the hand {np.linalg.norm(miss.translation) * 1e3:.1f} mm and "
+                    f"{np.linalg.norm(pin.log3(miss.rotation)):.3f} rad away from the grasp; "
+                    f"remove q0 to solve it by IK, or fix the grasp.",
+                )
+            out.append(spec.q0.copy())
+            continue
+        try:
+            out.append(solve_ik(robot, target, robot.home))
+        except UnreachableGraspError as exc:
+            raise ScenarioError(path, f"robots[{k}].grasp", str(exc)) from exc
+    return out
+
+
+def assemble(
+    scenario: Scenario, controller: str | None = None, allocator: str | None = None
+) -> Assembly:
+    """Build arms, team, q0, trajectory and controller; names override the task's."""
+    arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]
+    believed = RigidObject(size=scenario.object.size, inertial=scenario.belief)
+    team = Team(arms, believed, [a.grasp.se3() for a in scenario.arms])
+    q0 = initial_configuration(scenario, arms)
+    trajectory = build_trajectory(scenario)
+    spec = scenario.controller
+    ctype = controller or spec.type
+    entry = controller_entry(ctype, scenario.path or "<task>")
+    if controller and controller != spec.type:
+        # Another controller than the task's: its own defaults, not the task's gains.
+        from coop_qp.params import from_table
+
+        params: Any = from_table(entry.params, {}, scenario.path or "<task>", "controller.")
+    else:
+        params = controller_params(scenario)
+    alloc = None
+    if entry.uses_allocator:
+        name = allocator or spec.allocator
+        if name not in ALLOCATORS:
+            raise ScenarioError(
+                scenario.path or "<task>",
+                "controller.allocator",
+                f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}.",
+            )
+        alloc = ALLOCATORS[name]()
+    ctrl = entry.build(team, trajectory, alloc, params, scenario)
+    return Assembly(scenario, arms, team, q0, trajectory, ctrl)

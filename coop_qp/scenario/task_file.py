@@ -1,0 +1,360 @@
+"""Task (scenario) files: what the team must do, as a TOML file validated into typed data.
+
+A task names the object, the arms (model, base, grasp), the desired motion, the
+controller and, optionally, what the controller believes about the object. Every error
+names the file, the field, the bad value and what is allowed; unknown fields are errors.
+See ``docs/tasks.md`` for every field with its unit.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.arms.catalog import known_robots
+from coop_qp.exceptions import CoopQPError, ScenarioError
+from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
+from coop_qp.params import convert, unknown_keys
+from coop_qp.spatial import se3
+
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
+DEFAULT_TASK = "two_panda_box"
+
+
+def task_search_path() -> list[Path]:
+    """Folders where a task given by name (not path) is looked up."""
+    return [
+        p for p in (_PACKAGE_DIR.parent / "tasks", _PACKAGE_DIR / "_data" / "tasks") if p.is_dir()
+    ]
+
+
+def known_tasks() -> list[str]:
+    return sorted({f.stem for d in task_search_path() for f in d.glob("*.toml")})
+
+
+def find_task(name_or_path: str | Path) -> Path:
+    """A task file from a path, or from a name in ``tasks/``."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    for folder in task_search_path():
+        candidate = folder / f"{name_or_path}.toml"
+        if candidate.is_file():
+            return candidate
+    raise ScenarioError(
+        str(name_or_path),
+        "",
+        f"no such task file. Give a path to a .toml file or one of: {', '.join(known_tasks())}.",
+    )
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A placement given as translation [m] and roll-pitch-yaw [rad]."""
+
+    xyz: np.ndarray
+    rpy: np.ndarray
+
+    def se3(self) -> pin.SE3:
+        return se3(self.xyz, self.rpy)
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """One ``[[robots]]`` entry."""
+
+    name: str
+    model: str
+    base: Pose
+    grasp: Pose  # hand frame in the object frame
+    q0: np.ndarray | None = None  # [rad]; None: solved by IK from the grasp
+
+
+@dataclass(frozen=True)
+class SineSpec:
+    """One sine of a ``sines`` trajectory."""
+
+    axis: str  # x, y, z (translation) or rx, ry, rz (rotation vector)
+    amplitude: float  # [m] or [rad]
+    frequency: float  # [Hz]
+
+
+SINE_AXES = ("x", "y", "z", "rx", "ry", "rz")
+TRAJECTORY_TYPES = ("min_jerk", "hold", "sines")
+
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """``[trajectory]``: ``min_jerk`` (displacement, start, time), ``hold``, or ``sines``."""
+
+    type: str = "hold"
+    displacement: Pose | None = None
+    start: float = 0.0  # [s]
+    time: float = 1.0  # [s]
+    sines: tuple[SineSpec, ...] = ()
+    ramp: float = 1.0  # [s] fade-in of the sines
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """``[controller]``: a type, an allocator (where the type uses one) and its parameters."""
+
+    type: str = "augmented_object"
+    allocator: str = "alpha"
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated task file."""
+
+    name: str
+    description: str
+    duration: float  # [s]
+    dt: float  # [s] control and simulation step
+    object: RigidObject  # the truth, simulated by MuJoCo
+    object_pose: Pose
+    arms: tuple[ArmSpec, ...]
+    trajectory: TrajectorySpec
+    controller: ControllerSpec
+    belief: InertialParameters  # what the controller assumes (default: the truth)
+    path: Path | None = None
+
+    @property
+    def ticks(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+class _Reader:
+    """Pops and checks fields of one TOML table, naming the file and field on error."""
+
+    def __init__(self, path: str | Path, table: Any, prefix: str) -> None:
+        if not isinstance(table, dict):
+            raise ScenarioError(path, prefix.rstrip("."), f"must be a table, got {table!r}.")
+        self.path, self.table, self.prefix = path, table, prefix
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}{name}"
+
+    def has(self, name: str) -> bool:
+        return name in self.table
+
+    def get(self, name: str, tp: Any, default: Any = ..., **meta: Any) -> Any:
+        if name not in self.table:
+            if default is ...:
+                raise ScenarioError(self.path, self.key(name), "required field is missing.")
+            return default
+        return convert(self.path, self.key(name), self.table[name], tp, meta)
+
+    def table_of(self, name: str) -> _Reader:
+        return _Reader(self.path, self.table.get(name, {}), f"{self.prefix}{name}.")
+
+    def pose(self, name: str, default: Any = ...) -> Pose:
+        if name not in self.table and default is not ...:
+            return default
+        r = self.table_of(name)
+        if name not in self.table:
+            raise ScenarioError(self.path, self.key(name), "required field is missing.")
+        r.done({"xyz", "rpy"})
+        return Pose(
+            xyz=r.get("xyz", np.ndarray, np.zeros(3), length=3, unit="m"),
+            rpy=r.get("rpy", np.ndarray, np.zeros(3), length=3, unit="rad"),
+        )
+
+    def done(self, allowed: set[str]) -> None:
+        unknown_keys(self.path, self.prefix, self.table, allowed)
+
+
+def _inertia(r: _Reader, name: str, mass: float, size: np.ndarray | None) -> np.ndarray | None:
+    if not r.has(name):
+        return None if size is None else box_inertia(mass, size)
+    value = r.table[name]
+    arr = np.array(value, dtype=object)
+    if arr.shape == (3,):
+        I = np.diag(r.get(name, np.ndarray, length=3, unit="kg m^2"))
+    elif arr.shape == (3, 3):
+        rows = [
+            convert(r.path, f"{r.key(name)}[{i}]", list(row), np.ndarray, {"length": 3})
+            for i, row in enumerate(value)
+        ]
+        I = np.array(rows)
+    else:
+        raise ScenarioError(
+            r.path,
+            r.key(name),
+            f"must be 3 principal moments [Ixx, Iyy, Izz] or a 3x3 matrix [kg m^2], got {value!r}.",
+        )
+    return I
+
+
+def _inertial(r: _Reader, mass: float, com: np.ndarray, inertia: np.ndarray) -> InertialParameters:
+    try:
+        return InertialParameters(mass, com, inertia)
+    except ValueError as exc:
+        raise ScenarioError(
+            r.path, r.prefix.rstrip("."), f"{exc} Fix 'mass', 'com' or 'inertia'."
+        ) from exc
+
+
+def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
+    """Validate a parsed TOML document into a :class:`Scenario`."""
+    top = _Reader(path, data, "")
+    top.done(
+        {
+            "name",
+            "description",
+            "duration",
+            "dt",
+            "object",
+            "robots",
+            "trajectory",
+            "controller",
+            "belief",
+        }
+    )
+    name = top.get("name", str, Path(str(path)).stem)
+    description = top.get("description", str, "")
+    duration = top.get("duration", float, positive=True, unit="s")
+    dt = top.get("dt", float, 1e-3, positive=True, unit="s")
+    if dt > duration:
+        raise ScenarioError(
+            path, "dt", f"the step {dt} s is longer than the duration {duration} s."
+        )
+
+    o = top.table_of("object")
+    if not top.has("object"):
+        raise ScenarioError(path, "object", "required table is missing.")
+    o.done({"mass", "size", "com", "inertia", "pose"})
+    mass = o.get("mass", float, positive=True, unit="kg")
+    size = o.get("size", np.ndarray, length=3, positive=True, unit="m")
+    com = o.get("com", np.ndarray, np.zeros(3), length=3, unit="m")
+    inertia = _inertia(o, "inertia", mass, size)
+    truth = _inertial(o, mass, com, inertia)  # type: ignore[arg-type]
+    obj = RigidObject(size=size, inertial=truth)
+    object_pose = o.pose("pose")
+
+    robots = data.get("robots")
+    if not isinstance(robots, list) or len(robots) < 2:
+        raise ScenarioError(path, "robots", "needs at least two [[robots]] entries.")
+    models = known_robots()
+    arms = []
+    for k, entry in enumerate(robots):
+        r = _Reader(path, entry, f"robots[{k}].")
+        r.done({"name", "model", "base", "grasp", "q0"})
+        model = r.get("model", str)
+        if model not in models:
+            raise ScenarioError(
+                path, r.key("model"), f"unknown robot model {model!r}; known: {', '.join(models)}."
+            )
+        arms.append(
+            ArmSpec(
+                name=r.get("name", str, f"{model}_{k}"),
+                model=model,
+                base=r.pose("base"),
+                grasp=r.pose("grasp"),
+                q0=r.get("q0", np.ndarray, None, unit="rad"),
+            )
+        )
+    names = [a.name for a in arms]
+    if len(set(names)) != len(names):
+        raise ScenarioError(path, "robots", f"arm names must be unique, got {names}.")
+
+    t = top.table_of("trajectory")
+    t.done({"type", "displacement", "start", "time", "sines", "ramp"})
+    ttype = t.get("type", str, "hold")
+    if ttype not in TRAJECTORY_TYPES:
+        raise ScenarioError(
+            path, "trajectory.type", f"got {ttype!r}; allowed: {', '.join(TRAJECTORY_TYPES)}."
+        )
+    sines = []
+    for k, entry in enumerate(t.table.get("sines", [])):
+        s = _Reader(path, entry, f"trajectory.sines[{k}].")
+        s.done({"axis", "amplitude", "frequency"})
+        axis = s.get("axis", str)
+        if axis not in SINE_AXES:
+            raise ScenarioError(
+                path, s.key("axis"), f"got {axis!r}; allowed: {', '.join(SINE_AXES)}."
+            )
+        sines.append(
+            SineSpec(
+                axis,
+                s.get("amplitude", float, unit="m or rad"),
+                s.get("frequency", float, positive=True, unit="Hz"),
+            )
+        )
+    if ttype == "sines" and not sines:
+        raise ScenarioError(
+            path, "trajectory.sines", "a 'sines' trajectory needs [[trajectory.sines]] entries."
+        )
+    if ttype == "min_jerk" and not t.has("displacement"):
+        raise ScenarioError(
+            path,
+            "trajectory.displacement",
+            "a 'min_jerk' trajectory needs a displacement = {xyz, rpy}.",
+        )
+    trajectory = TrajectorySpec(
+        type=ttype,
+        displacement=t.pose("displacement", None),
+        start=t.get("start", float, 0.0, nonnegative=True, unit="s"),
+        time=t.get("time", float, 1.0, positive=True, unit="s"),
+        sines=tuple(sines),
+        ramp=t.get("ramp", float, 1.0, nonnegative=True, unit="s"),
+    )
+
+    c = top.table_of("controller")
+    ctype = c.get("type", str, "augmented_object")
+    allocator = c.get("allocator", str, "alpha")
+    params = {k: v for k, v in c.table.items() if k not in ("type", "allocator")}
+    controller = ControllerSpec(type=ctype, allocator=allocator, params=params)
+
+    belief = truth
+    if top.has("belief"):
+        b = top.table_of("belief")
+        b.done({"mass", "com", "inertia"})
+        bmass = b.get("mass", float, truth.mass, positive=True, unit="kg")
+        bcom = b.get("com", np.ndarray, truth.com, length=3, unit="m")
+        binertia = _inertia(b, "inertia", bmass, None)
+        if binertia is None:
+            binertia = truth.inertia * (bmass / truth.mass)
+        belief = _inertial(b, bmass, bcom, binertia)
+
+    scenario = Scenario(
+        name=name,
+        description=description,
+        duration=duration,
+        dt=dt,
+        object=obj,
+        object_pose=object_pose,
+        arms=tuple(arms),
+        trajectory=trajectory,
+        controller=controller,
+        belief=belief,
+        path=Path(path) if path != "<task>" else None,
+    )
+    # Check controller and allocator names and parameters now, not at run time.
+    from coop_qp.controllers import check_controller_spec
+
+    check_controller_spec(scenario)
+    return scenario
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read and validate a task file given by path or by name in ``tasks/``."""
+    path = find_task(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(
+            path, "", f"not valid TOML: {exc}. Fix the syntax at that line."
+        ) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, "", f"cannot read the file: {exc}.") from exc
+    try:
+        return parse_scenario(data, path)
+    except CoopQPError:
+        raise

@@ -1,0 +1,352 @@
+"""The MuJoCo scene of a team, built in-process with ``mujoco.MjSpec`` from the same URDFs.
+
+N arms at their base poses, the object as a free body, one weld equality constraint per
+grasp and one torque actuator per joint whose force range is the joint's torque limit.
+
+Choices, and why:
+
+* URDFs are read with ``fusestatic`` and ``inertiafromgeom`` off (and no mass/inertia
+  bounds or balancing), so the bodies and inertias are exactly Pinocchio's. Visual
+  ``.dae`` meshes are dropped; ``package://`` URIs are resolved to the STL collision
+  meshes of example-robot-data.
+* Contacts are disabled: the welds model the grasp, and the arms' own collision meshes
+  would otherwise touch the object and each other at the grasp. The meshes stay as geoms
+  for visualisation.
+* Welds are stiff: ``solref = (2 dt, 1)`` (MuJoCo's stiffest stable time constant for the
+  step, critically damped) and ``solimp = (0.9999, 0.9999, 0.001)``, so the constraint
+  behaves as a rigid grasp (regulariser 1e-4 of the constraint-space inertia) and the
+  measured weld wrenches are the rigid-body ones to within a fraction of a percent.
+* MuJoCo scales a constraint's regulariser by the inverse inertia of the bodies it
+  joins, evaluated for each arm alone at ``qpos0``. The xArm7's wrist is so light
+  (rotational inverse weight 2.4e3) that its weld became soft in rotation (10 % error in
+  the object acceleration against the rigid model). The hands' inverse weights are capped
+  at the object's, which is what the hand carries: 0.7 %.
+* Integrator ``implicitfast``: joint damping declared in the URDFs (10 N m s/rad on the
+  xArm7) is integrated implicitly, which keeps 1 kHz stable; Coriolis terms are explicit.
+* Joint dry friction (URDF ``friction``) is imported as MuJoCo ``frictionloss``, with the
+  same stiff ``solref``/``solimp`` as the welds. With MuJoCo's default soft friction
+  (``solref = 0.02``) a loaded joint creeps as if viscous, and in the closed chain the
+  xArm7's 1 N m friction let the three-arm task drift 2.6 mm and 0.019 rad; stiff, it
+  sticks like dry friction (0.16 mm, 0.001 rad).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from coop_qp.arms.robot import Robot
+from coop_qp.arms.robot_data import resolve_package_uris, resolve_urdf
+from coop_qp.exceptions import ModelMismatchError
+from coop_qp.models.rigid_object import RigidObject
+from coop_qp.spatial import cross
+
+_COMPILER_TAG = (
+    '<mujoco><compiler fusestatic="false" inertiafromgeom="false" strippath="false" '
+    'discardvisual="true" balanceinertia="false" boundmass="0" boundinertia="0"/></mujoco>'
+)
+OBJECT_BODY = "object"
+
+
+@dataclass(frozen=True)
+class WeldSettings:
+    """MuJoCo soft-constraint parameters of the grasp welds (see module docstring).
+
+    ``timeconst = None`` means two simulation steps.
+    """
+
+    timeconst: float | None = None  # [s]
+    dampratio: float = 1.0
+    solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
+
+
+def arm_spec(robot: Robot) -> mujoco.MjSpec:
+    """An ``MjSpec`` of one arm read from its URDF, with locked joints welded in place."""
+    text = resolve_urdf(robot.definition.urdf).read_text()
+    text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
+    text = resolve_package_uris(text)
+    text = text.replace("</robot>", _COMPILER_TAG + "</robot>")
+    spec = mujoco.MjSpec.from_string(text)
+    for name, value in robot.definition.locked_joints.items():
+        joint = spec.joint(name)
+        body = joint.parent
+        axis = np.asarray(joint.axis, dtype=float)
+        if joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+            body.pos = np.asarray(body.pos) + _quat_rotate(np.asarray(body.quat), axis * value)
+        elif joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+            dq = np.empty(4)
+            mujoco.mju_axisAngle2Quat(dq, axis, value)
+            out = np.empty(4)
+            mujoco.mju_mulQuat(out, np.asarray(body.quat, dtype=float), dq)
+            body.quat = out
+        spec.delete(joint)
+    return spec
+
+
+def _quat_rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.empty(3)
+    mujoco.mju_rotVecQuat(out, v, quat)
+    return out
+
+
+def _quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    q = pin.Quaternion(rotation)
+    return np.array([q.w, q.x, q.y, q.z])
+
+
+class Scene:
+    """A compiled MuJoCo model and data of a team, with named slices.
+
+    Args:
+        arms: the arms, at their base poses.
+        obj: the true object (what the simulator uses, whatever the controller believes).
+        object_pose: initial placement of the object frame.
+        grasps: per arm, the hand (end-effector) frame placement in the object frame.
+        timestep: simulation step [s].
+        welds: weld stiffness settings.
+    """
+
+    def __init__(
+        self,
+        arms: Sequence[Robot],
+        obj: RigidObject,
+        object_pose: pin.SE3,
+        grasps: Sequence[pin.SE3],
+        timestep: float = 1e-3,
+        welds: WeldSettings | None = None,
+    ) -> None:
+        if len(grasps) != len(arms):
+            raise ValueError(f"need one grasp per arm, got {len(grasps)} for {len(arms)} arms.")
+        welds = welds or WeldSettings()
+        self.arms = list(arms)
+        self.object = obj
+        spec = mujoco.MjSpec()
+        spec.modelname = "coop_qp_team"
+        spec.option.timestep = timestep
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        spec.option.gravity = [0.0, 0.0, -9.81]
+        spec.compiler.fusestatic = False
+        spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+
+        self.prefixes = [f"arm{i}/" for i in range(len(arms))]
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            frame = spec.worldbody.add_frame(
+                pos=robot.base.translation, quat=_quat_wxyz(robot.base.rotation)
+            )
+            spec.attach(arm_spec(robot), frame=frame, prefix=prefix)
+
+        body = spec.worldbody.add_body(
+            name=OBJECT_BODY,
+            pos=object_pose.translation,
+            quat=_quat_wxyz(object_pose.rotation),
+        )
+        body.add_freejoint(name="object_free")
+        body.mass = obj.mass
+        body.ipos = obj.com
+        body.fullinertia = obj.inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+        body.explicitinertial = True
+        body.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=obj.size / 2,
+            rgba=[0.85, 0.55, 0.2, 1.0],
+            contype=0,
+            conaffinity=0,
+            mass=0,
+            density=0,
+        )
+
+        timeconst = welds.timeconst if welds.timeconst is not None else 2 * timestep
+        for robot, prefix, grasp in zip(self.arms, self.prefixes, grasps, strict=True):
+            hand = self._hand_body_name(robot)
+            # MuJoCo weld relpose: pose of body2 (object) in body1 (hand frame's body).
+            hand_in_body = self._hand_offset(robot)
+            rel = hand_in_body * grasp.inverse()
+            spec.add_equality(
+                type=mujoco.mjtEq.mjEQ_WELD,
+                name=f"{prefix}grasp",
+                name1=prefix + hand,
+                name2=OBJECT_BODY,
+                objtype=mujoco.mjtObj.mjOBJ_BODY,
+                data=np.concatenate(
+                    [np.zeros(3), rel.translation, _quat_wxyz(rel.rotation), [1.0, 0.0]]
+                ),
+                solref=[timeconst, welds.dampratio],
+                solimp=[*welds.solimp, 0.5, 2.0],
+            )
+            for name in robot.joint_names:
+                spec.add_actuator(
+                    name=f"{prefix}{name}_motor",
+                    target=prefix + name,
+                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                    gainprm=[1.0] + [0.0] * 9,
+                    ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                )
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            for name, limit in zip(robot.joint_names, robot.limits.torque, strict=True):
+                spec.actuator(f"{prefix}{name}_motor").ctrlrange = [-limit, limit]
+                # The URDF importer sets the joint's force range from the URDF effort; use
+                # the robot's (possibly overridden) limits for both.
+                spec.joint(prefix + name).actfrcrange = [-limit, limit]
+
+        self.spec = spec
+        self.model = spec.compile()
+        self._index()
+        obj_weight = self.model.body_invweight0[self.object_body].copy()
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            hand = self.model.body(prefix + self._hand_body_name(robot)).id
+            self.model.body_invweight0[hand] = np.minimum(
+                self.model.body_invweight0[hand], obj_weight
+            )
+        friction = self.model.dof_frictionloss > 0
+        self.model.dof_solref[friction] = [timeconst, welds.dampratio]
+        self.model.dof_solimp[friction, :3] = welds.solimp
+        self.data = mujoco.MjData(self.model)
+        self.set_object_pose(object_pose)
+
+    # -- model layout -------------------------------------------------------------------
+
+    @staticmethod
+    def _hand_body_name(robot: Robot) -> str:
+        frame = robot.model.frames[robot.ee_frame]
+        # With fusestatic off every URDF link is a MuJoCo body, named as the Pinocchio frame
+        # of that link (the end-effector frame is a link, or a frame attached to one).
+        if frame.type == pin.FrameType.BODY:
+            return frame.name
+        return robot.model.frames[frame.parentFrame].name
+
+    @staticmethod
+    def _hand_offset(robot: Robot) -> pin.SE3:
+        frame = robot.model.frames[robot.ee_frame]
+        if frame.type == pin.FrameType.BODY:
+            return pin.SE3.Identity()
+        parent = robot.model.frames[frame.parentFrame]
+        return parent.placement.inverse() * frame.placement
+
+    def _index(self) -> None:
+        m = self.model
+        self.arm_qpos: list[np.ndarray] = []
+        self.arm_dofs: list[np.ndarray] = []
+        self.arm_actuators: list[np.ndarray] = []
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            jids = [m.joint(prefix + n).id for n in robot.joint_names]
+            self.arm_qpos.append(np.array([m.jnt_qposadr[j] for j in jids]))
+            self.arm_dofs.append(np.array([m.jnt_dofadr[j] for j in jids]))
+            self.arm_actuators.append(
+                np.array([m.actuator(f"{prefix}{n}_motor").id for n in robot.joint_names])
+            )
+        free = m.joint("object_free").id
+        self.object_qpos = int(m.jnt_qposadr[free])
+        self.object_dofs = np.arange(m.jnt_dofadr[free], m.jnt_dofadr[free] + 6)
+        self.object_body = m.body(OBJECT_BODY).id
+        self.weld_ids = [m.equality(f"{p}grasp").id for p in self.prefixes]
+        if m.nu != sum(r.nv for r in self.arms):
+            raise ModelMismatchError(
+                f"MuJoCo has {m.nu} actuators for {sum(r.nv for r in self.arms)} joints."
+            )
+
+    # -- state ----------------------------------------------------------------------------
+
+    def set_arm_state(self, i: int, q: npt.ArrayLike, qd: npt.ArrayLike | None = None) -> None:
+        self.data.qpos[self.arm_qpos[i]] = q
+        self.data.qvel[self.arm_dofs[i]] = 0.0 if qd is None else qd
+
+    def arm_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions [rad] and velocities [rad/s] of arm ``i`` (copies)."""
+        return self.data.qpos[self.arm_qpos[i]].copy(), self.data.qvel[self.arm_dofs[i]].copy()
+
+    def set_object_pose(self, pose: pin.SE3, twist: npt.ArrayLike | None = None) -> None:
+        """Place the object frame; ``twist`` = [v of the frame origin; omega], world axes."""
+        a = self.object_qpos
+        self.data.qpos[a : a + 3] = pose.translation
+        self.data.qpos[a + 3 : a + 7] = _quat_wxyz(pose.rotation)
+        if twist is None:
+            self.data.qvel[self.object_dofs] = 0.0
+        else:
+            twist = np.asarray(twist, dtype=float)
+            self.data.qvel[self.object_dofs[:3]] = twist[:3]
+            self.data.qvel[self.object_dofs[3:]] = pose.rotation.T @ twist[3:]  # MuJoCo: body axes
+
+    def object_pose(self) -> pin.SE3:
+        """Placement of the object frame in the world."""
+        a = self.object_qpos
+        w, x, y, z = self.data.qpos[a + 3 : a + 7]
+        return pin.SE3(
+            pin.Quaternion(w, x, y, z).normalized().matrix(), self.data.qpos[a : a + 3].copy()
+        )
+
+    def object_twist(self) -> np.ndarray:
+        """[v of the object frame origin [m/s]; omega [rad/s]], world axes."""
+        v = self.data.qvel[self.object_dofs]
+        R = self.object_pose().rotation
+        return np.concatenate([v[:3], R @ v[3:]])
+
+    def set_torques(self, torques: Sequence[npt.ArrayLike]) -> None:
+        for ids, tau in zip(self.arm_actuators, torques, strict=True):
+            self.data.ctrl[ids] = tau
+
+    # -- measurements -----------------------------------------------------------------------
+
+    def grasp_wrenches(self, at: str = "grasp") -> np.ndarray:
+        """Wrench each weld applies to the object, (N, 6) [N; N m], world-aligned axes.
+
+        Computed from the constraint forces of the last ``mj_forward``/``mj_step``: the
+        generalized force ``J_efc^T f_efc`` of each weld's rows, on the object's free joint
+        (force in world axes, torque in body axes about the body origin), rotated to world axes.
+
+        Args:
+            at: ``"grasp"``: moments about each grasp point (hand frame origin);
+                ``"object"``: moments about the object frame origin.
+        """
+        d, m = self.data, self.model
+        rows_all = np.flatnonzero(d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        R = self.object_pose().rotation
+        origin = self.object_pose().translation
+        out = np.zeros((len(self.weld_ids), 6))
+        J = d.efc_J.reshape(-1, m.nv) if d.nefc else np.zeros((0, m.nv))
+        for k, eq in enumerate(self.weld_ids):
+            rows = rows_all[d.efc_id[rows_all] == eq]
+            if rows.size == 0:
+                continue
+            gen = J[rows][:, self.object_dofs].T @ d.efc_force[rows]
+            out[k, :3] = gen[:3]
+            out[k, 3:] = R @ gen[3:]
+        if at == "object":
+            return out
+        if at != "grasp":
+            raise ValueError(f"'at' must be 'grasp' or 'object', got {at!r}.")
+        for k, p in enumerate(self.grasp_points()):
+            out[k, 3:] += cross(origin - p, out[k, :3])
+        return out
+
+    def grasp_points(self) -> np.ndarray:
+        """World positions of the hand frames as seen by MuJoCo, (N, 3) [m]."""
+        pts = np.empty((len(self.arms), 3))
+        for k, (robot, prefix) in enumerate(zip(self.arms, self.prefixes, strict=True)):
+            body = self.model.body(prefix + self._hand_body_name(robot)).id
+            off = self._hand_offset(robot)
+            pts[k] = self.data.xpos[body] + self.data.xmat[body].reshape(3, 3) @ off.translation
+        return pts
+
+    def weld_violation(self) -> float:
+        """Largest weld position/orientation residual of the last step [m or rad]."""
+        d = self.data
+        rows = np.flatnonzero(d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        return float(np.max(np.abs(d.efc_pos[rows]))) if rows.size else 0.0
+
+    def forward(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self) -> None:
+        mujoco.mj_step(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)

@@ -1,0 +1,66 @@
+"""Trajectories: twists and accelerations are the derivatives of the poses (checked by
+finite differences)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from coop_qp.models.trajectory import Hold, MinimumJerk, SumOfSines, min_jerk_profile
+from coop_qp.spatial import se3
+
+START = se3([0.4, 0.1, 0.3], [0.2, -0.1, 0.5])
+
+
+def _fd_twist(traj, t, h=1e-6):
+    a, b = traj(t - h), traj(t + h)
+    v = (b.pose.translation - a.pose.translation) / (2 * h)
+    w = pin.log3(b.pose.rotation @ a.pose.rotation.T) / (2 * h)
+    return np.r_[v, w]
+
+
+TRAJECTORIES = {
+    "min_jerk": MinimumJerk(START, [0.2, -0.1, 0.05], [0.1, 0.2, 0.35], start=0.5, duration=2.0),
+    "sines": SumOfSines(
+        START,
+        amplitudes=np.array(
+            [[0.05, 0.02], [0.03, 0.0], [0.02, 0.01], [0.2, 0.0], [0.1, 0.05], [0.3, 0.1]]
+        ),
+        frequencies=np.array([[0.3, 0.7]] * 6),
+        ramp=1.0,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", TRAJECTORIES)
+def test_twist_and_acceleration_are_derivatives(name):
+    """The twist is d/dt of the pose and the acceleration d/dt of the twist (world axes)."""
+    traj = TRAJECTORIES[name]
+    for t in np.linspace(0.1, 2.9, 15):
+        np.testing.assert_allclose(traj(t).twist, _fd_twist(traj, t), atol=1e-6)
+        h = 1e-5
+        fd_acc = (traj(t + h).twist - traj(t - h).twist) / (2 * h)
+        np.testing.assert_allclose(traj(t).acceleration, fd_acc, atol=1e-5)
+
+
+def test_min_jerk_reaches_the_displacement_and_rests():
+    """The move starts and ends at rest at the start pose and at the displaced pose."""
+    traj = TRAJECTORIES["min_jerk"]
+    assert np.allclose(traj(0.0).pose.homogeneous, START.homogeneous)
+    end = traj(2.5)
+    np.testing.assert_allclose(end.pose.translation, START.translation + [0.2, -0.1, 0.05])
+    np.testing.assert_allclose(
+        end.pose.rotation, pin.exp3(np.array([0.1, 0.2, 0.35])) @ START.rotation
+    )
+    for t in (0.0, 0.5, 2.5, 3.0):
+        assert np.allclose(traj(t).twist, 0) and np.allclose(traj(t).acceleration, 0)
+    assert min_jerk_profile(0.5) == (0.5, 1.875, 0.0)
+
+
+def test_sines_start_at_rest_and_hold_is_still():
+    """The faded-in sines start at rest; a hold never moves."""
+    ref = TRAJECTORIES["sines"](0.0)
+    assert np.allclose(ref.twist, 0) and np.allclose(ref.acceleration, 0)
+    h = Hold(START)(3.0)
+    assert np.allclose(h.twist, 0) and np.allclose(h.pose.homogeneous, START.homogeneous)

@@ -1,0 +1,180 @@
+"""Task files: the shipped ones load, and each kind of bad input gives an error that names
+the file, the field, the problem and the fix."""
+
+from __future__ import annotations
+
+import re
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from coop_qp.arms.robot import Robot
+from coop_qp.exceptions import ScenarioError, UnknownFrameError, UnknownRobotError
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import known_tasks, load_scenario
+
+GOOD = textwrap.dedent(
+    """
+    name = "t"
+    duration = 1.0
+    dt = 0.001
+
+    [object]
+    mass = 2.0
+    size = [0.2, 0.3, 0.15]
+    pose = { xyz = [0.45, 0.0, 0.35], rpy = [0.0, 0.0, 0.0] }
+
+    [[robots]]
+    name = "left"
+    model = "panda"
+    base = { xyz = [0.0, -0.5, 0.0], rpy = [0.0, 0.0, 0.0] }
+    grasp = { xyz = [0.0, -0.15, 0.0], rpy = [-1.5708, 0.0, 0.0] }
+
+    [[robots]]
+    name = "right"
+    model = "panda"
+    base = { xyz = [0.0, 0.5, 0.0], rpy = [0.0, 0.0, 0.0] }
+    grasp = { xyz = [0.0, 0.15, 0.0], rpy = [1.5708, 0.0, 0.0] }
+
+    [trajectory]
+    type = "hold"
+
+    [controller]
+    type = "augmented_object"
+    allocator = "alpha"
+    """
+)
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "task.toml"
+    path.write_text(text)
+    return path
+
+
+def _error(tmp_path: Path, text: str) -> str:
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        assemble(load_scenario(path))
+    message = str(info.value)
+    assert message.startswith(str(path)), message
+    return message
+
+
+@pytest.mark.parametrize("name", known_tasks())
+def test_shipped_tasks_load(name):
+    """Every task in tasks/ validates."""
+    scenario = load_scenario(name)
+    assert scenario.ticks > 0 and len(scenario.arms) >= 2
+
+
+def test_good_task_loads(tmp_path):
+    """The reference task of these tests is valid and its q0 reach the grasps."""
+    a = assemble(load_scenario(_write(tmp_path, GOOD)))
+    assert len(a.q0) == 2
+
+
+def test_malformed_toml(tmp_path):
+    """Broken TOML names the file and the line."""
+    msg = _error(tmp_path, GOOD.replace("duration = 1.0", "duration = = 1.0"))
+    assert "not valid TOML" in msg and "line" in msg
+
+
+def test_unknown_field_is_not_ignored(tmp_path):
+    """A typo in a field name is an error that suggests the right name."""
+    msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mas = 2.0"))
+    assert "field 'object.mas': unknown field. Did you mean 'mass'?" in msg
+    msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "alpha"\nkpp = 3.0'))
+    assert "field 'controller.kpp': unknown field. Did you mean 'kp'?" in msg
+
+
+def test_wrong_type_or_shape(tmp_path):
+    """Wrong types and shapes name the field, the value and what is expected."""
+    msg = _error(tmp_path, GOOD.replace("mass = 2.0", 'mass = "heavy"'))
+    assert "field 'object.mass': must be a number [kg], got 'heavy'" in msg
+    msg = _error(tmp_path, GOOD.replace("size = [0.2, 0.3, 0.15]", "size = [0.2, 0.3]"))
+    assert "field 'object.size': must be a list of 3 numbers [m], got [0.2, 0.3]" in msg
+    msg = _error(tmp_path, GOOD.replace('type = "hold"', 'type = "spline"'))
+    assert "field 'trajectory.type': got 'spline'; allowed: min_jerk, hold, sines." in msg
+
+
+def test_non_positive_mass_and_bad_inertia(tmp_path):
+    """A non-positive mass or a non-positive-definite inertia is refused with the value."""
+    msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mass = -1.0"))
+    assert "field 'object.mass': must be positive [kg], got -1.0" in msg
+    msg = _error(
+        tmp_path,
+        GOOD.replace(
+            "mass = 2.0", "mass = 2.0\ninertia = [[0.1, 0, 0], [0, -0.1, 0], [0, 0, 0.1]]"
+        ),
+    )
+    assert "field 'object': inertia must be positive definite" in msg
+    msg = _error(tmp_path, GOOD.replace("mass = 2.0", "mass = 2.0\ninertia = [0.01, 0.01, 0.1]"))
+    assert "triangle inequality" in msg
+
+
+def test_unknown_robot_model(tmp_path):
+    """An unknown model lists the known ones."""
+    msg = _error(tmp_path, GOOD.replace('model = "panda"', 'model = "pandaa"', 1))
+    assert "field 'robots[0].model': unknown robot model 'pandaa'; known: panda, ur5, xarm7." in msg
+    with pytest.raises(
+        UnknownRobotError,
+        match=r"unknown robot model 'ur6'\. Known: panda, ur5, xarm7\. Did you mean 'ur5'\?",
+    ):
+        Robot("ur6")
+
+
+def test_unknown_frame(tmp_path, monkeypatch):
+    """A robot definition whose end-effector frame does not exist lists the frames."""
+    folder = tmp_path / "robots"
+    folder.mkdir()
+    (folder / "panda_typo.toml").write_text(
+        Path(__file__)
+        .parents[2]
+        .joinpath("robots", "panda.toml")
+        .read_text()
+        .replace('end_effector = "panda_hand_tcp"', 'end_effector = "panda_hnd"')
+    )
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(folder))
+    with pytest.raises(
+        UnknownFrameError,
+        match=r"robot 'panda' has no frame 'panda_hnd'\. Known: .*Did you mean 'panda_hand'\?",
+    ):
+        Robot("panda_typo")
+
+
+def test_unreachable_grasp(tmp_path):
+    """A grasp out of reach says by how much it misses and what to change."""
+    msg = _error(tmp_path, GOOD.replace("xyz = [0.0, -0.5, 0.0]", "xyz = [0.0, -2.5, 0.0]"))
+    assert re.search(
+        r"field 'robots\[0\]\.grasp': the grasp of robot 'left' is unreachable: .* misses it by [0-9.]+ mm",
+        msg,
+    )
+    assert "Move the arm's base closer" in msg
+
+
+def test_wrong_q0(tmp_path):
+    """A given q0 that does not reach the grasp is refused."""
+    text = GOOD.replace('name = "left"', 'name = "left"\nq0 = [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0]')
+    msg = _error(tmp_path, text)
+    assert "field 'robots[0].q0': puts the hand" in msg and "remove q0 to solve it by IK" in msg
+
+
+def test_unknown_controller_and_allocator(tmp_path):
+    """Unknown controller or allocator names list the known ones."""
+    msg = _error(tmp_path, GOOD.replace('type = "augmented_object"', 'type = "magic"'))
+    assert "field 'controller.type': unknown controller 'magic'; known: " in msg
+    msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "beta"'))
+    assert (
+        "field 'controller.allocator': unknown allocator 'beta'; known: " in msg and "alpha" in msg
+    )
+
+
+def test_missing_file():
+    """A task that does not exist lists the shipped ones."""
+    with pytest.raises(
+        ScenarioError,
+        match="no such task file. Give a path to a .toml file or one of: .*two_panda_box",
+    ):
+        load_scenario("no_such_task")
