@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from coop_qp.api import make_scene
-from coop_qp.controllers.qp import QPController
+from coop_qp.controllers.qp import QPController, QPParams
 from coop_qp.qp.cooperative.formulation import build_problem, decode, make_layout
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel
@@ -41,7 +41,7 @@ BACKENDS = ("proxqp", "daqp", "quadprog", "osqp", "clarabel", "piqp")
 def record(task: str, variant: str, duration: float | None) -> tuple[QPController, list[TickModel]]:
     """Run the task's QP controller in MuJoCo; return it and every tick's model."""
     sc = load_scenario(task)
-    params = dict(sc.controller.params) if sc.controller.type in ("qp", "qp_minimax") else {}
+    params = sc.controller.params if sc.controller.type in ("qp", "qp_minimax") else QPParams()
     sc = dataclasses.replace(
         sc, controller=dataclasses.replace(sc.controller, type=variant, params=params)
     )

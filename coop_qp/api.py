@@ -7,10 +7,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from coop_qp.metrics import Metrics, compute_metrics
+from coop_qp.reports import controller_report
 from coop_qp.scenario.assembly import Assembly, assemble
 from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
 from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.mujoco_scene import Scene
+from coop_qp.simulation.observer import RunObserver
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
 
 
@@ -40,7 +42,7 @@ def run(
     controller: str | None = None,
     allocator: str | None = None,
     duration: float | None = None,
-    observers: Sequence[object] = (),
+    observers: Sequence[RunObserver] = (),
     progress: bool = False,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
@@ -86,5 +88,5 @@ def run(
     finally:
         if bar is not None:
             bar.close()
-    metrics = compute_metrics(log, assembly.controller.summary(log))
+    metrics = compute_metrics(log, controller_report(log, assembly.params))
     return RunResult(metrics=metrics, log=log, assembly=assembly)

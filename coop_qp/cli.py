@@ -30,8 +30,9 @@ def write_json(path: Path, data: Any) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.api import run
     from coop_qp.metrics import format_summary
+    from coop_qp.simulation.observer import RunObserver
 
-    observers: list[object] = []
+    observers: list[RunObserver] = []
     viewer = None
     if args.view:
         from coop_qp.visualization import LiveViewer
@@ -72,7 +73,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from coop_qp.api import run
-    from coop_qp.controllers import controller_entry
+    from coop_qp.controllers.registry import controller_entry
 
     controllers = args.controllers.split(",") if args.controllers else [None]
     allocators = args.allocators.split(",")

@@ -53,6 +53,20 @@ class UnknownFrameError(CoopQPError):
         super().__init__(f"robot {robot!r} has no frame {frame!r}. {_suggest(frame, self.known)}")
 
 
+class UnknownNameError(CoopQPError):
+    """A controller or allocator name that no registry knows; lists the known names."""
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.known = sorted(known)
+        super().__init__(f"unknown {kind} {name!r}. {_suggest(name, self.known)}")
+
+
+class PluginError(CoopQPError):
+    """A third-party entry point (controller or allocator) cannot be loaded or is malformed."""
+
+
 class ScenarioError(CoopQPError):
     """A task (scenario) file is malformed: names the file, the field and what is allowed."""
 
@@ -96,15 +110,6 @@ class SingularConfigurationError(CoopQPError):
 
 class ModelMismatchError(CoopQPError):
     """Pinocchio and MuJoCo models of the same robot disagree."""
-
-
-class SimulationDivergedError(CoopQPError):
-    """The simulation produced non-finite or runaway states."""
-
-    def __init__(self, time: float, reason: str) -> None:
-        self.time = time
-        self.reason = reason
-        super().__init__(f"simulation diverged at t = {time:.4f} s: {reason}")
 
 
 class SolverError(CoopQPError):

@@ -181,10 +181,10 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
     if adaptive:
         assert theta is not None
         m, c, I_c = estimates_series(theta)
-        truth = log.extra.get("theta_true")
+        truth = log.truth
         mt = ct = It = None
-        if truth is not None and len(truth):
-            mt, ct, It = estimates_series(truth[:1])
+        if truth is not None:
+            mt, ct, It = estimates_series(truth.as_vector()[None, :])
         # 3. Mass.
         ax = axes[2]
         ax.plot(t, m, color="tab:blue", lw=1.2, label="estimate")

@@ -7,8 +7,7 @@ must produce at the object operational point, ``sum F_oi = F_o`` (Khatib 1988, e
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,11 +48,18 @@ class AllocationProblem:
 
 @dataclass(frozen=True)
 class Allocation:
-    """Per-arm wrenches at the operational point, (N, 6) [N; N m], and the shares if the
-    allocator uses scalar shares (``alpha``, (N,)), else ``None``."""
+    """One tick's allocation.
+
+    Attributes:
+        wrenches: (N, 6) per-arm wrenches at the operational point [N; N m].
+        alpha: (N,) the shares if the allocator uses scalar shares, else ``None``.
+        info: diagnostics by name (e.g. QP iterations), logged per tick with the
+            controller's; run reports are computed from them (:mod:`coop_qp.reports`).
+    """
 
     wrenches: np.ndarray
     alpha: np.ndarray | None = None
+    info: dict[str, float] = field(default_factory=dict)
 
 
 class Allocator(ABC):
@@ -64,7 +70,3 @@ class Allocator(ABC):
     @abstractmethod
     def allocate(self, problem: AllocationProblem) -> Allocation:
         """Per-arm wrenches with ``sum = problem.F_o``."""
-
-    def summary(self) -> dict[str, Any]:
-        """Allocator figures for a run's metrics (e.g. QP iterations); none by default."""
-        return {}

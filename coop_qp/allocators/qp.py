@@ -60,28 +60,6 @@ class QPAllocatorSettings:
     tolerances: Tolerances = field(default_factory=Tolerances)
 
 
-@dataclass
-class AllocatorStats:
-    """Per-call counters of a :class:`QPAllocator` (read them after a run)."""
-
-    calls: int = 0
-    relaxed: int = 0
-    failed: int = 0
-    iterations: list[int] = field(default_factory=list)
-    solve_time_us: list[float] = field(default_factory=list)
-
-    def summary(self) -> dict[str, float | int]:
-        it = np.array(self.iterations, dtype=float)
-        us = np.array(self.solve_time_us, dtype=float)
-        return {
-            "qp_allocator_calls": self.calls,
-            "qp_relaxed_ticks": self.relaxed,
-            "qp_failed_ticks": self.failed,
-            "qp_iterations_median": float(np.median(it)) if it.size else float("nan"),
-            "qp_solve_time_median_us": float(np.median(us)) if us.size else float("nan"),
-        }
-
-
 def allocation_problem(
     problem: AllocationProblem,
     settings: QPAllocatorSettings,
@@ -144,25 +122,21 @@ class QPAllocator(Allocator):
         self.settings = settings or QPAllocatorSettings()
         s = self.settings
         self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
-        self.stats = AllocatorStats()
         self._fallback = AlphaAllocator()
         self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
-
-    def summary(self) -> dict[str, float | int]:
-        """Calls, relaxed and failed solves, iterations and solve time of this run."""
-        return self.stats.summary()
 
     def allocate(self, problem: AllocationProblem) -> Allocation:
         if self._rows is None:
             self._rows = independent_rows(non_squeezing_projector(problem.grasp_points))
         qp = allocation_problem(problem, self.settings, self._rows)
         result = self.solver.solve(qp)
-        st = self.stats
-        st.calls += 1
-        st.iterations.append(result.iterations)
-        st.solve_time_us.append(result.solve_time_us)
-        st.relaxed += int(result.level > 0)
+        info = {
+            "qp_iterations": float(result.iterations),
+            "qp_solve_time_us": result.solve_time_us,
+            "qp_relaxed": float(result.level > 0),
+            "qp_failed": float(not result.found),
+        }
         if not result.found:
-            st.failed += 1
-            return self._fallback.allocate(problem)
-        return Allocation(wrenches=result.solution.x.reshape(problem.n_arms, 6).copy())
+            fallback = self._fallback.allocate(problem)
+            return Allocation(wrenches=fallback.wrenches, alpha=fallback.alpha, info=info)
+        return Allocation(wrenches=result.solution.x.reshape(problem.n_arms, 6).copy(), info=info)

@@ -34,9 +34,8 @@ reports the true parameters of the task: they are never used to compute a torque
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -50,20 +49,15 @@ from coop_qp.models.grasp import InternalSplit, min_norm_split, squeeze_wrench, 
 from coop_qp.models.regressor import (
     ConsistentProjection,
     inertial_from_parameters,
-    is_physically_consistent,
     object_regressor,
 )
-from coop_qp.models.rigid_object import InertialParameters
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Reference, Trajectory, operational_reference
 from coop_qp.params import param
 from coop_qp.spatial import cross
 
 if TYPE_CHECKING:
-    from coop_qp.scenario.task_file import Scenario
-    from coop_qp.simulation.log import RunLog
-
-REPORT_WINDOW = 2.0  # [s] first/last windows of the force figures, as in coop_qp.metrics
+    pass
 
 
 @dataclass(frozen=True)
@@ -218,7 +212,6 @@ class AdaptiveController(Controller):
         team: two arms, their grasps and the believed object (the initial estimate).
         trajectory: desired object motion.
         params: gains and bounds.
-        truth: the task's true object, for :meth:`summary` only.
     """
 
     name = "adaptive"
@@ -228,7 +221,6 @@ class AdaptiveController(Controller):
         team: Team,
         trajectory: Trajectory,
         params: AdaptiveParams | None = None,
-        truth: InertialParameters | None = None,
     ) -> None:
         if team.n_arms != 2:
             raise ValueError(
@@ -237,8 +229,6 @@ class AdaptiveController(Controller):
         self.team = team
         self.trajectory = trajectory
         self.params = p = params or AdaptiveParams()
-        self.truth = truth
-        self._theta_true = None if truth is None else truth.as_vector()
         belief = team.object.inertial
         self.theta0 = belief.as_vector()
         self.metric = ConsistentProjection(p.gamma, p.gamma_length)
@@ -339,92 +329,4 @@ class AdaptiveController(Controller):
             "internal_wrench": internal,
             "f_d": f_d,
         }
-        if self._theta_true is not None:  # for plots of the run; the law never reads it
-            info["theta_true"] = self._theta_true
         return ControlOutput(torques=tuple(torques), reference=ref, info=info)
-
-    # -- report ---------------------------------------------------------------------------
-
-    def summary(self, log: RunLog) -> dict[str, Any]:
-        """Final estimates, truth, and the internal-force error measured from the welds."""
-        out: dict[str, Any] = {
-            "adaptation": self.params.adaptation,
-            "internal_split": self.params.internal_split.value,
-        }
-        theta = log.extra.get("theta_hat")
-        if theta is not None and len(theta):
-            final = theta[-1]
-            m, c, inertia = inertial_from_parameters(final)
-            out["estimates"] = {"mass_kg": m, "com_m": c, "inertia_kgm2": inertia}
-            out["estimates_physically_consistent"] = is_physically_consistent(final)
-            out["mass_estimate_kg"] = m
-        if self.truth is not None:
-            t = self.truth
-            out["truth"] = {"mass_kg": t.mass, "com_m": t.com, "inertia_kgm2": t.inertia}
-            out["mass_true_kg"] = t.mass
-            if "mass_estimate_kg" in out:
-                out["mass_error_relative"] = abs(out["mass_estimate_kg"] - t.mass) / t.mass
-        out.update(internal_force_figures(log, self.f_d, self.params.internal_split))
-        return out
-
-
-def internal_force_figures(
-    log: RunLog, f_d: Callable[[float], float], split: InternalSplit = InternalSplit.PAPER
-) -> dict[str, float]:
-    """RMS internal-force error [N] (and moment [N m]) over the first and last 2 s.
-
-    Per tick: ``e_f = P F_c - f_d`` with ``F_c`` the weld wrenches MuJoCo applied (the log)
-    and ``P`` (of ``split``) of the logged grasp points; its size is the RMS over the two
-    grasps of the force (moment) part; then RMS over the window.
-    """
-    n = log.ticks
-    if n == 0 or len(log.arms) != 2:
-        return {}
-    f_err = np.zeros(n)
-    m_err = np.zeros(n)
-    grasps = [pin.SE3(a.grasp[:3, :3], a.grasp[:3, 3]) for a in log.arms]
-    for k in range(n):
-        pose = pin.SE3(log.object_pose[k][:3, :3], log.object_pose[k][:3, 3])
-        p_1, p_2 = (pose * grasps[0]).translation, (pose * grasps[1]).translation
-        target = squeeze_wrench(p_1, p_2, f_d(float(log.t[k])))
-        _, e = internal_error(log.grasp_wrenches[k], two_arm_projector(split, p_1, p_2), target)
-        e = e.reshape(2, 6)
-        f_err[k] = np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))
-        m_err[k] = np.sqrt(np.mean(np.sum(e[:, 3:] ** 2, axis=1)))
-    t = log.t
-    first = t < t[0] + REPORT_WINDOW
-    last = t > t[-1] - REPORT_WINDOW
-
-    def rms(x: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
-
-    f_d_last = np.array([f_d(float(x)) for x in t[last]])
-    return {
-        "f_d_N": rms(f_d_last),
-        "internal_force_error_rms_N": rms(f_err[last]),
-        "internal_force_error_rms_first_N": rms(f_err[first]),
-        "internal_moment_error_rms_Nm": rms(m_err[last]),
-    }
-
-
-def _build(
-    team: Team, trajectory: Trajectory, _alloc: object, params: AdaptiveParams, sc: Scenario
-) -> AdaptiveController:
-    return AdaptiveController(team, trajectory, params, truth=sc.object.inertial)
-
-
-def _register() -> None:
-    from coop_qp.controllers import ControllerEntry, register_controller
-
-    register_controller(
-        "adaptive",
-        ControllerEntry(
-            params=AdaptiveParams,
-            build=_build,  # type: ignore[arg-type]
-            uses_allocator=False,
-            summary="Slotine-Li adaptive control of two arms and an unknown object, PI squeeze",
-        ),
-    )
-
-
-_register()

@@ -25,7 +25,6 @@ The object's state comes from arm 0's kinematics and its grasp.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,9 +40,6 @@ from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Reference, Trajectory, operational_reference
 from coop_qp.params import param
 from coop_qp.spatial import cross, pose_error
-
-if TYPE_CHECKING:
-    from coop_qp.simulation.log import RunLog
 
 
 @dataclass(frozen=True)
@@ -182,10 +178,6 @@ class AugmentedObjectController(Controller):
             for e, w, base in zip(cmd.effectors, wrenches, cmd.problem.base_torques, strict=True)
         )
 
-    def summary(self, log: RunLog) -> dict[str, Any]:
-        """The allocator's own figures (e.g. the QP allocator's iterations)."""
-        return self.allocator.summary()
-
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         cmd, ref, _ = self.object_command(t, state)
         allocation = self.allocator.allocate(cmd.problem)
@@ -193,4 +185,5 @@ class AugmentedObjectController(Controller):
         info: dict[str, float | np.ndarray] = {"F_o": cmd.F_o}
         if allocation.alpha is not None:
             info["alpha"] = allocation.alpha
+        info.update(allocation.info)
         return ControlOutput(torques=torques, reference=ref, info=info)

@@ -8,15 +8,11 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from coop_qp.models.team import TeamState
 from coop_qp.models.trajectory import Reference
-
-if TYPE_CHECKING:  # a data container only: controllers never touch the simulator
-    from coop_qp.simulation.log import RunLog
 
 
 @dataclass(frozen=True)
@@ -45,8 +41,3 @@ class Controller(ABC):
     @abstractmethod
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         """Torques at time ``t`` [s] for the measured ``state``."""
-
-    def summary(self, log: RunLog) -> dict[str, Any]:
-        """Controller-specific figures for the run's metrics (e.g. final estimates), from
-        the run's log (``log.extra`` holds every ``ControlOutput.info`` series)."""
-        return {}

@@ -1,5 +1,4 @@
-"""The whole-body cooperative QP controllers ``qp`` and ``qp_minimax``, and their registration
-(with the ``qp`` allocator) in the controller and allocator registries.
+"""The whole-body cooperative QP controllers ``qp`` and ``qp_minimax``.
 
 Every tick: the team's state -> :func:`~coop_qp.qp.cooperative.model.tick_model` -> one QP over
 accelerations, grasp wrenches and (eliminated or explicit) torques
@@ -12,13 +11,10 @@ again and the tick counts as failed. See ``docs/qp.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coop_qp.allocators import register_allocator
-from coop_qp.allocators.qp import QPAllocator
-from coop_qp.controllers import ControllerEntry, register_controller
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.team import Team, TeamState
@@ -34,13 +30,12 @@ from coop_qp.qp.cooperative.formulation import (
 )
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
-from coop_qp.qp.problem import Priority, QPProblem
+from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
 from coop_qp.qp.solver import Backend, Tolerances, make_solver
 
 if TYPE_CHECKING:
-    from coop_qp.scenario.task_file import Scenario
-    from coop_qp.simulation.log import RunLog
+    pass
 
 
 @dataclass(frozen=True)
@@ -251,9 +246,6 @@ class QPController(Controller):
         }
         return ControlOutput(torques=torques, reference=tick.reference, info=info)
 
-    def summary(self, log: RunLog) -> dict[str, Any]:
-        return qp_summary(log, self.params)
-
 
 class MinimaxQPController(QPController):
     """``qp_minimax``: minimize the largest ``|tau_ij| / taubar_ij`` over all joints, with the
@@ -264,71 +256,4 @@ class MinimaxQPController(QPController):
     variant = Variant.MINIMAX
 
 
-def qp_summary(log: RunLog, params: QPParams) -> dict[str, Any]:
-    """QP figures of a run: iterations, solve times, relaxed and failed ticks, and the
-    internal wrench measured in MuJoCo (welds) against its bounds."""
-    ex = log.extra
-    out: dict[str, Any] = {
-        "qp_solver": params.solver.value,
-        "qp_torques": params.torques.value,
-    }
-    if "qp_iterations" in ex and ex["qp_iterations"].size:
-        it = ex["qp_iterations"].reshape(-1)
-        us = ex["qp_solve_time_us"].reshape(-1)
-        out.update(
-            qp_iterations_median=float(np.median(it)),
-            qp_iterations_max=int(np.max(it)),
-            qp_solve_time_median_us=float(np.median(us)),
-            qp_solve_time_p99_us=float(np.percentile(us, 99)),
-            qp_relaxed_ticks=int(np.sum(ex["qp_relaxed"] > 0.5)),
-            qp_failed_ticks=int(np.sum(ex["qp_failed"] > 0.5)),
-        )
-        mask = ex["qp_relaxed_priorities"]
-        for k, prio in enumerate(RELAXATION_ORDER):
-            out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))
-    internal = log.internal_wrenches
-    if internal.size:
-        f_peak = float(np.max(np.abs(internal[:, :, :3])))
-        m_peak = float(np.max(np.abs(internal[:, :, 3:])))
-        out["internal_force_peak_N"] = f_peak
-        out["internal_moment_peak_Nm"] = m_peak
-        if params.internal_wrench_bounds:
-            out["internal_force_bound_N"] = params.internal_force_max
-            out["internal_moment_bound_Nm"] = params.internal_moment_max
-            over = np.any(np.abs(internal[:, :, :3]) > params.internal_force_max, axis=(1, 2)) | (
-                np.any(np.abs(internal[:, :, 3:]) > params.internal_moment_max, axis=(1, 2))
-            )
-            out["internal_bound_exceeded_ticks"] = int(np.sum(over))
-    return out
-
-
-def _build(variant: type[QPController]) -> Any:
-    def build(
-        team: Team, traj: Trajectory, alloc: Any, params: QPParams, sc: Scenario
-    ) -> Controller:
-        return variant(team, traj, params)
-
-    return build
-
-
-register_controller(
-    "qp",
-    ControllerEntry(
-        params=QPParams,
-        build=_build(QPController),
-        uses_allocator=False,
-        summary="whole-body QP: object task, effort and posture costs under torque limits",
-    ),
-)
-register_controller(
-    "qp_minimax",
-    ControllerEntry(
-        params=QPParams,
-        build=_build(MinimaxQPController),
-        uses_allocator=False,
-        summary="whole-body QP minimizing the largest torque ratio |tau|/tau_limit",
-    ),
-)
-register_allocator("qp", QPAllocator)
-
-__all__ = ["MinimaxQPController", "Priority", "QPController", "QPParams", "qp_summary"]
+__all__ = ["MinimaxQPController", "QPController", "QPParams"]

@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.allocators import ALLOCATORS
+from coop_qp.allocators.registry import make_allocator
 from coop_qp.arms.robot import Robot
-from coop_qp.controllers import Controller, controller_entry, controller_params
+from coop_qp.controllers.controller import Controller
+from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import ScenarioError, UnreachableGraspError
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.models.team import Team
@@ -31,6 +32,7 @@ class Assembly:
     q0: list[np.ndarray]
     trajectory: Trajectory
     controller: Controller
+    params: Any  # the controller's parameter dataclass
 
     @property
     def truth(self) -> RigidObject:
@@ -93,31 +95,24 @@ def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndar
 def assemble(
     scenario: Scenario, controller: str | None = None, allocator: str | None = None
 ) -> Assembly:
-    """Build arms, team, q0, trajectory and controller; names override the task's."""
+    """Build arms, team, q0, trajectory and controller; names override the task's.
+
+    Another controller than the task's runs with its own defaults, not the task's gains
+    (``qp`` and ``qp_minimax`` share a parameter class but not their tuning).
+
+    Raises:
+        UnknownNameError: ``controller`` or ``allocator`` is not a registered name.
+        ScenarioError: the task cannot be assembled (an unreachable grasp, a bad ``q0``).
+    """
+    spec = scenario.controller
+    ctype = controller or spec.type
+    entry = controller_entry(ctype)
+    params = spec.params if ctype == spec.type else entry.params()
+    alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]
     believed = RigidObject(size=scenario.object.size, inertial=scenario.belief)
     team = Team(arms, believed, [a.grasp.se3() for a in scenario.arms])
     q0 = initial_configuration(scenario, arms)
     trajectory = build_trajectory(scenario)
-    spec = scenario.controller
-    ctype = controller or spec.type
-    entry = controller_entry(ctype, scenario.path or "<task>")
-    if controller and controller != spec.type:
-        # Another controller than the task's: its own defaults, not the task's gains.
-        from coop_qp.params import from_table
-
-        params: Any = from_table(entry.params, {}, scenario.path or "<task>", "controller.")
-    else:
-        params = controller_params(scenario)
-    alloc = None
-    if entry.uses_allocator:
-        name = allocator or spec.allocator
-        if name not in ALLOCATORS:
-            raise ScenarioError(
-                scenario.path or "<task>",
-                "controller.allocator",
-                f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}.",
-            )
-        alloc = ALLOCATORS[name]()
-    ctrl = entry.build(team, trajectory, alloc, params, scenario)
-    return Assembly(scenario, arms, team, q0, trajectory, ctrl)
+    ctrl = entry.build(team, trajectory, alloc, params)
+    return Assembly(scenario, arms, team, q0, trajectory, ctrl, params)

@@ -9,17 +9,19 @@ See ``docs/tasks.md`` for every field with its unit.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.allocators.registry import allocator_entry
 from coop_qp.arms.catalog import known_robots
-from coop_qp.exceptions import CoopQPError, ScenarioError
+from coop_qp.controllers.registry import controller_entry
+from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
-from coop_qp.params import convert, unknown_keys
+from coop_qp.params import convert, from_table, unknown_keys
 from coop_qp.spatial import se3
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
@@ -102,11 +104,13 @@ class TrajectorySpec:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """``[controller]``: a type, an allocator (where the type uses one) and its parameters."""
+    """``[controller]``: a type, an allocator (used where the type shares ``F_o``; also what
+    ``--controller augmented_object`` uses on a task of another type) and the type's
+    parameters, parsed into its parameter dataclass."""
 
-    type: str = "augmented_object"
-    allocator: str = "alpha"
-    params: dict[str, Any] = field(default_factory=dict)
+    type: str
+    allocator: str
+    params: Any
 
 
 @dataclass(frozen=True)
@@ -199,6 +203,31 @@ def _inertial(r: _Reader, mass: float, com: np.ndarray, inertia: np.ndarray) -> 
         raise ScenarioError(
             r.path, r.prefix.rstrip("."), f"{exc} Fix 'mass', 'com' or 'inertia'."
         ) from exc
+
+
+def _controller(c: _Reader, n_arms: int) -> ControllerSpec:
+    """``[controller]``: the type and allocator checked against the registries, the type's
+    parameters parsed into its dataclass (once: the assembly uses them as they are)."""
+    ctype = c.get("type", str, "augmented_object")
+    try:
+        entry = controller_entry(ctype)
+    except UnknownNameError as exc:
+        raise ScenarioError(c.path, c.key("type"), f"{exc}") from exc
+    if entry.max_arms is not None and n_arms > entry.max_arms:
+        raise ScenarioError(
+            c.path,
+            c.key("type"),
+            f"the {ctype!r} controller handles at most {entry.max_arms} arms, the task has "
+            f"{n_arms}; choose another controller or remove arms.",
+        )
+    allocator = c.get("allocator", str, "alpha")
+    try:
+        allocator_entry(allocator)
+    except UnknownNameError as exc:
+        raise ScenarioError(c.path, c.key("allocator"), f"{exc}") from exc
+    table = {k: v for k, v in c.table.items() if k not in ("type", "allocator")}
+    params: Any = from_table(entry.params, table, c.path, c.prefix)
+    return ControllerSpec(type=ctype, allocator=allocator, params=params)
 
 
 def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
@@ -306,11 +335,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         ramp=t.get("ramp", float, 1.0, nonnegative=True, unit="s"),
     )
 
-    c = top.table_of("controller")
-    ctype = c.get("type", str, "augmented_object")
-    allocator = c.get("allocator", str, "alpha")
-    params = {k: v for k, v in c.table.items() if k not in ("type", "allocator")}
-    controller = ControllerSpec(type=ctype, allocator=allocator, params=params)
+    controller = _controller(top.table_of("controller"), len(arms))
 
     belief = truth
     if top.has("belief"):
@@ -336,10 +361,6 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         belief=belief,
         path=Path(path) if path != "<task>" else None,
     )
-    # Check controller and allocator names and parameters now, not at run time.
-    from coop_qp.controllers import check_controller_spec
-
-    check_controller_spec(scenario)
     return scenario
 
 

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from coop_qp.models.rigid_object import InertialParameters
+
 
 @dataclass
 class ArmRecord:
@@ -45,6 +47,8 @@ class RunLog:
         tick_time: (T,) controller wall time per tick [s].
         extra: controller-specific series (T, ...) by name, e.g. parameter estimates.
         status: "ok" or what went wrong.
+        object_inertia: (3, 3) the true inertia about the centre of mass [kg m^2], object
+            axes (None in logs saved before it was recorded).
     """
 
     task: str
@@ -65,10 +69,18 @@ class RunLog:
     tick_time: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     status: str = "ok"
+    object_inertia: np.ndarray | None = None
 
     @property
     def ticks(self) -> int:
         return int(self.t.shape[0])
+
+    @property
+    def truth(self) -> InertialParameters | None:
+        """The object the simulator moved (None when the log lacks its inertia)."""
+        if self.object_inertia is None:
+            return None
+        return InertialParameters(self.object_mass, self.object_com, self.object_inertia)
 
     def save(self, path: str | Path) -> Path:
         """Write the log to ``path`` (``.npz``); returns the path written."""
@@ -95,6 +107,8 @@ class RunLog:
             "internal_wrenches": self.internal_wrenches,
             "tick_time": self.tick_time,
         }
+        if self.object_inertia is not None:
+            arrays["object_inertia"] = self.object_inertia
         for i, a in enumerate(self.arms):
             arrays[f"arm{i}_base"] = a.base
             arrays[f"arm{i}_grasp"] = a.grasp
@@ -143,4 +157,5 @@ class RunLog:
                 internal_wrenches=z["internal_wrenches"],
                 tick_time=z["tick_time"],
                 extra={k: z[f"extra_{k}"] for k in header["extra"]},
+                object_inertia=z["object_inertia"] if "object_inertia" in z.files else None,
             )

@@ -62,6 +62,14 @@ class RunObserver(Protocol):
         ...
 
 
+class Progress(Protocol):
+    """A progress display the runner advances once per tick (a ``tqdm`` bar is one)."""
+
+    def update(self, n: float | None = 1) -> bool | None:
+        """``n`` more ticks are done."""
+        ...
+
+
 def feed_log(observer: RunObserver, log: RunLog) -> None:
     """Play a saved run through an observer, tick by tick (e.g. into a live viewer)."""
     arms = [Robot(a.model, pin.SE3(a.base), a.name) for a in log.arms]

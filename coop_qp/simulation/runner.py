@@ -21,6 +21,7 @@ from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.simulation.mujoco_scene import Scene
+from coop_qp.simulation.observer import Progress, RunObserver
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond this a run is declared diverged
 MAX_WELD_VIOLATION = 0.02  # [m or rad]
@@ -46,8 +47,8 @@ def run_closed_loop(
     settings: LoopSettings,
     task: str = "",
     allocator: str = "",
-    observers: Sequence[object] = (),
-    progress: object | None = None,
+    observers: Sequence[RunObserver] = (),
+    progress: Progress | None = None,
 ) -> RunLog:
     """Simulate with ``controller`` in the loop at every MuJoCo step.
 
@@ -86,7 +87,7 @@ def run_closed_loop(
     limits = [a.limits.torque for a in arms]
 
     for obs in observers:
-        obs.on_start(arms, scene.object.size, grasps)  # type: ignore[attr-defined]
+        obs.on_start(arms, scene.object.size, grasps)
 
     status = "ok"
     wrenches = scene.grasp_wrenches()
@@ -137,9 +138,9 @@ def run_closed_loop(
                 extra[key][k] = arr
         done = k + 1
         for obs in observers:
-            obs.on_tick(t, [s[0] for s in states], pose, wrenches, split.internal, torques, limits)  # type: ignore[attr-defined]
+            obs.on_tick(t, [s[0] for s in states], pose, wrenches, split.internal, torques, limits)
         if progress is not None:
-            progress.update(1)  # type: ignore[attr-defined]
+            progress.update(1)
 
         qvel = scene.data.qvel
         if not (np.all(np.isfinite(scene.data.qpos)) and np.all(np.isfinite(qvel))):
@@ -155,7 +156,7 @@ def run_closed_loop(
             break
 
     for obs in observers:
-        obs.on_end(status)  # type: ignore[attr-defined]
+        obs.on_end(status)
 
     records = [
         ArmRecord(
@@ -171,6 +172,7 @@ def run_closed_loop(
         object_size=scene.object.size.copy(),
         object_mass=scene.object.mass,
         object_com=scene.object.com.copy(),
+        object_inertia=scene.object.inertia.copy(),
         t=t_log[:done],
         q=[x[:done] for x in q_log],
         qd=[x[:done] for x in qd_log],

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from qp_stubs import BrokenSolver
 
-from coop_qp.allocators import ALLOCATORS, AllocationProblem, AlphaAllocator
+from coop_qp.allocators import AllocationProblem, AlphaAllocator
 from coop_qp.allocators.qp import QPAllocator, QPAllocatorSettings, allocation_problem
-from coop_qp.controllers import check_allocator
+from coop_qp.allocators.registry import make_allocator
 from coop_qp.controllers.augmented_object import AugmentedObjectController
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
@@ -75,8 +75,7 @@ def _internal(problem: AllocationProblem, wrenches: np.ndarray) -> np.ndarray:
 
 def test_registered_as_qp():
     """``allocator = "qp"`` is known to the registry once the QP module is loaded."""
-    check_allocator("qp")
-    assert isinstance(ALLOCATORS["qp"](), QPAllocator)
+    assert isinstance(make_allocator("qp"), QPAllocator)
 
 
 def test_sums_to_f_o_within_limits_where_alpha_exceeds(heavy_problems):
@@ -86,8 +85,11 @@ def test_sums_to_f_o_within_limits_where_alpha_exceeds(heavy_problems):
     qp, alpha = QPAllocator(), AlphaAllocator()
     bounds = QPAllocatorSettings()
     alpha_peak, qp_peak = 0.0, 0.0
+    relaxed = failed = 0
     for p in heavy_problems:
         a = qp.allocate(p)
+        relaxed += int(a.info["qp_relaxed"])
+        failed += int(a.info["qp_failed"])
         assert a.alpha is None and a.wrenches.shape == (2, 6)
         np.testing.assert_allclose(a.wrenches.sum(axis=0), p.F_o, atol=1e-9 * np.abs(p.F_o).max())
         qp_peak = max(qp_peak, _peak(p, a.wrenches))
@@ -97,7 +99,7 @@ def test_sums_to_f_o_within_limits_where_alpha_exceeds(heavy_problems):
         assert np.max(np.abs(internal[:, 3:])) <= bounds.internal_moment + 1e-6
     assert qp_peak <= 1.0
     assert alpha_peak > 1.1
-    assert qp.stats.calls == len(heavy_problems) and qp.stats.relaxed == qp.stats.failed == 0
+    assert relaxed == failed == 0
 
 
 def test_matches_an_independent_solver(heavy_problems):
@@ -118,7 +120,7 @@ def test_impossible_f_o_gives_way_not_the_limits(heavy_problems):
     big = dataclasses.replace(p, F_o=10.0 * p.F_o)
     qp = QPAllocator()
     a = qp.allocate(big)
-    assert qp.stats.relaxed == 1 and qp.stats.failed == 0
+    assert a.info["qp_relaxed"] == 1.0 and a.info["qp_failed"] == 0.0
     assert _peak(big, a.wrenches) <= 1.0 + 1e-6
     assert qp.solver._solvers  # the relaxation stages ran
     assert np.linalg.norm(a.wrenches.sum(axis=0) - big.F_o) > 0.1 * np.linalg.norm(big.F_o)
@@ -134,5 +136,4 @@ def test_falls_back_to_alpha_when_nothing_solves(heavy_problems):
     p = heavy_problems[0]
     a = qp.allocate(p)
     np.testing.assert_allclose(a.wrenches, AlphaAllocator().allocate(p).wrenches)
-    assert qp.stats.failed == 1
-    assert qp.stats.summary()["qp_failed_ticks"] == 1
+    assert a.info["qp_failed"] == 1.0

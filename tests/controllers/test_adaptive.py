@@ -230,7 +230,7 @@ def test_metrics_carry_estimates_and_force_errors() -> None:
 
 
 def _without_adaptation(sc: Scenario) -> Scenario:
-    params = {**sc.controller.params, "adaptation": False}
+    params = dataclasses.replace(sc.controller.params, adaptation=False)
     return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, params=params))
 
 

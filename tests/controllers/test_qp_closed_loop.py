@@ -19,6 +19,7 @@ from coop_qp.metrics import compute_metrics
 from coop_qp.qp.cooperative.formulation import decode
 from coop_qp.qp.cooperative.model import TickModel
 from coop_qp.qp.solver import Backend, make_solver
+from coop_qp.reports import controller_report
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
@@ -50,7 +51,7 @@ def heavy_qp():
 
     ctrl.tick = tick  # type: ignore[method-assign]
     log = run_closed_loop(make_scene(asm), ctrl, asm.q0, LoopSettings(asm.scenario.duration))
-    return ctrl, ticks, compute_metrics(log, ctrl.summary(log))
+    return ctrl, ticks, compute_metrics(log, controller_report(log, ctrl.params))
 
 
 def test_heavy_task_alpha_exceeds_the_limits():
@@ -106,8 +107,7 @@ def test_heavy_task_qp_allocator_within_limits():
     assert m.status == "ok" and m.allocator == "qp"
     assert m.peak_torque_ratio <= 1.0 and m.saturated_ticks == 0
     assert m.position_error_max_m < 1e-4
-    stats = r.assembly.controller.allocator.stats  # type: ignore[attr-defined]
-    assert stats.failed == 0
+    assert m.extra["qp_allocator_calls"] == m.ticks and m.extra["qp_failed_ticks"] == 0
 
 
 def test_heavy_task_minimax():

@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from coop_qp.api import make_scene
+from coop_qp.controllers.qp import QPParams
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
+from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import Scenario, load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
@@ -32,8 +34,8 @@ SETS = [
 def scenario(task: str, controller: str, torques: str, mass: float) -> Scenario:
     """The task with the controller set and, if ``mass`` > 0, a heavier object (and belief)."""
     sc = load_scenario(task)
-    params = dict(sc.controller.params) if sc.controller.type == controller else {}
-    params["torques"] = torques
+    base = sc.controller.params if sc.controller.type == controller else QPParams()
+    params = dataclasses.replace(base, torques=TorqueFormulation(torques))
     sc = dataclasses.replace(
         sc, controller=dataclasses.replace(sc.controller, type=controller, params=params)
     )

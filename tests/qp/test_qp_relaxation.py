@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from qp_stubs import BrokenSolver
 
-from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams, qp_summary
+from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
 from coop_qp.models.team import TeamState
 from coop_qp.models.trajectory import Reference
 from coop_qp.qp.cooperative.costs import null_projector
@@ -17,6 +17,7 @@ from coop_qp.qp.cooperative.formulation import build_problem, decode
 from coop_qp.qp.problem import Priority
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxingSolver, relaxable_rows
 from coop_qp.qp.solver import Backend, make_solver
+from coop_qp.reports import qp_report
 from coop_qp.scenario.assembly import Assembly
 
 
@@ -200,7 +201,7 @@ def test_summary_counts_relaxed_and_failed_ticks(panda_task):
         },
         internal_wrenches=np.zeros((T, 2, 6)),
     )
-    s = qp_summary(log, QPParams())  # type: ignore[arg-type]
+    s = qp_report(log, QPParams())  # type: ignore[arg-type]
     assert s["qp_iterations_median"] == 2.0
     assert s["qp_solve_time_median_us"] == 100.0
     assert (s["qp_relaxed_ticks"], s["qp_failed_ticks"]) == (2, 1)

@@ -164,10 +164,24 @@ def test_wrong_q0(tmp_path):
 def test_unknown_controller_and_allocator(tmp_path):
     """Unknown controller or allocator names list the known ones."""
     msg = _error(tmp_path, GOOD.replace('type = "augmented_object"', 'type = "magic"'))
-    assert "field 'controller.type': unknown controller 'magic'; known: " in msg
-    msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "beta"'))
-    assert (
-        "field 'controller.allocator': unknown allocator 'beta'; known: " in msg and "alpha" in msg
+    assert msg.endswith(
+        "field 'controller.type': unknown controller 'magic'. "
+        "Known: adaptive, augmented_object, qp, qp_minimax."
+    )
+    msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "alpah"'))
+    assert msg.endswith(
+        "field 'controller.allocator': unknown allocator 'alpah'. "
+        "Known: alpha, equal, non_squeezing, qp. Did you mean 'alpha'?"
+    )
+
+
+def test_adaptive_controller_rejects_three_arms(tmp_path):
+    """The two-arm adaptive controller on a three-arm task is rejected when the file is read."""
+    text = (Path(__file__).parents[2] / "tasks" / "three_arm_box.toml").read_text()
+    msg = _error(tmp_path, text.replace('type = "augmented_object"', 'type = "adaptive"'))
+    assert msg.endswith(
+        "field 'controller.type': the 'adaptive' controller handles at most 2 arms, the task "
+        "has 3; choose another controller or remove arms."
     )
 
 
