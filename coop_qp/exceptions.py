@@ -112,6 +112,15 @@ class ModelMismatchError(CoopQPError):
     """Pinocchio and MuJoCo models of the same robot disagree."""
 
 
+class OutputPathError(CoopQPError):
+    """An output path cannot be written; names the path, what it is for and the fix."""
+
+    def __init__(self, path: str | Path, what: str, problem: str) -> None:
+        self.path = str(path)
+        self.what = what
+        super().__init__(f"{what} {self.path}: {problem}.")
+
+
 class SolverError(CoopQPError):
     """A QP solver failed or returned an answer that is not a solution."""
 
