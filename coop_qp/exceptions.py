@@ -125,14 +125,5 @@ class SolverError(CoopQPError):
     """A QP solver failed or returned an answer that is not a solution."""
 
 
-class InfeasibleProblemError(SolverError):
-    """A QP has no solution; carries the problem and the violated constraints."""
-
-    def __init__(self, message: str, violated: Iterable[str] = (), problem: object = None) -> None:
-        self.violated = list(violated)
-        self.problem = problem
-        super().__init__(message)
-
-
 class OptionalDependencyError(CoopQPError):
     """An optional dependency (e.g. meshcat) is missing."""

@@ -227,10 +227,6 @@ class Robot:
             A_inv=pin.computeMinverse(model, data, q).copy(),
         )
 
-    def passive_torque(self, qd: npt.ArrayLike) -> np.ndarray:
-        """Joint damping torque the URDF declares, ``-D qd`` [N m] (MuJoCo applies it too)."""
-        return -self.damping * np.asarray(qd, dtype=float)
-
     def __repr__(self) -> str:
         t = self.base.translation
         return f"Robot({self.definition.name!r}, name={self.name!r}, base_xyz={t.tolist()})"

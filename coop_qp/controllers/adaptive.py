@@ -43,6 +43,7 @@ import pinocchio as pin
 from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
 from coop_qp.arms.operational import effector_terms
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.gains import NullSpacePosture, PassiveCompensation
 from coop_qp.models.augmented_object import null_space_projector
 from coop_qp.models.closed_chain import OperationalInertiaRate, hand_maps
 from coop_qp.models.grasp import InternalSplit, min_norm_split, squeeze_wrench, two_arm_projector
@@ -61,7 +62,7 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class AdaptiveParams:
+class AdaptiveParams(NullSpacePosture, PassiveCompensation):
     """Gains of the adaptive controller (``[controller]`` table, ``type = "adaptive"``)."""
 
     lam: float = param(10.0, unit="1/s", positive=True, help="position error bandwidth lambda")
@@ -93,13 +94,6 @@ class AdaptiveParams:
     force_control: bool = param(True, help="PI on the internal wrench (false: feedforward only)")
     kf_p: float = param(0.3, nonnegative=True, help="proportional internal-force gain, < 1")
     kf_i: float = param(50.0, unit="1/s", nonnegative=True, help="integral internal-force gain")
-    null_damping: float = param(
-        2.0, unit="N m s/rad", nonnegative=True, help="joint damping in the null space"
-    )
-    posture_gain: float = param(
-        20.0, unit="N m/rad", nonnegative=True, help="pull to the initial posture, null space"
-    )
-    friction_compensation: bool = param(True, help="cancel the URDF joint damping and friction")
 
     def __post_init__(self) -> None:
         if self.kf_p >= 1.0:

@@ -31,6 +31,7 @@ import numpy as np
 from coop_qp.allocators import AllocationProblem, Allocator
 from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.gains import NullSpacePosture, ObjectTracking
 from coop_qp.models.augmented_object import (
     augmented_object,
     null_space_projector,
@@ -43,23 +44,9 @@ from coop_qp.spatial import cross, pose_error
 
 
 @dataclass(frozen=True)
-class AugmentedObjectParams:
+class AugmentedObjectParams(NullSpacePosture, ObjectTracking):
     """Gains of the augmented-object controller (``[controller]`` table)."""
 
-    kp: float = param(400.0, unit="1/s^2", positive=True, help="position stiffness per unit mass")
-    kd: float = param(40.0, unit="1/s", positive=True, help="position damping per unit mass")
-    kp_rot: float = param(400.0, unit="1/s^2", positive=True, help="orientation stiffness")
-    kd_rot: float = param(40.0, unit="1/s", positive=True, help="orientation damping")
-    null_damping: float = param(
-        2.0, unit="N m s/rad", nonnegative=True, help="joint damping in the null space"
-    )
-    posture_gain: float = param(
-        20.0, unit="N m/rad", nonnegative=True, help="pull to the initial posture, null space"
-    )
-    operational_point: np.ndarray | None = param(
-        None, unit="m", length=3, help="object-frame point controlled; default the centre of mass"
-    )
-    friction_compensation: bool = param(True, help="cancel the URDF joint damping and friction")
     pool_arm_gravity: bool = param(
         False,
         help="as printed in the paper: the arms' gravity p_i enters p_s and is shared by the "

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Trajectory
@@ -39,13 +40,9 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class QPParams:
+class QPParams(ObjectTracking):
     """Parameters of the ``qp`` and ``qp_minimax`` controllers (``[controller]`` table)."""
 
-    kp: float = param(400.0, unit="1/s^2", positive=True, help="object position stiffness")
-    kd: float = param(40.0, unit="1/s", positive=True, help="object position damping")
-    kp_rot: float = param(400.0, unit="1/s^2", positive=True, help="object orientation stiffness")
-    kd_rot: float = param(40.0, unit="1/s", positive=True, help="object orientation damping")
     tracking_weight: float = param(
         1e3, unit="s^4/m^2", positive=True, help="weight of the object's linear acceleration error"
     )
@@ -99,10 +96,6 @@ class QPParams:
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
-    operational_point: np.ndarray | None = param(
-        None, unit="m", length=3, help="object-frame point controlled; default the centre of mass"
-    )
-    friction_compensation: bool = param(True, help="cancel the URDF joint friction feed-forward")
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.internal_margin < 1.0:

@@ -75,10 +75,6 @@ class Team:
     def names(self) -> list[str]:
         return [a.name for a in self.arms]
 
-    def with_object(self, obj: RigidObject) -> Team:
-        """The same arms and grasps with another (believed) object."""
-        return Team(self.arms, obj, self.grasps)
-
     def check(self, state: TeamState) -> None:
         """Raise ValueError unless ``state`` matches the team's arms."""
         if len(state.q) != self.n_arms or len(state.qd) != self.n_arms:
@@ -87,10 +83,6 @@ class Team:
             a.check_state(q, qd)
 
     # -- kinematics ---------------------------------------------------------------------------
-
-    def object_pose_from_arm(self, i: int, q: npt.ArrayLike) -> pin.SE3:
-        """Object frame placement implied by arm i's hand pose and its grasp."""
-        return self.arms[i].frame_pose(q) * self._grasp_inv[i]
 
     def hand_target(self, i: int, object_pose: pin.SE3) -> pin.SE3:
         """Where arm i's hand must be for the object to be at ``object_pose``."""

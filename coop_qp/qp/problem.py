@@ -136,16 +136,6 @@ class QPProblem:
     def has_box(self) -> bool:
         return self._has_box
 
-    def variable(self, name: str) -> slice:
-        """The slice of the variable block ``name``."""
-        for v in self.variables:
-            if v.name == name:
-                return v.rows
-        raise KeyError(f"no variable block {name!r}; blocks: {[v.name for v in self.variables]}.")
-
-    def objective(self, x: np.ndarray) -> float:
-        return float(0.5 * x @ self.H @ x + self.g @ x)
-
 
 @dataclass(frozen=True)
 class Residuals:

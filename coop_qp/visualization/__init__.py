@@ -18,7 +18,7 @@ from coop_qp.visualization.arrows import ArrowShape, nice_force_scale
 from coop_qp.visualization.colors import torque_ratio_colours
 from coop_qp.visualization.demo import demo_log
 from coop_qp.visualization.live import LiveViewer
-from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 from coop_qp.visualization.replay import render_html, write_html
 
 __all__ = [
@@ -29,7 +29,7 @@ __all__ = [
     "SceneFrame",
     "SceneStyle",
     "TeamScene",
-    "TeamState",
+    "ViewState",
     "demo_log",
     "feed_log",
     "frame_count",

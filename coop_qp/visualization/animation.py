@@ -26,7 +26,7 @@ from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arrows import nice_force_scale
-from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 
 DEFAULT_FPS = 30.0
 
@@ -68,7 +68,7 @@ class LogFrames:
     fps: float
     ticks: np.ndarray
     times: np.ndarray
-    states: tuple[TeamState, ...]
+    states: tuple[ViewState, ...]
 
     @property
     def count(self) -> int:
@@ -96,7 +96,7 @@ def log_frames(log: RunLog, fps: float = DEFAULT_FPS) -> LogFrames:
     for tick in ticks:
         window = slice(previous + 1, tick + 1) if tick > previous else slice(tick, tick + 1)
         states.append(
-            TeamState(
+            ViewState(
                 q=tuple(np.asarray(q[tick], dtype=float) for q in log.q),
                 object_pose=np.asarray(log.object_pose[tick], dtype=float),
                 forces=np.asarray(log.grasp_wrenches[tick, :, :3], dtype=float),

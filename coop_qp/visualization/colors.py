@@ -45,11 +45,6 @@ def torque_ratio_colours(ratio: npt.ArrayLike) -> np.ndarray:
     return np.stack([np.interp(r, _RATIO_STOPS, _RATIO_COLOURS[:, k]) for k in range(3)], axis=-1)
 
 
-def hex_to_rgb(colour: int) -> np.ndarray:
-    """(3,) RGB in [0, 1] of a ``0xRRGGBB`` integer."""
-    return np.array([(colour >> 16) & 0xFF, (colour >> 8) & 0xFF, colour & 0xFF]) / 255.0
-
-
 def rgb_to_hex(rgb: npt.ArrayLike) -> int:
     """The ``0xRRGGBB`` integer of an RGB colour in [0, 1]."""
     r, g, b = (int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in np.asarray(rgb).ravel()[:3])

@@ -28,7 +28,7 @@ from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import require_meshcat
 from coop_qp.visualization.animation import DEFAULT_FPS, log_commands
-from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, TeamState
+from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 
 
 class _Command:
@@ -196,10 +196,10 @@ class LiveViewer:
         object_pose: pin.SE3 | np.ndarray,
         grasp_wrenches: np.ndarray,
         internal_wrenches: np.ndarray,
-    ) -> TeamState:
+    ) -> ViewState:
         """The state to draw, with the torque peaks since the last update (then reset)."""
         pose = object_pose.homogeneous if isinstance(object_pose, pin.SE3) else object_pose
-        state = TeamState(
+        state = ViewState(
             q=tuple(np.array(x, dtype=float) for x in q),
             object_pose=np.array(pose, dtype=float),
             forces=np.array(np.asarray(grasp_wrenches)[:, :3], dtype=float),
@@ -210,7 +210,7 @@ class LiveViewer:
             p[:] = 0.0
         return state
 
-    def show(self, state: TeamState) -> None:
+    def show(self, state: ViewState) -> None:
         """Draw one state now (sending only what changed since the last one)."""
         if self.scene is None:
             raise RuntimeError("LiveViewer.show before on_start (or play).")

@@ -74,7 +74,7 @@ class SceneStyle:
 
 
 @dataclass(frozen=True)
-class TeamState:
+class ViewState:
     """What the scene shows at one instant.
 
     Attributes:
@@ -218,7 +218,7 @@ class TeamScene:
 
     # --- commands ------------------------------------------------------------------------
 
-    def setup_commands(self, initial: TeamState) -> list[js.Json]:
+    def setup_commands(self, initial: ViewState) -> list[js.Json]:
         """Commands that build the whole scene, placed at ``initial``.
 
         They clear what a previous scene left under ``/meshcat/coop_qp``, set a light
@@ -346,7 +346,7 @@ class TeamScene:
 
     # --- frames --------------------------------------------------------------------------
 
-    def frame(self, state: TeamState) -> SceneFrame:
+    def frame(self, state: ViewState) -> SceneFrame:
         """Node placements and colours showing ``state``."""
         if len(state.q) != len(self.arms) or len(state.torque_ratio) != len(self.arms):
             raise ValueError(f"state has {len(state.q)} arms, the scene {len(self.arms)}.")

@@ -27,7 +27,7 @@ from coop_qp.visualization import (
     LiveViewer,
     SceneStyle,
     TeamScene,
-    TeamState,
+    ViewState,
     demo_log,
     frame_count,
     frame_ticks,
@@ -331,7 +331,7 @@ def test_scene_frame_places_arrows_at_the_grasps_and_colours_the_rings(log: RunL
     scene = scene_for_log(log, SceneStyle(newtons_per_metre=k))
     tick = 123
     ratio = (np.linspace(0, 1, 7), np.full(7, 0.25))
-    state = TeamState(
+    state = ViewState(
         q=tuple(q[tick] for q in log.q),
         object_pose=log.object_pose[tick],
         forces=log.grasp_wrenches[tick, :, :3],
@@ -355,7 +355,7 @@ def test_scene_frame_places_arrows_at_the_grasps_and_colours_the_rings(log: RunL
     np.testing.assert_allclose(frame.transforms[scene.object_path], log.object_pose[tick])
     with pytest.raises(ValueError, match=r"forces must be \(2, 3\)"):
         scene.frame(
-            TeamState(state.q, state.object_pose, np.zeros((3, 3)), np.zeros((2, 3)), ratio)
+            ViewState(state.q, state.object_pose, np.zeros((3, 3)), np.zeros((2, 3)), ratio)
         )
     with pytest.raises(ValueError, match="one grasp per arm"):
         TeamScene([Robot("panda")], [0.1, 0.1, 0.1], [])
