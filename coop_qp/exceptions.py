@@ -26,6 +26,21 @@ class RobotDataError(CoopQPError):
     """The ``example-robot-data`` files cannot be found or read."""
 
 
+class MeshNotFoundError(RobotDataError):
+    """A mesh a URDF names does not resolve to a file."""
+
+    def __init__(self, urdf: Path, link: str, uri: str, searched: Iterable[Path]) -> None:
+        self.urdf = Path(urdf)
+        self.link = link
+        self.uri = uri
+        self.searched = [str(p) for p in searched]
+        super().__init__(
+            f"{self.urdf}: link {link!r} names mesh {uri!r}, which is not a file. Package "
+            f"folders searched: {', '.join(self.searched) or '(none)'}. Add the folder that "
+            f"holds the package to 'package_dirs' in the robot file or to ROS_PACKAGE_PATH."
+        )
+
+
 class UnknownRobotError(CoopQPError):
     """A robot model name is not defined in any robots/ folder."""
 

@@ -14,9 +14,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from coop_qp.exceptions import RobotDataError, RobotDefinitionError, UnknownFrameError
+from coop_qp.exceptions import RobotDefinitionError, UnknownFrameError
 from coop_qp.robot_catalog import RobotDefinition, robot_definition
-from coop_qp.robot_data import resolve_urdf
+from coop_qp.robot_packages import load_model
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -56,17 +56,9 @@ class ArmTerms:
     A_inv: np.ndarray | None = None
 
 
-def _load_urdf_model(definition: RobotDefinition) -> pin.Model:
-    path = resolve_urdf(definition.urdf)
-    try:
-        return pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise RobotDataError(f"Pinocchio cannot read {path}: {exc}") from exc
-
-
 def build_arm_model(definition: RobotDefinition, base: pin.SE3) -> pin.Model:
     """The Pinocchio model of an arm with locked joints removed and its base placed in the world."""
-    full = _load_urdf_model(definition)
+    full = load_model(definition)
     if definition.locked_joints:
         q_ref = pin.neutral(full)
         lock_ids = []
@@ -96,15 +88,23 @@ class Robot:
     """One arm of the team: a Pinocchio model at a base pose.
 
     Args:
-        model_name: a robot definition name (see :func:`coop_qp.robot_catalog.known_robots`).
+        model_name: a robot definition name (see :func:`coop_qp.robot_catalog.known_robots`),
+            or a parsed definition (:func:`coop_qp.robot_catalog.parse_definition`).
         base: base placement in the world; defaults to the identity.
-        name: this arm's name in the team (defaults to ``model_name``).
+        name: this arm's name in the team (defaults to the definition's name).
     """
 
     def __init__(
-        self, model_name: str, base: pin.SE3 | None = None, name: str | None = None
+        self,
+        model_name: str | RobotDefinition,
+        base: pin.SE3 | None = None,
+        name: str | None = None,
     ) -> None:
-        self.definition = robot_definition(model_name)
+        if isinstance(model_name, RobotDefinition):
+            self.definition = model_name
+        else:
+            self.definition = robot_definition(model_name)
+        model_name = self.definition.name
         self.name = name or model_name
         self.base = pin.SE3.Identity() if base is None else base.copy()
         self.model = build_arm_model(self.definition, self.base)
@@ -112,8 +112,15 @@ class Robot:
         self.nq = self.model.nq
         self.nv = self.model.nv
         if self.nq != self.nv:
+            odd = [
+                f"{self.model.names[j]} ({self.model.joints[j].shortname()})"
+                for j in range(1, self.model.njoints)
+                if self.model.joints[j].nq != self.model.joints[j].nv
+            ]
             raise RobotDefinitionError(
-                f"robot {model_name!r}: only arms with one coordinate per joint are supported."
+                f"robot {model_name!r}: only arms with one coordinate per joint are supported "
+                f"(revolute, continuous, prismatic); joints {odd} have more. A floating or "
+                f"planar root joint is not an arm: fix the base with a 'fixed' joint instead."
             )
         self.ee_frame = self.frame_id(self.definition.end_effector)
         if self.definition.home.shape != (self.nv,):

@@ -1,8 +1,10 @@
 """Robot definitions: one TOML file per arm model in a ``robots/`` folder.
 
-A definition says which URDF of ``example-robot-data`` to load, the end-effector frame,
-the joints to lock, a home posture and optional limit overrides. A user adds a robot by
-adding a file to ``robots/`` (or to a folder named in ``COOP_QP_ROBOT_PATH``).
+A definition says which URDF to load (a path relative to the definition file, an absolute
+path, a ``package://`` URI, or a file of ``example-robot-data``'s ``robots/`` folder), the
+folders holding the ROS packages its meshes live in, the end-effector frame, the joints to
+lock, a home posture and optional limit overrides. A user adds a robot by adding a file to
+``robots/`` (or to a folder named in ``COOP_QP_ROBOT_PATH``); see ``docs/robots.md``.
 """
 
 from __future__ import annotations
@@ -50,12 +52,13 @@ class RobotDefinition:
     name: str
     description: str
     maker: str
-    urdf: str  # relative to example-robot-data's robots/ folder
+    urdf: str  # see coop_qp.robot_packages.locate_urdf
     end_effector: str
     home: np.ndarray  # [rad], one value per actuated (not locked) joint
     locked_joints: dict[str, float] = field(default_factory=dict)
     limits: LimitOverrides = field(default_factory=LimitOverrides)
     source: Path | None = None
+    package_dirs: tuple[Path, ...] = ()  # absolute folders that hold ROS packages
 
 
 _FIELDS = {
@@ -67,6 +70,7 @@ _FIELDS = {
     "home",
     "locked_joints",
     "limits",
+    "package_dirs",
 }
 _LIMIT_FIELDS = {"torque", "velocity", "position_lower", "position_upper"}
 
@@ -104,6 +108,18 @@ def parse_definition(path: Path) -> RobotDefinition:
     locked = raw.get("locked_joints", {})
     if not isinstance(locked, dict):
         raise RobotDefinitionError(f"{path}: 'locked_joints' must be a table name = value.")
+    dirs = raw.get("package_dirs", [])
+    if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+        raise RobotDefinitionError(
+            f"{path}: 'package_dirs' must be a list of folder names, got {dirs!r}."
+        )
+    package_dirs = tuple((path.parent / d).resolve() for d in dirs)
+    for given, folder in zip(dirs, package_dirs, strict=True):
+        if not folder.is_dir():
+            raise RobotDefinitionError(
+                f"{path}: package_dirs entry {given!r} is not a folder (resolved to {folder}); "
+                f"paths are relative to the robot file."
+            )
     return RobotDefinition(
         name=str(raw.get("name", path.stem)),
         description=str(raw.get("description", "")),
@@ -114,6 +130,7 @@ def parse_definition(path: Path) -> RobotDefinition:
         locked_joints={str(k): float(v) for k, v in locked.items()},
         limits=limits,
         source=path,
+        package_dirs=package_dirs,
     )
 
 

@@ -18,7 +18,8 @@ import pytest
 
 from coop_qp.exceptions import OptionalDependencyError, RobotDataError
 from coop_qp.robot import Robot
-from coop_qp.robot_data import resolve_urdf
+from coop_qp.robot_catalog import parse_definition
+from coop_qp.robot_packages import collision_geometry
 from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.scene import arm_spec
 from coop_qp.spatial import se3
@@ -39,7 +40,7 @@ from coop_qp.visualization._meshcat import require_meshcat
 from coop_qp.visualization.animation import animation_command
 from coop_qp.visualization.arm_visual import ArmVisual
 from coop_qp.visualization.arrows import ArrowShape, arrow_pose, rotation_onto
-from coop_qp.visualization.meshes import ShapeKind, load_stl, urdf_collision_shapes
+from coop_qp.visualization.meshes import ShapeKind, geometry_shapes, load_stl
 from coop_qp.visualization.observer import feed_log
 
 MISSING_MESHCAT = (
@@ -232,7 +233,7 @@ def test_stl_binary_and_ascii_give_the_same_indexed_mesh(tmp_path: Path) -> None
 def test_panda_mesh_triangles_equal_the_stl_file() -> None:
     """Every triangle of a Panda collision STL, read with struct, is in the indexed mesh."""
     robot = Robot("panda")
-    shapes = urdf_collision_shapes(resolve_urdf(robot.definition.urdf))
+    shapes = geometry_shapes(*collision_geometry(robot.definition))
     link3 = next(s for s in shapes if s.link == "panda_link3")
     data = link3.mesh_file.read_bytes()  # type: ignore[union-attr]
     (count,) = struct.unpack_from("<I", data, 80)
@@ -246,20 +247,28 @@ def test_panda_mesh_triangles_equal_the_stl_file() -> None:
     assert mesh.nbytes < len(data) / 3  # indexed: shared vertices
 
 
-def test_urdf_collision_elements_are_read_with_origins(tmp_path: Path) -> None:
-    """Meshes (relative paths, scale), boxes, cylinders and spheres are read with their origins."""
+def test_collision_geometry_is_read_from_pinocchio_with_link_origins(tmp_path: Path) -> None:
+    """Meshes (relative paths, scale), boxes, cylinders and spheres come from Pinocchio's
+    GeometryModel with their origins in the link frame, also behind a joint with an offset."""
     _write_binary_stl(tmp_path / "cube.stl", _CUBE_CORNERS[np.array(_CUBE_FACES)])
-    urdf = tmp_path / "r.urdf"
-    urdf.write_text(
-        """<robot name="r">
-        <link name="a"><collision><origin xyz="1 2 3" rpy="0 0 1.5707963267948966"/>
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>'
+    )
+    (tmp_path / "r.urdf").write_text(
+        f"""<robot name="r">
+        <link name="a">{inertial}<collision><origin xyz="1 2 3" rpy="0 0 1.5707963267948966"/>
           <geometry><mesh filename="cube.stl" scale="0.5 0.5 0.5"/></geometry></collision>
           <collision><geometry><box size="0.1 0.2 0.3"/></geometry></collision></link>
-        <link name="b"><collision><geometry><cylinder radius="0.05" length="0.4"/></geometry>
-          </collision><collision><geometry><sphere radius="0.07"/></geometry></collision></link>
-        <link name="c"/></robot>"""
+        <link name="b">{inertial}<collision><origin xyz="0.1 0 0"/><geometry>
+          <cylinder radius="0.05" length="0.4"/></geometry></collision>
+          <collision><geometry><sphere radius="0.07"/></geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
+          <origin xyz="0 0 0.5" rpy="0.3 0 0"/><axis xyz="0 0 1"/>
+          <limit lower="-1" upper="1" effort="10" velocity="1"/></joint></robot>"""
     )
-    shapes = urdf_collision_shapes(urdf)
+    (tmp_path / "r.toml").write_text('urdf = "r.urdf"\nend_effector = "b"\nhome = [0.0]\n')
+    shapes = geometry_shapes(*collision_geometry(parse_definition(tmp_path / "r.toml")))
     assert [(s.link, s.kind) for s in shapes] == [
         ("a", ShapeKind.MESH),
         ("a", ShapeKind.BOX),
@@ -269,12 +278,10 @@ def test_urdf_collision_elements_are_read_with_origins(tmp_path: Path) -> None:
     np.testing.assert_allclose(shapes[0].origin[:3, 3], [1, 2, 3])
     np.testing.assert_allclose(shapes[0].origin[:3, 0], [0, 1, 0], atol=1e-12)
     assert shapes[0].size == (0.5, 0.5, 0.5) and shapes[0].mesh_file == tmp_path / "cube.stl"
-    assert shapes[1].size == (0.1, 0.2, 0.3)
-    assert shapes[2].size == (0.05, 0.4) and shapes[3].size == (0.07,)
-    urdf.write_text('<robot name="r"><link name="a"><collision><geometry><capsule/></geometry>'
-                    "</collision></link></robot>")  # fmt: skip
-    with pytest.raises(RobotDataError, match=r"unsupported geometry <capsule>"):
-        urdf_collision_shapes(urdf)
+    np.testing.assert_allclose(shapes[1].size, (0.1, 0.2, 0.3))
+    np.testing.assert_allclose(shapes[2].size, (0.05, 0.4))
+    assert shapes[3].size == (0.07,)
+    np.testing.assert_allclose(shapes[2].origin, se3([0.1, 0, 0], [0, 0, 0]).homogeneous)
 
 
 # --- arm placements against MuJoCo ----------------------------------------------------------

@@ -6,9 +6,9 @@ grasp and one torque actuator per joint whose force range is the joint's torque 
 Choices, and why:
 
 * URDFs are read with ``fusestatic`` and ``inertiafromgeom`` off (and no mass/inertia
-  bounds or balancing), so the bodies and inertias are exactly Pinocchio's. Visual
-  ``.dae`` meshes are dropped; ``package://`` URIs are resolved to the STL collision
-  meshes of example-robot-data.
+  bounds or balancing), so the bodies and inertias are exactly Pinocchio's. The URDF text
+  is :func:`coop_qp.robot_packages.prepare_urdf`'s: visuals dropped, ``package://`` URIs
+  resolved through the robot's package folders, non-STL collision meshes converted to STL.
 * Contacts are disabled: the welds model the grasp, and the arms' own collision meshes
   would otherwise touch the object and each other at the grasp. The meshes stay as geoms
   for visualisation.
@@ -32,7 +32,6 @@ Choices, and why:
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -41,10 +40,10 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from coop_qp.exceptions import ModelMismatchError
+from coop_qp.exceptions import ModelMismatchError, RobotDataError
 from coop_qp.rigid_object import RigidObject
 from coop_qp.robot import Robot
-from coop_qp.robot_data import resolve_package_uris, resolve_urdf
+from coop_qp.robot_packages import prepare_urdf
 from coop_qp.spatial import cross
 
 _COMPILER_TAG = (
@@ -68,11 +67,22 @@ class WeldSettings:
 
 def arm_spec(robot: Robot) -> mujoco.MjSpec:
     """An ``MjSpec`` of one arm read from its URDF, with locked joints welded in place."""
-    text = resolve_urdf(robot.definition.urdf).read_text()
-    text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
-    text = resolve_package_uris(text)
-    text = text.replace("</robot>", _COMPILER_TAG + "</robot>")
-    spec = mujoco.MjSpec.from_string(text)
+    prepared = prepare_urdf(robot.definition)
+    text = prepared.mujoco_xml.replace("</robot>", _COMPILER_TAG + "</robot>")
+    try:
+        spec = mujoco.MjSpec.from_string(text)
+        spec.compile()  # errors named here, with the URDF, not later in the team's scene
+    except ValueError as exc:
+        hint = (
+            " Every moving link needs a positive mass and principal inertias that satisfy the "
+            "triangle inequality: MuJoCo does not fix them here (inertiafromgeom and "
+            "balanceinertia are off, so that its inertias are the URDF's, as Pinocchio's are)."
+            if "mass" in str(exc) or "inertia" in str(exc)
+            else ""
+        )
+        raise RobotDataError(
+            f"MuJoCo cannot load {prepared.path} (robot {robot.definition.name!r}): {exc}.{hint}"
+        ) from exc
     for name, value in robot.definition.locked_joints.items():
         joint = spec.joint(name)
         body = joint.parent

@@ -18,9 +18,9 @@ import pinocchio as pin
 
 from coop_qp.exceptions import RobotDataError
 from coop_qp.robot import Robot
-from coop_qp.robot_data import resolve_urdf
+from coop_qp.robot_packages import collision_geometry
 from coop_qp.visualization.arrows import rotation_onto
-from coop_qp.visualization.meshes import CollisionShape, urdf_collision_shapes
+from coop_qp.visualization.meshes import CollisionShape, geometry_shapes
 
 
 @dataclass(frozen=True)
@@ -52,8 +52,9 @@ class ArmVisual:
     """The drawable links of an arm and their world placements.
 
     Args:
-        robot: the arm; its URDF's ``<collision>`` elements are drawn. The viewer keeps its
-            own Pinocchio data, so it never disturbs the controller's.
+        robot: the arm; the collision ``GeometryModel`` Pinocchio builds from its URDF is
+            drawn. The viewer keeps its own Pinocchio data, so it never disturbs the
+            controller's.
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -61,8 +62,8 @@ class ArmVisual:
         self.model = robot.model
         self.data = robot.model.createData()
         shapes_by_link: dict[str, list[CollisionShape]] = defaultdict(list)
-        urdf = resolve_urdf(robot.definition.urdf)
-        for shape in urdf_collision_shapes(urdf):
+        full_model, geometry = collision_geometry(robot.definition)
+        for shape in geometry_shapes(full_model, geometry):
             shapes_by_link[shape.link].append(shape)
 
         body_frames = {
@@ -71,8 +72,8 @@ class ArmVisual:
         missing = sorted(set(shapes_by_link) - set(body_frames))
         if missing:
             raise RobotDataError(
-                f"{urdf.name}: links {missing} have collision geometry but no body frame in the "
-                f"Pinocchio model of {robot.name!r}."
+                f"links {missing} have collision geometry but no body frame in the Pinocchio "
+                f"model of {robot.name!r}."
             )
 
         pin.forwardKinematics(self.model, self.data, pin.neutral(self.model))

@@ -1,25 +1,26 @@
-"""Collision geometry of a URDF: STL meshes and primitives, read once and shared.
+"""Collision geometry of an arm: STL meshes and primitives, read once and shared.
 
-The viewer draws the URDF's ``<collision>`` elements, the same geometry the MuJoCo scene
-loads (the ``.dae`` visuals are large and MuJoCo cannot read them). STL files are read with
-numpy into an indexed triangle mesh (vertices shared between faces), about four times
-smaller than the STL itself, and cached per (file, scale): two arms of one model share one
-copy.
+The viewer draws the collision ``GeometryModel`` Pinocchio builds from the robot's URDF
+(:func:`coop_qp.robot_packages.collision_geometry`): the same links, placements, mesh files
+and scales the MuJoCo scene loads, so the views cannot disagree (the ``.dae`` visuals are
+large and MuJoCo cannot read them; non-STL collision meshes arrive converted). STL files
+are read with numpy into an indexed triangle mesh (vertices shared between faces), about
+four times smaller than the STL itself, and cached per (file, scale): two arms of one model
+share one copy.
 """
 
 from __future__ import annotations
 
 import enum
 import functools
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+import coal
 import numpy as np
 import pinocchio as pin
 
 from coop_qp.exceptions import RobotDataError
-from coop_qp.robot_data import resolve_package_uris
 
 _STL_HEADER = 80
 _STL_RECORD = 50  # normal (3 float32), 3 vertices (9 float32), attribute (uint16)
@@ -55,7 +56,7 @@ class TriangleMesh:
 
 @dataclass(frozen=True)
 class CollisionShape:
-    """One ``<collision>`` element of a URDF link.
+    """One collision geometry of a link (a URDF ``<collision>`` element).
 
     Attributes:
         link: URDF link name.
@@ -79,79 +80,45 @@ class CollisionShape:
         return load_stl(self.mesh_file, self.size)
 
 
-def _floats(text: str | None, count: int, default: float, where: str) -> tuple[float, ...]:
-    if text is None:
-        return (default,) * count
-    try:
-        values = tuple(float(x) for x in text.split())
-    except ValueError as exc:
-        raise RobotDataError(f"{where}: cannot read numbers from {text!r}.") from exc
-    if len(values) != count:
-        raise RobotDataError(f"{where}: expected {count} numbers, got {text!r}.")
-    return values
+def geometry_shapes(model: pin.Model, geometry: pin.GeometryModel) -> list[CollisionShape]:
+    """The collision shapes of a Pinocchio ``GeometryModel``, placed in their links' frames.
 
+    Each geometry object is attached to a link's body frame (``parentFrame``); its placement,
+    given in the parent joint's frame, is re-expressed in that link frame, which does not
+    change when joints are locked or the base is moved.
 
-def _origin(element: ET.Element | None, where: str) -> np.ndarray:
-    if element is None:
-        return np.eye(4)
-    xyz = _floats(element.get("xyz"), 3, 0.0, where)
-    rpy = _floats(element.get("rpy"), 3, 0.0, where)
-    return pin.SE3(pin.rpy.rpyToMatrix(np.array(rpy)), np.array(xyz)).homogeneous
+    Args:
+        model: the model the geometry was built for (``buildGeomFromUrdf``).
+        geometry: its collision geometry; meshes must be STL files.
 
-
-def _mesh_path(filename: str, urdf_dir: Path, where: str) -> Path:
-    resolved = resolve_package_uris(filename)
-    if resolved.startswith("file://"):
-        resolved = resolved[len("file://") :]
-    if "://" in resolved:
-        raise RobotDataError(f"{where}: cannot resolve mesh URI {filename!r}.")
-    path = Path(resolved)
-    if not path.is_absolute():
-        path = urdf_dir / path
-    if not path.is_file():
-        raise RobotDataError(f"{where}: mesh file {path} does not exist.")
-    if path.suffix.lower() != ".stl":
-        raise RobotDataError(
-            f"{where}: collision mesh {path.name} is not an STL file; only STL meshes are drawn."
-        )
-    return path
-
-
-def urdf_collision_shapes(urdf: Path) -> list[CollisionShape]:
-    """Every ``<collision>`` element of a URDF file, in document order."""
-    try:
-        root = ET.parse(urdf).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise RobotDataError(f"cannot read URDF {urdf}: {exc}") from exc
+    Raises:
+        RobotDataError: a shape the viewer cannot draw (a non-STL mesh, an unknown primitive).
+    """
     shapes = []
-    for link in root.iter("link"):
-        name = link.get("name", "")
-        for k, collision in enumerate(link.findall("collision")):
-            where = f"{urdf.name}: link {name!r}, collision {k}"
-            origin = _origin(collision.find("origin"), where)
-            geometry = collision.find("geometry")
-            if geometry is None or len(geometry) == 0:
-                raise RobotDataError(f"{where}: no <geometry>.")
-            g = geometry[0]
-            if g.tag == "mesh":
-                path = _mesh_path(g.get("filename", ""), urdf.parent, where)
-                scale = _floats(g.get("scale"), 3, 1.0, where)
-                shapes.append(CollisionShape(name, origin, ShapeKind.MESH, scale, path))
-            elif g.tag == "box":
-                size = _floats(g.get("size"), 3, 0.0, where)
-                shapes.append(CollisionShape(name, origin, ShapeKind.BOX, size))
-            elif g.tag == "cylinder":
-                radius = _floats(g.get("radius"), 1, 0.0, where)
-                length = _floats(g.get("length"), 1, 0.0, where)
-                shapes.append(CollisionShape(name, origin, ShapeKind.CYLINDER, radius + length))
-            elif g.tag == "sphere":
-                radius = _floats(g.get("radius"), 1, 0.0, where)
-                shapes.append(CollisionShape(name, origin, ShapeKind.SPHERE, radius))
-            else:
-                raise RobotDataError(
-                    f"{where}: unsupported geometry <{g.tag}>; "
-                    "allowed: mesh, box, cylinder, sphere."
-                )
+    for obj in geometry.geometryObjects:
+        frame = model.frames[obj.parentFrame]
+        where = f"geometry {obj.name!r} of link {frame.name!r}"
+        origin = (frame.placement.inverse() * obj.placement).homogeneous
+        g = obj.geometry
+        if isinstance(g, coal.BVHModelBase):
+            path = Path(obj.meshPath)
+            if path.suffix.lower() != ".stl":
+                raise RobotDataError(f"{where}: mesh {path} is not an STL file.")
+            scale = tuple(float(x) for x in obj.meshScale)
+            shapes.append(CollisionShape(frame.name, origin, ShapeKind.MESH, scale, path))
+        elif isinstance(g, coal.Box):
+            size = tuple(float(x) for x in 2.0 * np.asarray(g.halfSide))
+            shapes.append(CollisionShape(frame.name, origin, ShapeKind.BOX, size))
+        elif isinstance(g, coal.Cylinder):
+            size = (float(g.radius), 2.0 * float(g.halfLength))
+            shapes.append(CollisionShape(frame.name, origin, ShapeKind.CYLINDER, size))
+        elif isinstance(g, coal.Sphere):
+            shapes.append(CollisionShape(frame.name, origin, ShapeKind.SPHERE, (float(g.radius),)))
+        else:
+            raise RobotDataError(
+                f"{where}: unsupported geometry {type(g).__name__}; "
+                "the viewer draws meshes, boxes, cylinders and spheres."
+            )
     return shapes
 
 
