@@ -4,7 +4,7 @@ coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save 
             [--plot DIR] [--html OUT.html] [--view] [--duration S]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--json PATH]
 coop-qp replay RUN.npz --html OUT.html
-coop-qp robots | tasks
+coop-qp robots [--check FILE] | tasks
 """
 
 from __future__ import annotations
@@ -157,6 +157,24 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
+    if args.check:
+        from coop_qp.exceptions import ModelMismatchError
+        from coop_qp.robot_check import check_robot
+
+        check = check_robot(args.check, states=args.states, seed=args.seed)
+        print(check.report())
+        if not check.ok:
+            worst = ", ".join(
+                f"{c.quantity} (max |diff| {c.max_error:.3g} at state {c.worst_state}"
+                + (f", joint {c.worst_joint!r})" if c.worst_joint else ")")
+                for c in check.mismatches
+            )
+            raise ModelMismatchError(
+                f"Pinocchio and MuJoCo disagree on robot {check.robot.definition.name!r} "
+                f"({check.urdf}): {worst}. Look for what one library reads differently from the "
+                f"other in that joint's links: inertial origins, masses, joint axes, mimic tags."
+            )
+        return 0
     from coop_qp.robot import Robot
     from coop_qp.robot_catalog import known_robots
 
@@ -227,7 +245,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", required=True, help="output HTML file")
     p.set_defaults(func=_cmd_replay)
 
-    sub.add_parser("robots", help="list the robot models").set_defaults(func=_cmd_robots)
+    p = sub.add_parser("robots", help="list the robot models, or check one robot file")
+    p.add_argument(
+        "--check",
+        metavar="FILE",
+        help="load a robot file (or name) in Pinocchio and MuJoCo and compare their dynamics",
+    )
+    p.add_argument("--states", type=int, default=20, help="random states to compare at")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random states")
+    p.set_defaults(func=_cmd_robots)
     sub.add_parser("tasks", help="list the shipped tasks").set_defaults(func=_cmd_tasks)
     return parser
 
