@@ -133,7 +133,8 @@ class RobotCheck:
             f"(tolerance {self.tolerance:g} x max(1, largest entry)):"
         )
         for c in self.comparisons:
-            where = f" (state {c.worst_state}" + (f", joint {c.worst_joint!r})" if c.worst_joint else ")")
+            joint = f", joint {c.worst_joint!r}" if c.worst_joint else ""
+            where = f" (state {c.worst_state}{joint})"
             lines.append(
                 f"    {c.quantity:<16} max |diff| {c.max_error:9.2e} [{_UNITS[c.quantity]}]  "
                 f"{'ok' if c.ok else 'MISMATCH' + where}"
@@ -212,18 +213,16 @@ def compare_with_mujoco(
         max_error = max(e for e, _, _ in rows)
         scale = max(s for _, s, _ in rows)
         placement = name == "hand placement"
-        joint = "" if placement else robot.joint_names[rows[worst][2]]
+        joint_name = "" if placement else robot.joint_names[rows[worst][2]]
         ok = all(e <= tolerance * max(1.0, s) for e, s, _ in rows)
-        out.append(Comparison(name, max_error, scale, worst, joint, ok))
+        out.append(Comparison(name, max_error, scale, worst, joint_name, ok))
     return tuple(out)
 
 
 def _workspace(robot: Robot, samples: int, rng: np.random.Generator) -> Workspace:
     lo = np.maximum(robot.limits.position_lower, -np.pi)
     hi = np.minimum(robot.limits.position_upper, np.pi)
-    points = np.array(
-        [robot.frame_pose(rng.uniform(lo, hi)).translation for _ in range(samples)]
-    )
+    points = np.array([robot.frame_pose(rng.uniform(lo, hi)).translation for _ in range(samples)])
     return Workspace(
         samples=samples,
         reach=float(np.linalg.norm(points, axis=1).max()),

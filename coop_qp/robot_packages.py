@@ -30,6 +30,7 @@ differ only where the two libraries model a joint differently:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -53,10 +54,8 @@ def package_search_path(definition: RobotDefinition) -> tuple[Path, ...]:
     """Folders searched for ``package://`` URIs, first match wins (see module docstring)."""
     paths = list(definition.package_dirs)
     paths += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    try:
+    with contextlib.suppress(RobotDataError):  # a robot of the user's own needs none
         paths.append(robots_directory().parent.parent)  # .../share, holds example-robot-data/
-    except RobotDataError:
-        pass  # a robot of the user's own needs no example-robot-data
     unique: list[Path] = []
     for p in paths:
         if p not in unique:
@@ -157,13 +156,14 @@ def stl_mesh(path: Path) -> Path:
         ) from exc
     try:
         mesh = trimesh.load(str(path), force="mesh")
-        data = mesh.export(file_type="stl")
+        faces = len(getattr(mesh, "faces", ()))
+        data = mesh.export(file_type="stl") if faces else b""  # type: ignore[call-arg]
     except Exception as exc:  # trimesh raises many types; this is the library boundary
         raise RobotDataError(
             f"cannot convert mesh {path} to STL with trimesh ({type(exc).__name__}: {exc}); "
             f"export it as STL and point the URDF at that file."
         ) from exc
-    if not isinstance(data, bytes) or len(mesh.faces) == 0:
+    if not isinstance(data, bytes) or not data:
         raise RobotDataError(f"mesh {path} holds no triangles; trimesh found nothing to convert.")
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(f".{os.getpid()}.tmp")

@@ -114,7 +114,9 @@ def test_check_passes_for_the_package_arm(my_arm: Path) -> None:
 
 def test_dae_collision_mesh_is_converted_once_by_content(my_arm: Path, mesh_cache: Path) -> None:
     """The .dae collision mesh becomes a cached STL named by its SHA-256, with the STL's triangles."""
-    dae = my_arm.parent.parent / "pkgs" / "my_arm_description" / "meshes" / "collision" / "wrist3.dae"
+    dae = (
+        my_arm.parent.parent / "pkgs" / "my_arm_description" / "meshes" / "collision" / "wrist3.dae"
+    )
     converted = stl_mesh(dae)
     assert converted.parent == mesh_cache / "meshes"
     assert converted.stem == hashlib.sha256(b"coop_qp-stl-1" + dae.read_bytes()).hexdigest()
@@ -138,14 +140,13 @@ def test_viewer_mujoco_and_pinocchio_read_the_same_meshes(my_arm: Path) -> None:
     assert drawn == files and len(files) == 7
     assert any("/cache" in f for f in files)  # wrist3.dae, converted
     mujoco_files = {
-        mesh.file for mesh in mujoco.MjSpec.from_string(prepare_urdf(robot.definition).mujoco_xml).meshes
+        mesh.file
+        for mesh in mujoco.MjSpec.from_string(prepare_urdf(robot.definition).mujoco_xml).meshes
     }
     assert mujoco_files == set(files)
     parent = mujoco.MjSpec()
     wxyz = pin.Quaternion(base.rotation)
-    frame = parent.worldbody.add_frame(
-        pos=base.translation, quat=[wxyz.w, wxyz.x, wxyz.y, wxyz.z]
-    )
+    frame = parent.worldbody.add_frame(pos=base.translation, quat=[wxyz.w, wxyz.x, wxyz.y, wxyz.z])
     parent.attach(arm_spec(robot), frame=frame, prefix="a/")
     m = parent.compile()
     d = mujoco.MjData(m)
@@ -165,7 +166,9 @@ def test_ros_package_path_is_honoured(my_arm: Path, monkeypatch: pytest.MonkeyPa
     bare.write_text(my_arm.read_text().replace('package_dirs = ["../pkgs"]\n', ""))
     with pytest.raises(MeshNotFoundError):
         prepare_urdf(parse_definition(bare))
-    monkeypatch.setenv("ROS_PACKAGE_PATH", str(my_arm.parent.parent / "pkgs" / "my_arm_description"))
+    monkeypatch.setenv(
+        "ROS_PACKAGE_PATH", str(my_arm.parent.parent / "pkgs" / "my_arm_description")
+    )
     assert Robot(parse_definition(bare)).nv == 6
 
 
@@ -215,25 +218,34 @@ def test_bad_robot_files_are_named(tmp_path: Path) -> None:
 def test_mimic_joints_must_be_locked(tmp_path: Path) -> None:
     """An unlocked mimic joint is rejected with the fix; locked, the arm loads with 5 joints."""
     robot_file = _build_package(tmp_path, mimic=True)
-    with pytest.raises(RobotDefinitionError, match=r"joint 'wrist_3_joint' of my_arm.urdf mimics 'wrist_2_joint'.*locked_joints = \{ wrist_3_joint = 0.0 \}"):
+    with pytest.raises(
+        RobotDefinitionError,
+        match=r"joint 'wrist_3_joint' of my_arm.urdf mimics 'wrist_2_joint'.*locked_joints = \{ wrist_3_joint = 0.0 \}",
+    ):
         Robot(parse_definition(robot_file))
     robot_file.write_text(
         robot_file.read_text().replace(
-            f"home = {_HOME}", "locked_joints = { wrist_3_joint = 0.0 }\nhome = [0.0, -1.571, 1.571, -1.571, -1.571]"
+            f"home = {_HOME}",
+            "locked_joints = { wrist_3_joint = 0.0 }\nhome = [0.0, -1.571, 1.571, -1.571, -1.571]",
         )
     )
     check = check_robot(robot_file, states=5)
     assert check.ok and check.robot.nv == 5
 
 
-def test_check_command_exit_codes(my_arm: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_check_command_exit_codes(
+    my_arm: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """`robots --check` exits 0 for a good file and 2 with a message for a massless moving link."""
     assert main(["robots", "--check", str(my_arm), "--states", "5"]) == 0
     assert "result: ok" in capsys.readouterr().out
     urdf = my_arm.parent.parent / "pkgs/my_arm_description/urdf/my_arm.urdf"
     text = urdf.read_text()
     start = text.index('<link name="forearm_link">')
-    inertial = text.index("<inertial>", start), text.index("</inertial>", start) + len("</inertial>")
+    inertial = (
+        text.index("<inertial>", start),
+        text.index("</inertial>", start) + len("</inertial>"),
+    )
     (tmp_path / "arm.urdf").write_text(text[: inertial[0]] + text[inertial[1] :])
     (tmp_path / "arm.toml").write_text(
         my_arm.read_text()
@@ -242,7 +254,9 @@ def test_check_command_exit_codes(my_arm: Path, tmp_path: Path, capsys: pytest.C
     )
     assert main(["robots", "--check", str(tmp_path / "arm.toml")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"coop-qp: error: MuJoCo cannot load {tmp_path / 'arm.urdf'} (robot 'my_arm'): ")
+    assert err.startswith(
+        f"coop-qp: error: MuJoCo cannot load {tmp_path / 'arm.urdf'} (robot 'my_arm'): "
+    )
     assert "Every moving link needs a positive mass" in err
 
 
@@ -253,7 +267,12 @@ def test_check_reports_a_perturbed_model() -> None:
     from coop_qp.simulation.scene import Scene
 
     robot = Robot("ur5")
-    scene = Scene([robot], RigidObject.box(0.5, [0.05] * 3), robot.frame_pose(robot.home), [pin.SE3.Identity()])
+    scene = Scene(
+        [robot],
+        RigidObject.box(0.5, [0.05] * 3),
+        robot.frame_pose(robot.home),
+        [pin.SE3.Identity()],
+    )
     scene.model.body_mass[scene.model.body("arm0/forearm_link").id] *= 1.01
     rng = np.random.default_rng(1)
     states = [(rng.uniform(-np.pi, np.pi, 6), rng.normal(0, 1, 6)) for _ in range(3)]
@@ -262,3 +281,31 @@ def test_check_reports_a_perturbed_model() -> None:
     assert not result["bias torques"].ok
     assert result["hand placement"].ok and result["hand Jacobian"].ok
     assert result["gravity torques"].worst_joint in ("shoulder_lift_joint", "elbow_joint")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["augmented_object", "qp", "adaptive"])
+def test_task_with_the_package_arm_runs_and_replays(
+    my_arm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, controller: str
+) -> None:
+    """Two package arms carry the two-UR5 box under every controller, as the UR5s do; the
+    replay page holds one node per drawn link of both arms."""
+    from coop_qp.api import run
+    from coop_qp.scenario import find_task
+    from coop_qp.visualization import write_html
+
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(my_arm.parent))
+    task = tmp_path / "two_my_arm_box.toml"
+    task.write_text(
+        find_task("two_ur5_box").read_text().replace('model = "ur5"', 'model = "my_arm"')
+    )
+    result = run(task, controller=controller, duration=1.0)
+    assert result.metrics.status == "ok"
+    reference = run("two_ur5_box", controller=controller, duration=1.0)
+    assert result.metrics.position_error_max_m == pytest.approx(
+        reference.metrics.position_error_max_m, rel=1e-6, abs=1e-9
+    )
+    if controller == "augmented_object":
+        page = write_html(result.log, tmp_path / "replay.html").read_text()
+        for arm in ("left", "right"):
+            assert f"/meshcat/coop_qp/arms/{arm}/wrist_3_link" in page
