@@ -284,7 +284,7 @@ def test_check_reports_a_perturbed_model() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["augmented_object", "qp", "adaptive"])
+@pytest.mark.parametrize("controller", ["augmented_object", "qp", "qp_minimax", "adaptive"])
 def test_task_with_the_package_arm_runs_and_replays(
     my_arm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, controller: str
 ) -> None:
