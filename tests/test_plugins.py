@@ -64,7 +64,7 @@ def _cli(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
 def test_entry_point_allocator_runs_from_the_command_line(tmp_path):
     """An allocator declared in another package's entry points is selectable by name and runs
     a MuJoCo closed loop whose object wrench the first arm carries (sum F_oi = F_o holds)."""
-    env = _install(tmp_path, '[coop_qp.allocators]\nleader = my_split:LeaderAllocator\n')
+    env = _install(tmp_path, "[coop_qp.allocators]\nleader = my_split:LeaderAllocator\n")
     out = tmp_path / "leader.json"
     done = _cli(env, "run", "two_panda_box", "--allocator", "leader", "--duration", "0.3", "-q",
                 "--json", str(out))  # fmt: skip
@@ -76,7 +76,7 @@ def test_entry_point_allocator_runs_from_the_command_line(tmp_path):
 
 def test_malformed_entry_point_is_named(tmp_path):
     """An entry point that is not an Allocator is reported with its package and target."""
-    env = _install(tmp_path, '[coop_qp.allocators]\nbroken = my_split:NOT_AN_ALLOCATOR\n')
+    env = _install(tmp_path, "[coop_qp.allocators]\nbroken = my_split:NOT_AN_ALLOCATOR\n")
     done = _cli(env, "run", "two_panda_box", "--allocator", "broken", "--duration", "0.01", "-q")
     assert done.returncode == 2
     assert "Traceback" not in done.stderr
