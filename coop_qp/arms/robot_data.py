@@ -14,8 +14,6 @@ from pathlib import Path
 
 from coop_qp.exceptions import RobotDataError
 
-_PACKAGE_URI = "package://example-robot-data/robots/"
-
 
 @functools.cache
 def robots_directory() -> Path:
@@ -55,8 +53,3 @@ def resolve_urdf(relative: str) -> Path:
     if not path.is_file():
         raise RobotDataError(f"example-robot-data has no file {relative!r} (looked for {path}).")
     return path
-
-
-def resolve_package_uris(urdf_text: str) -> str:
-    """Replace ``package://example-robot-data/robots/`` mesh URIs by absolute paths."""
-    return urdf_text.replace(_PACKAGE_URI, str(robots_directory()) + os.sep)
