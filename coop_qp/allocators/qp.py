@@ -60,6 +60,70 @@ class QPAllocatorSettings:
     tolerances: Tolerances = field(default_factory=Tolerances)
 
 
+def torque_ratio_rows(problem: AllocationProblem, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The torque ratios as affine functions of the stacked shares.
+
+    Returns:
+        ``M`` (sum n_i, n) and ``r0`` (sum n_i,) with ``tau_ij / taubar_ij = (M x)_j + r0_j``
+        [-], ``x[6i:6i+6] = F_oi`` [N; N m] (the first ``6N`` of the ``n`` variables) and
+        ``tau_i = J_i^T F_oi + base_i`` (:class:`~coop_qp.allocators.AllocationProblem`).
+    """
+    bases = problem.base_torques or tuple(np.zeros(J.shape[1]) for J in problem.jacobians)
+    rows, r0 = [], []
+    for i, (J, limit, base) in enumerate(
+        zip(problem.jacobians, problem.torque_limits, bases, strict=True)
+    ):
+        s = 1.0 / np.asarray(limit, dtype=float)
+        M = np.zeros((J.shape[1], n))
+        M[:, 6 * i : 6 * i + 6] = s[:, None] * J.T
+        rows.append(M)
+        r0.append(s * base)
+    return np.vstack(rows), np.concatenate(r0)
+
+
+def add_internal_wrench_bounds(
+    b: ProblemBuilder,
+    problem: AllocationProblem,
+    force: float,
+    moment: float,
+    internal_rows: np.ndarray | None = None,
+) -> None:
+    """``|(P F_c)_k| <= bound_k`` (priority ``INTERNAL_WRENCH``) over the stacked shares (the
+    first ``6N`` variables of ``b``): internal force within ``force`` [N], moment within
+    ``moment`` [N m], with ``F_c,i = W(O - p_i) (F_oi - own_i)`` (module docstring)."""
+    n_arms = problem.n_arms
+    pts = np.asarray(problem.grasp_points, dtype=float)
+    P = non_squeezing_projector(pts)
+    R = P / internal_scales(n_arms, force, moment)[:, None]
+    keep = independent_rows(P) if internal_rows is None else internal_rows
+    shift = np.zeros((6 * n_arms, b.n))
+    own = np.zeros(6 * n_arms)
+    for i in range(n_arms):
+        sl = slice(6 * i, 6 * i + 6)
+        shift[sl, sl] = wrench_shift(problem.point - pts[i])
+        own[sl] = problem.own_wrenches[i]
+    M = R[keep] @ shift
+    c = M[:, : 6 * n_arms] @ own
+    ones = np.ones(keep.size)
+    b.add_inequality("internal_wrench", M, c - ones, c + ones, Priority.INTERNAL_WRENCH)
+
+
+def add_sum_equality(b: ProblemBuilder, problem: AllocationProblem) -> float:
+    """``sum_i F_oi = F_o`` (priority ``TRACKING``: gives way first), rows divided by
+    ``f_ref = max(|f_o|, 1 N)``; returns ``f_ref`` [N]."""
+    f_ref = max(float(np.linalg.norm(problem.F_o[:3])), 1.0)
+    S = np.zeros((6, b.n))
+    for i in range(problem.n_arms):
+        S[:, 6 * i : 6 * i + 6] = np.eye(6) / f_ref
+    b.add_equality("tracking", S, problem.F_o / f_ref, Priority.TRACKING)
+    return f_ref
+
+
+def share_blocks(n_arms: int) -> tuple[Block, ...]:
+    """The named variable blocks ``F_o:i`` of the stacked shares."""
+    return tuple(Block(f"F_o:{i}", 6 * i, 6 * i + 6) for i in range(n_arms))
+
+
 def allocation_problem(
     problem: AllocationProblem,
     settings: QPAllocatorSettings,
@@ -67,44 +131,17 @@ def allocation_problem(
 ) -> QPProblem:
     """The allocation QP of one tick (module docstring); ``internal_rows`` are the bounded
     rows of the internal-wrench projector (default :func:`independent_rows`)."""
-    n_arms = problem.n_arms
-    n = 6 * n_arms
-    F = [slice(6 * i, 6 * i + 6) for i in range(n_arms)]
-    b = ProblemBuilder(n, tuple(Block(f"F_o:{i}", s.start, s.stop) for i, s in enumerate(F)))
-    f_ref = max(float(np.linalg.norm(problem.F_o[:3])), 1.0)
-    S = np.zeros((6, n))
-    for sl in F:
-        S[:, sl] = np.eye(6) / f_ref
-    b.add_equality("tracking", S, problem.F_o / f_ref, Priority.TRACKING)
-    bases = problem.base_torques or tuple(np.zeros(J.shape[1]) for J in problem.jacobians)
-    rows, lo, hi, t_rows, t0 = [], [], [], [], []
-    for i, (J, limit, base) in enumerate(
-        zip(problem.jacobians, problem.torque_limits, bases, strict=True)
-    ):
-        s = 1.0 / np.asarray(limit, dtype=float)
-        M = np.zeros((J.shape[1], n))
-        M[:, F[i]] = s[:, None] * J.T
-        rows.append(M)
-        lo.append(-(1.0 - TORQUE_MARGIN) - s * base)
-        hi.append((1.0 - TORQUE_MARGIN) - s * base)
-        t_rows.append(M)
-        t0.append(s * base)
-    b.add_inequality("torque_limits", np.vstack(rows), np.concatenate(lo), np.concatenate(hi))
+    n = 6 * problem.n_arms
+    b = ProblemBuilder(n, share_blocks(problem.n_arms))
+    f_ref = add_sum_equality(b, problem)
+    M, r0 = torque_ratio_rows(problem, n)
+    limit = 1.0 - TORQUE_MARGIN
+    b.add_inequality("torque_limits", M, -limit - r0, limit - r0)
     if settings.internal_force is not None and settings.internal_moment is not None:
-        pts = np.asarray(problem.grasp_points, dtype=float)
-        P = non_squeezing_projector(pts)
-        R = P / internal_scales(n_arms, settings.internal_force, settings.internal_moment)[:, None]
-        keep = independent_rows(P) if internal_rows is None else internal_rows
-        shift = np.zeros((n, n))
-        own = np.zeros(n)
-        for i in range(n_arms):
-            shift[F[i], F[i]] = wrench_shift(problem.point - pts[i])
-            own[F[i]] = problem.own_wrenches[i]
-        M = R[keep] @ shift
-        c = M @ own
-        ones = np.ones(keep.size)
-        b.add_inequality("internal_wrench", M, c - ones, c + ones, Priority.INTERNAL_WRENCH)
-    b.add_least_squares_full(np.vstack(t_rows), -np.concatenate(t0), settings.effort_weight)
+        add_internal_wrench_bounds(
+            b, problem, settings.internal_force, settings.internal_moment, internal_rows
+        )
+    b.add_least_squares_full(M, -r0, settings.effort_weight)
     b.add_diagonal(slice(0, n), settings.regularization / f_ref**2)
     return b.build()
 
