@@ -26,11 +26,13 @@ import numpy.typing as npt
 from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
 
 
-def effort_ratios(problem: AllocationProblem) -> np.ndarray:
-    """``r_i`` (N,): largest torque ratio arm i would need to produce ``F_o`` alone."""
+def effort_ratios(problem: AllocationProblem, wrench: np.ndarray | None = None) -> np.ndarray:
+    """``r_i`` (N,): largest torque ratio arm i would need to produce ``wrench`` (default
+    ``F_o``) [N; N m] at the operational point alone."""
+    F = problem.F_o if wrench is None else wrench
     return np.array(
         [
-            float(np.max(np.abs(J.T @ problem.F_o) / limit))
+            float(np.max(np.abs(J.T @ F) / limit))
             for J, limit in zip(problem.jacobians, problem.torque_limits, strict=True)
         ]
     )

@@ -4,73 +4,18 @@ and the internal-wrench bounds, where alpha exceeds a limit."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
-import pytest
+from allocation_problems import internal_wrench, peak_ratio
 from qp_stubs import BrokenSolver
 
-from coop_qp.allocators import AllocationProblem, AlphaAllocator
+from coop_qp.allocators import AlphaAllocator
 from coop_qp.allocators.qp import QPAllocator, QPAllocatorSettings, allocation_problem
 from coop_qp.allocators.registry import make_allocator
-from coop_qp.controllers.augmented_object import AugmentedObjectController
-from coop_qp.models.grasp import split_wrenches
-from coop_qp.models.team import TeamState
 from coop_qp.qp.solver import Backend, make_solver
-from coop_qp.scenario.assembly import assemble
-from coop_qp.scenario.task_file import load_scenario
-from coop_qp.spatial import wrench_shift
 
-DATA = Path(__file__).parents[1] / "data" / "qp_states.npz"
-
-
-def _split(v: np.ndarray, dofs: list[int]) -> tuple[np.ndarray, ...]:
-    return tuple(np.split(v, np.cumsum(dofs)[:-1]))
-
-
-@pytest.fixture(scope="module")
-def heavy_problems() -> list[AllocationProblem]:
-    """The augmented-object controller's allocation problems on the heavy task, at states
-    recorded during the move (0.3 s to 1.9 s)."""
-    task = assemble(load_scenario("heavy_two_panda"), "augmented_object")
-    ctrl = task.controller
-    assert isinstance(ctrl, AugmentedObjectController)
-    dofs = task.team.dofs
-    with np.load(DATA) as data:
-        t, q, qd, q0 = (data[f"heavy_minimax/{k}"] for k in ("t", "q", "qd", "q0"))
-    ctrl.reset(TeamState(_split(q0, dofs), _split(np.zeros_like(q0), dofs)))
-    out = []
-    for tk, qk, qdk in zip(t, q, qd, strict=True):
-        cmd, _, _ = ctrl.object_command(float(tk), TeamState(_split(qk, dofs), _split(qdk, dofs)))
-        out.append(cmd.problem)
-    return out
-
-
-def _torques(problem: AllocationProblem, wrenches: np.ndarray) -> list[np.ndarray]:
-    return [
-        J.T @ w + base
-        for J, w, base in zip(problem.jacobians, wrenches, problem.base_torques, strict=True)
-    ]
-
-
-def _peak(problem: AllocationProblem, wrenches: np.ndarray) -> float:
-    return max(
-        float(np.max(np.abs(tau) / lim))
-        for tau, lim in zip(_torques(problem, wrenches), problem.torque_limits, strict=True)
-    )
-
-
-def _internal(problem: AllocationProblem, wrenches: np.ndarray) -> np.ndarray:
-    """Internal part of the grasp wrenches the allocation makes the hands apply (package
-    decomposition): share minus own effector dynamics, moved to the grasp point."""
-    pts = problem.grasp_points
-    grasp = np.array(
-        [
-            wrench_shift(problem.point - p) @ (w - own)
-            for p, w, own in zip(pts, wrenches, problem.own_wrenches, strict=True)
-        ]
-    )
-    return split_wrenches(grasp, pts).internal
+_peak = peak_ratio
+_internal = internal_wrench
 
 
 def test_registered_as_qp():
