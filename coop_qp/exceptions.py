@@ -63,6 +63,20 @@ class UnknownNameError(CoopQPError):
         super().__init__(f"unknown {kind} {name!r}. {_suggest(name, self.known)}")
 
 
+class AllocatorNotUsedError(CoopQPError):
+    """An allocator was named for a controller that does not share ``F_o`` through one."""
+
+    def __init__(self, controller: str, allocator: str, allocating: Iterable[str]) -> None:
+        self.controller = controller
+        self.allocator = allocator
+        self.allocating = sorted(allocating)
+        super().__init__(
+            f"controller {controller!r} does not use an allocator, so allocator {allocator!r} "
+            f"would be ignored. Controllers that use one: {', '.join(self.allocating)}. "
+            f"Drop the allocator, or choose one of those controllers."
+        )
+
+
 class PluginError(CoopQPError):
     """A third-party entry point (controller or allocator) cannot be loaded or is malformed."""
 

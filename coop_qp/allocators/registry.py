@@ -13,9 +13,13 @@ from dataclasses import dataclass
 
 from coop_qp.allocators.allocator import Allocator
 from coop_qp.allocators.alpha import AlphaAllocator
+from coop_qp.allocators.alpha_load import AlphaLoadAllocator
 from coop_qp.allocators.equal import EqualAllocator
+from coop_qp.allocators.min_torque import MinTorqueAllocator
 from coop_qp.allocators.non_squeezing import NonSqueezingAllocator
+from coop_qp.allocators.pinv import PinvAllocator
 from coop_qp.allocators.qp import QPAllocator
+from coop_qp.allocators.qp_minimax import QPMinimaxAllocator
 from coop_qp.exceptions import UnknownNameError
 from coop_qp.plugins import load_entry_points
 
@@ -38,9 +42,13 @@ def _summary(cls: object) -> str:
 
 BUILTIN_ALLOCATORS: tuple[type[Allocator], ...] = (
     AlphaAllocator,
+    AlphaLoadAllocator,
     EqualAllocator,
+    MinTorqueAllocator,
     NonSqueezingAllocator,
+    PinvAllocator,
     QPAllocator,
+    QPMinimaxAllocator,
 )
 
 

@@ -13,8 +13,8 @@ import pinocchio as pin
 from coop_qp.allocators.registry import make_allocator
 from coop_qp.arms.robot import Robot
 from coop_qp.controllers.controller import Controller
-from coop_qp.controllers.registry import controller_entry
-from coop_qp.exceptions import ScenarioError, UnreachableGraspError
+from coop_qp.controllers.registry import controller_entry, controller_registry
+from coop_qp.exceptions import AllocatorNotUsedError, ScenarioError, UnreachableGraspError
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.models.team import Team
 from coop_qp.models.trajectory import Hold, MinimumJerk, SumOfSines, Trajectory
@@ -100,13 +100,20 @@ def assemble(
     Another controller than the task's runs with its own defaults, not the task's gains
     (``qp`` and ``qp_minimax`` share a parameter class but not their tuning).
 
+    The task file's ``allocator`` is kept for a controller that uses none (it serves when
+    another controller is chosen); an explicit ``allocator`` for such a controller is an error.
+
     Raises:
         UnknownNameError: ``controller`` or ``allocator`` is not a registered name.
+        AllocatorNotUsedError: ``allocator`` is given and the controller uses no allocator.
         ScenarioError: the task cannot be assembled (an unreachable grasp, a bad ``q0``).
     """
     spec = scenario.controller
     ctype = controller or spec.type
     entry = controller_entry(ctype)
+    if allocator is not None and not entry.uses_allocator:
+        allocating = [e.name for e in controller_registry().values() if e.uses_allocator]
+        raise AllocatorNotUsedError(ctype, allocator, allocating)
     params = spec.params if ctype == spec.type else entry.params()
     alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]

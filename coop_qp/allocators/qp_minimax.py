@@ -1,0 +1,140 @@
+"""The minimax QP allocator: share ``F_o`` so that the largest torque ratio is smallest.
+
+The allocator counterpart of the ``qp_minimax`` controller (:mod:`coop_qp.controllers.qp`),
+over the shares only. Variables: ``F_oi`` (6 per arm) [N; N m] at the operational point O,
+world axes, and the peak ratio ``t`` [-]; ``tau_i = J_i^T F_oi + base_i`` [N m] includes each
+arm's gravity, null-space and passive terms (:class:`~coop_qp.allocators.AllocationProblem`).
+
+    minimize    w_t t + w_e sum_ij (tau_ij / taubar_ij)^2 + eps (|F / f_ref|^2 + t^2)
+    subject to  sum_i F_oi = F_o                          (TRACKING: gives way first)
+                -t <= tau_ij / taubar_ij <= t,  0 <= t <= 1   (hard: the torque limits)
+                |(P F_c)_k| <= bound_k                    (INTERNAL_WRENCH)
+
+with ``F_c`` and ``P`` as in :mod:`~coop_qp.allocators.qp`. The minimax problem alone is a
+linear program whose optimum is rarely unique (only the joints at the peak are fixed); the
+small effort term picks the least-effort optimum and keeps the Hessian positive definite. It
+costs at most ``w_e / w_t sum (tau/taubar)^2`` of the peak, evaluated at any exact minimax
+optimum (tested against an LP). This is the question alpha's equal effort approximates
+(Khatib 1988, eqs. 30-37), asked with the torques the arms need for themselves included.
+If no relaxation solves, the alpha allocation is returned and the failure counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
+from coop_qp.allocators.alpha import AlphaAllocator
+from coop_qp.allocators.qp import (
+    TORQUE_MARGIN,
+    add_internal_wrench_bounds,
+    add_sum_equality,
+    share_blocks,
+    torque_ratio_rows,
+)
+from coop_qp.models.grasp import non_squeezing_projector
+from coop_qp.qp.builder import ProblemBuilder
+from coop_qp.qp.cooperative.model import independent_rows
+from coop_qp.qp.problem import INF, Block, QPProblem
+from coop_qp.qp.relaxation import RelaxingSolver
+from coop_qp.qp.solver import Backend, Tolerances, make_solver
+
+
+@dataclass(frozen=True)
+class QPMinimaxAllocatorSettings:
+    """Settings of :class:`QPMinimaxAllocator` (the registry builds it with these defaults).
+
+    Attributes:
+        peak_weight: ``w_t``, weight of the peak ratio ``t`` [-].
+        effort_weight: ``w_e``, weight of ``sum (tau/taubar)^2`` [-]; ``<< w_t``: it only
+            breaks ties between minimax optima.
+        regularization: ``eps`` [-], ``f_ref = max(|f_o|, 1 N)``.
+        internal_force: bound on each internal force component [N] (None: off).
+        internal_moment: bound on each internal moment component [N m].
+        solver: backend.
+        tolerances: solver tolerances.
+    """
+
+    peak_weight: float = 1.0
+    effort_weight: float = 1e-2
+    regularization: float = 1e-8
+    internal_force: float | None = 20.0
+    internal_moment: float | None = 5.0
+    solver: Backend = Backend.PROXQP
+    tolerances: Tolerances = field(default_factory=Tolerances)
+
+    def __post_init__(self) -> None:
+        for name in ("peak_weight", "effort_weight", "regularization"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(
+                    f"QPMinimaxAllocatorSettings.{name} must be positive, got {value!r}."
+                )
+
+
+def minimax_problem(
+    problem: AllocationProblem,
+    settings: QPMinimaxAllocatorSettings,
+    internal_rows: np.ndarray | None = None,
+) -> QPProblem:
+    """The minimax allocation QP of one tick (module docstring) over ``[F_o1..F_oN, t]``;
+    ``internal_rows`` are the bounded rows of the internal-wrench projector."""
+    n_shares = 6 * problem.n_arms
+    n = n_shares + 1
+    t = slice(n_shares, n)
+    b = ProblemBuilder(n, (*share_blocks(problem.n_arms), Block("t", n_shares, n)))
+    f_ref = add_sum_equality(b, problem)
+    M, r0 = torque_ratio_rows(problem, n)
+    peak = np.zeros_like(M)
+    peak[:, n_shares] = 1.0
+    free = np.full(r0.size, INF)
+    b.add_inequality("peak_upper", M - peak, -free, -r0)
+    b.add_inequality("peak_lower", M + peak, -r0, free)
+    b.set_bounds(t, 0.0, 1.0 - TORQUE_MARGIN)
+    if settings.internal_force is not None and settings.internal_moment is not None:
+        add_internal_wrench_bounds(
+            b, problem, settings.internal_force, settings.internal_moment, internal_rows
+        )
+    b.add_linear(t, settings.peak_weight)
+    b.add_least_squares_full(M, -r0, settings.effort_weight)
+    b.add_diagonal(slice(0, n_shares), settings.regularization / f_ref**2)
+    b.add_diagonal(t, settings.regularization)
+    return b.build()
+
+
+class QPMinimaxAllocator(Allocator):
+    """The largest torque ratio minimized, under the torque limits and internal-wrench bounds.
+
+    Args:
+        settings: weights, bounds and solver; defaults are what ``allocator = "qp_minimax"``
+            uses.
+    """
+
+    name = "qp_minimax"
+
+    def __init__(self, settings: QPMinimaxAllocatorSettings | None = None) -> None:
+        self.settings = settings or QPMinimaxAllocatorSettings()
+        s = self.settings
+        self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
+        self._fallback = AlphaAllocator()
+        self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
+
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        if self._rows is None:
+            self._rows = independent_rows(non_squeezing_projector(problem.grasp_points))
+        result = self.solver.solve(minimax_problem(problem, self.settings, self._rows))
+        info = {
+            "qp_iterations": float(result.iterations),
+            "qp_solve_time_us": result.solve_time_us,
+            "qp_relaxed": float(result.level > 0),
+            "qp_failed": float(not result.found),
+        }
+        if not result.found:
+            fallback = self._fallback.allocate(problem)
+            return Allocation(wrenches=fallback.wrenches, alpha=fallback.alpha, info=info)
+        x = result.solution.x
+        return Allocation(
+            wrenches=x[: 6 * problem.n_arms].reshape(problem.n_arms, 6).copy(), info=info
+        )
