@@ -171,7 +171,8 @@ def test_unknown_controller_and_allocator(tmp_path):
     msg = _error(tmp_path, GOOD.replace('allocator = "alpha"', 'allocator = "alpah"'))
     assert msg.endswith(
         "field 'controller.allocator': unknown allocator 'alpah'. "
-        "Known: alpha, equal, non_squeezing, qp. Did you mean 'alpha'?"
+        "Known: alpha, alpha_load, equal, min_torque, non_squeezing, pinv, qp, qp_minimax. "
+        "Did you mean 'alpha'?"
     )
 
 
