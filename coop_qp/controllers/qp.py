@@ -53,7 +53,7 @@ class QPParams(ObjectTracking):
         1.0, unit="-", nonnegative=True, help="weight of sum (tau/tau_limit)^2"
     )
     posture_weight: float = param(
-        1.0, unit="s^4/rad^2", nonnegative=True, help="weight of the null-space posture task"
+        1.0, unit="s^4/rad^2", nonnegative=True, help="weight of the null-space posture cost"
     )
     posture_kp: float = param(25.0, unit="1/s^2", nonnegative=True, help="posture stiffness")
     posture_kd: float = param(10.0, unit="1/s", nonnegative=True, help="posture damping")

@@ -88,7 +88,7 @@ BUILTIN_CONTROLLERS: tuple[ControllerEntry, ...] = (
         "qp",
         QPParams,
         _qp,
-        summary="whole-body QP: object task, effort and posture costs under torque limits",
+        summary="whole-body QP: object tracking, effort and posture costs under torque limits",
     ),
     ControllerEntry(
         "qp_minimax",

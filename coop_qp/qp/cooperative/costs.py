@@ -46,7 +46,7 @@ class CostWeights:
 
 
 def add_tracking(b: ProblemBuilder, layout: Layout, tick: TickModel, weights: np.ndarray) -> None:
-    """``sum_k w_k (a_k - F*_k)^2``: the object pose task, a soft acceleration target."""
+    """``sum_k w_k (a_k - F*_k)^2``: the object pose cost, a soft acceleration target."""
     b.add_least_squares(layout.a, np.eye(6), tick.object.desired_acceleration, weights)
 
 
@@ -71,7 +71,7 @@ def add_posture(
     b: ProblemBuilder, layout: Layout, tick: TickModel, weight: float, kp: float, kd: float
 ) -> None:
     """``w |N_i (qdd_i - qdd_i*)|^2`` per arm: hold the initial posture in the null space
-    (no effect on the object task; nothing at all for non-redundant arms)."""
+    (no effect on the object; nothing at all for non-redundant arms)."""
     if weight <= 0:
         return
     for i, arm in enumerate(tick.arms):

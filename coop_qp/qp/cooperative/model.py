@@ -169,7 +169,7 @@ def tick_model(
         state: measured joint state.
         reference: desired object frame motion at this tick.
         point: operational point O in the object frame [m].
-        Kp: (6,) stiffness [1/s^2], Kd: (6,) damping [1/s] of the object task.
+        Kp: (6,) stiffness [1/s^2], Kd: (6,) damping [1/s] of the object tracking.
         q_posture: per arm, the posture held in the null space [rad].
         friction_compensation: cancel the URDF dry friction feed-forward.
         internal_body: the internal-wrench projector for the grasp points in the object
