@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from coop_qp.metrics import Metrics, compute_metrics
+import numpy as np
+
+from coop_qp.allocators.registry import allocator_entry
+from coop_qp.controllers.registry import controller_entry
+from coop_qp.exceptions import OptionError, UnknownNameError
+from coop_qp.metrics import Metrics, compute_metrics, json_safe
 from coop_qp.reports import controller_report
 from coop_qp.scenario.assembly import Assembly, assemble
-from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
+from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario, tick_count
 from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import RunObserver
@@ -23,6 +32,112 @@ class RunResult:
     metrics: Metrics
     log: RunLog
     assembly: Assembly
+
+    def to_dict(self) -> dict[str, Any]:
+        """The metrics and the provenance of the run, JSON-safe (non-finite numbers as None)."""
+        out: dict[str, Any] = json_safe(self.metrics.to_dict())
+        out["provenance"] = json_safe(self.log.provenance)
+        return out
+
+
+def check_overrides(
+    scenario: Scenario,
+    controller: str | None = None,
+    allocator: str | None = None,
+    duration: float | None = None,
+    labels: tuple[str, str, str] = ("controller", "allocator", "duration"),
+) -> None:
+    """Check the names and the duration that override a task's, before anything is built.
+
+    Args:
+        scenario: the task they apply to.
+        controller, allocator: registry names, or None to keep the task's.
+        duration: [s], or None to keep the task's.
+        labels: how the messages name the three (the CLI gives its option names).
+
+    Raises:
+        OptionError: an unknown name (the message lists the known ones), a controller that
+            cannot handle the task's number of arms, or a duration that is not positive and
+            finite, shorter than one step or too long for the run log.
+    """
+    if controller is not None:
+        try:
+            entry = controller_entry(controller)
+        except UnknownNameError as exc:
+            raise OptionError(labels[0], str(exc)) from exc
+        n = len(scenario.arms)
+        if entry.max_arms is not None and n > entry.max_arms:
+            raise OptionError(
+                labels[0],
+                f"the {controller!r} controller handles at most {entry.max_arms} arms, task "
+                f"{scenario.name!r} has {n}; choose another controller.",
+            )
+    if allocator is not None:
+        try:
+            allocator_entry(allocator)
+        except UnknownNameError as exc:
+            raise OptionError(labels[1], str(exc)) from exc
+    if duration is not None:
+        try:
+            tick_count(duration, scenario.dt)
+        except ValueError as exc:
+            raise OptionError(labels[2], str(exc)) from exc
+
+
+def _plain(value: Any) -> Any:
+    """Parameters as JSON-able values (dataclasses, enums and arrays unpacked)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
+    """What produced a run: task file (path and text), controller and allocator with their
+    parameters, dt and duration [s], package and simulator versions, UTC time."""
+    import mujoco
+    import pinocchio
+
+    from coop_qp import __version__
+
+    sc = assembly.scenario
+    allocator = getattr(assembly.controller, "allocator", None)
+    text = None
+    if sc.path is not None:
+        try:
+            text = Path(sc.path).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            text = None
+    return {
+        "task": sc.name,
+        "task_file": str(sc.path) if sc.path is not None else None,
+        "task_file_text": text,
+        "controller": assembly.controller.name,
+        "controller_params": _plain(assembly.params),
+        "allocator": getattr(allocator, "name", None),
+        "allocator_params": _plain(
+            {k: v for k, v in vars(allocator).items() if not k.startswith("_")}
+            if allocator is not None
+            else {}
+        ),
+        "dt": sc.dt,
+        "duration": duration,
+        "coop_qp_version": __version__,
+        "mujoco_version": mujoco.__version__,
+        "pinocchio_version": pinocchio.__version__,
+        "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
 
 
 def make_scene(assembly: Assembly) -> Scene:
@@ -55,14 +170,20 @@ def run(
         observers: run observers (e.g. a live viewer).
         progress: show a progress bar.
 
+    Raises:
+        OptionError: a bad ``controller``, ``allocator`` or ``duration`` (see
+            :func:`check_overrides`), before anything is simulated.
+        ScenarioError: the task file is invalid or cannot be assembled.
+
     Returns:
         The metrics, the log and the assembled objects. A run that diverges or whose
         controller fails returns normally, with ``metrics.status`` saying what went wrong.
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    check_overrides(scenario, controller, allocator, duration)
     assembly = assemble(scenario, controller, allocator)
     scene = make_scene(assembly)
-    settings = LoopSettings(duration=duration or scenario.duration)
+    settings = LoopSettings(duration=scenario.duration if duration is None else duration)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -88,5 +209,6 @@ def run(
     finally:
         if bar is not None:
             bar.close()
+    log.provenance = provenance(assembly, settings.duration)
     metrics = compute_metrics(log, controller_report(log, assembly.params))
     return RunResult(metrics=metrics, log=log, assembly=assembly)

@@ -5,33 +5,113 @@ coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save 
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--json PATH]
 coop-qp replay RUN.npz --html OUT.html
 coop-qp robots | tasks
+coop-qp --version
+
+Exit codes: 0 the run ended ok; 1 the run failed (its status says how); 2 bad input (a task
+or robot file, an option, an output path, a run log), with a message naming it; 3 an
+internal error, with a request to report it and the path of the saved traceback;
+130 interrupted (Ctrl-C); 141 the reader of stdout went away (``| head``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import datetime
+import os
 import sys
+import tempfile
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from coop_qp.exceptions import CoopQPError
-from coop_qp.metrics import json_default
+from coop_qp.exceptions import CoopQPError, OptionError
+from coop_qp.metrics import to_json
+from coop_qp.outputs import atomic_write_text, check_output_path
+
+EXIT_OK = 0  # the run ended with status ok
+EXIT_RUN_FAILED = 1  # the run ended, with a status that says what went wrong
+EXIT_BAD_INPUT = 2  # a task/robot file, an option, an output path or a run log is wrong
+EXIT_INTERNAL = 3  # a bug in coop_qp: a traceback is saved for the report
+EXIT_INTERRUPTED = 130  # Ctrl-C
+EXIT_BROKEN_PIPE = 141  # stdout closed by its reader (128 + SIGPIPE, as a shell reports)
+
+EXIT_CODES_HELP = f"""exit codes:
+  {EXIT_OK}    the run ended with status ok
+  {EXIT_RUN_FAILED}    the run ended with another status (saturated, diverged, ...)
+  {EXIT_BAD_INPUT}    bad input: a task or robot file, an option, an output path, a run log
+  {EXIT_INTERNAL}    internal error: please report it with the traceback file it names
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
+  {EXIT_BROKEN_PIPE}  the reader of the output went away (e.g. '| head')"""
 
 
 def write_json(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=json_default) + "\n")
+    """Write metrics as strict JSON (non-finite numbers as ``null``), atomically."""
+    atomic_write_text(path, to_json(data))
+
+
+def _say(text: str) -> None:
+    """Print a line; if the reader of stdout has gone (``| head``), go on silently.
+
+    The command still writes its files: losing the terminal must not lose the outputs.
+    """
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        _silence_stdout()
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that later prints and the exit flush do not fail."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def _run_outputs(args: argparse.Namespace) -> dict[str, Path]:
+    """Check (and create the folders of) every output path of ``run`` before simulating."""
+    from coop_qp.simulation.log import RunLog
+
+    out: dict[str, Path] = {}
+    if args.json:
+        out["json"] = check_output_path(args.json, "--json")
+    if args.save:
+        out["save"] = check_output_path(RunLog.save_path(args.save), "--save")
+    if args.plot:
+        out["plot"] = check_output_path(args.plot, "--plot", folder=True)
+    if args.html:
+        out["html"] = check_output_path(args.html, "--html")
+    return out
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from coop_qp.api import run
+    from coop_qp.api import check_overrides, run
+    from coop_qp.controllers.registry import controller_entry
     from coop_qp.metrics import format_summary
+    from coop_qp.scenario.task_file import load_scenario
     from coop_qp.simulation.observer import RunObserver
 
+    scenario = load_scenario(args.task)
+    check_overrides(
+        scenario,
+        args.controller,
+        args.allocator,
+        args.duration,
+        labels=("--controller", "--allocator", "--duration"),
+    )
+    ctype = args.controller or scenario.controller.type
+    if args.allocator and not controller_entry(ctype).uses_allocator:
+        raise OptionError(
+            "--allocator",
+            f"the {ctype!r} controller does not use an allocator; leave --allocator out or "
+            f"choose --controller augmented_object.",
+        )
+    outputs = _run_outputs(args)
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -40,35 +120,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
         viewer = LiveViewer(realtime_factor=1.0)
         observers.append(viewer)
     result = run(
-        args.task,
+        scenario,
         controller=args.controller,
         allocator=args.allocator,
         duration=args.duration,
         observers=observers,
         progress=not args.quiet,
     )
-    print(format_summary(result.metrics))
-    if args.json:
-        write_json(Path(args.json), result.metrics.to_dict())
-        print(f"metrics written to {args.json}")
-    if args.save:
-        path = result.log.save(args.save)
-        print(f"run log written to {path}")
-    if args.plot:
-        from coop_qp.plotting import plot_run
+    _say(format_summary(result.metrics))
+    if "json" in outputs:
+        write_json(outputs["json"], result.to_dict())
+        _say(f"metrics written to {outputs['json']}")
+    if "save" in outputs:
+        path = result.log.save(outputs["save"])
+        _say(f"run log written to {path}")
+    if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
+        print(
+            "coop-qp: the run stopped before its first tick: no plot or replay to write.",
+            file=sys.stderr,
+        )
+    else:
+        if "plot" in outputs:
+            from coop_qp.plotting import plot_run
 
-        for path in plot_run(result.log, Path(args.plot)):
-            print(f"plot written to {path}")
-    if args.html:
-        from coop_qp.visualization import write_html
+            for path in plot_run(result.log, outputs["plot"]):
+                _say(f"plot written to {path}")
+        if "html" in outputs:
+            from coop_qp.visualization import write_html
 
-        path = write_html(result.log, Path(args.html))
-        print(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+            path = write_html(result.log, outputs["html"])
+            _say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.
         viewer.play(result.log)
         input("The run is on the Meshcat page; press Enter to quit. ")
-    return 0 if result.metrics.status == "ok" else 1
+    return EXIT_OK if result.metrics.status == "ok" else EXIT_RUN_FAILED
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -151,50 +237,78 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from coop_qp.simulation.log import RunLog
     from coop_qp.visualization import write_html
 
+    html = check_output_path(args.html, "--html")
     log = RunLog.load(args.run)
-    path = write_html(log, Path(args.html))
-    print(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
-    return 0
+    path = write_html(log, html)
+    _say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+    return EXIT_OK
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
     from coop_qp.arms.catalog import known_robots
     from coop_qp.arms.robot import Robot
 
-    print(f"{'name':<10} {'joints':>6}  {'redundant':<9}  {'end effector':<16} description")
+    _say(f"{'name':<10} {'joints':>6}  {'redundant':<9}  {'end effector':<16} description")
+    broken = []
     for name in known_robots():
-        r = Robot(name)
-        print(
+        try:
+            r = Robot(name)
+        except CoopQPError as exc:
+            broken.append(f"{name}: {exc}")
+            continue
+        _say(
             f"{name:<10} {r.nv:>6}  {'yes' if r.is_redundant else 'no':<9}  "
             f"{r.definition.end_effector:<16} {r.definition.description}"
         )
-    return 0
+    for line in broken:
+        print(f"coop-qp: broken robot file {line}", file=sys.stderr)
+    return EXIT_BAD_INPUT if broken else EXIT_OK
 
 
 def _cmd_tasks(args: argparse.Namespace) -> int:
     from coop_qp.scenario.task_file import find_task, known_tasks, load_scenario
 
+    broken = []
     for name in known_tasks():
-        sc = load_scenario(find_task(name))
+        try:
+            sc = load_scenario(find_task(name))
+        except CoopQPError as exc:
+            broken.append(str(exc))
+            continue
         arms = ", ".join(a.model for a in sc.arms)
-        print(f"{name:<22} {sc.duration:5.1f} s  [{arms}]  {sc.controller.type}: {sc.description}")
-    return 0
+        _say(f"{name:<22} {sc.duration:5.1f} s  [{arms}]  {sc.controller.type}: {sc.description}")
+    for line in broken:
+        print(f"coop-qp: broken task file {line}", file=sys.stderr)
+    return EXIT_BAD_INPUT if broken else EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from coop_qp import __version__
     from coop_qp.scenario.task_file import DEFAULT_TASK
 
     parser = argparse.ArgumentParser(
         prog="coop-qp",
         description="Cooperative manipulation: several arms carrying one object, in MuJoCo.",
+        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"coop-qp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("run", help="simulate one task with its controller in the loop")
+    p = sub.add_parser(
+        "run",
+        help="simulate one task with its controller in the loop",
+        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("task", nargs="?", default=DEFAULT_TASK, help="task name in tasks/ or a path")
     p.add_argument("--controller", help="override the task's controller type")
     p.add_argument("--allocator", help="override the task's allocator (alpha, equal, ...)")
-    p.add_argument("--duration", type=float, help="override the task's duration [s]")
+    p.add_argument(
+        "--duration",
+        type=_float,
+        help="override the task's duration [s] (positive, at least one step)",
+    )
     p.add_argument("--json", help="write the metrics to this JSON file")
     p.add_argument("--save", help="write the full run log to this .npz file (for replay)")
     p.add_argument("--plot", help="write PNG plots of the run into this folder")
@@ -233,17 +347,76 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _float(text: str) -> float:
+    """argparse type for a number; the range is checked against the task (one message)."""
     try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def choices_help() -> str:
+    """The controllers (with their parameters) and the allocators, from the registries."""
+    from coop_qp.allocators.registry import allocator_registry
+    from coop_qp.controllers.registry import controller_registry
+    from coop_qp.params import describe
+
+    lines = ["controllers (--controller, [controller] type):"]
+    for name, entry in controller_registry().items():
+        uses = " (uses an allocator)" if entry.uses_allocator else ""
+        lines.append(f"  {name:<18} {entry.summary}{uses}")
+        for pname, default, unit, text in describe(entry.params):
+            unit_text = f" [{unit}]" if unit else ""
+            lines.append(f"      {pname} = {default}{unit_text}  {text}".rstrip())
+    lines.append("allocators (--allocator, [controller] allocator):")
+    for name, alloc in allocator_registry().items():
+        lines.append(f"  {name:<18} {alloc.summary}")
+    return "\n".join(lines)
+
+
+def _internal_error(exc: BaseException) -> int:
+    """Save the traceback to a file, print one line asking for a report; exit code 3."""
+    text = "".join(traceback.format_exception(exc))
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = Path(tempfile.gettempdir()) / f"coop_qp-crash-{stamp}-{os.getpid()}.txt"
+    try:
+        atomic_write_text(path, f"coop-qp {' '.join(sys.argv[1:])}\n\n{text}")
+        where = f"the traceback is in {path}"
+    except OSError:
+        where = "the traceback could not be saved"
+        sys.stderr.write(text)
+    print(
+        f"coop-qp: internal error ({type(exc).__name__}: {exc}); this is a bug in coop_qp, "
+        f"please report it on the coop_qp issue tracker with the command line; {where}.",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (see ``EXIT_CODES_HELP``).
+
+    Every error of coop_qp becomes one line naming what is wrong and exit code 2; anything
+    else is a bug: exit code 3, with the traceback saved to a file. argparse's own usage
+    errors also exit with 2.
+    """
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return int(args.func(args))
     except CoopQPError as exc:
         print(f"coop-qp: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("coop-qp: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    except SystemExit:
+        raise  # argparse: --help, --version (0) and usage errors (2)
+    except Exception as exc:
+        return _internal_error(exc)
 
 
 if __name__ == "__main__":

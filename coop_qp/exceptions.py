@@ -18,6 +18,11 @@ def _suggest(name: str, known: Iterable[str]) -> str:
     return f"Known: {', '.join(known)}.{hint}"
 
 
+def _length(metres: float) -> str:
+    """A distance for a message, in mm, with enough digits never to read as 0.0."""
+    return f"{metres * 1e3:.1f} mm" if metres >= 1e-3 else f"{metres * 1e3:.2g} mm"
+
+
 class CoopQPError(Exception):
     """Root of every error raised by coop_qp."""
 
@@ -40,7 +45,41 @@ class UnknownRobotError(CoopQPError):
 
 
 class RobotDefinitionError(CoopQPError):
-    """A robot definition file is malformed."""
+    """A robot definition file is malformed; the message names the file and the field."""
+
+
+class InputError(CoopQPError, ValueError):
+    """A value given to the Python API or on the command line is out of its domain.
+
+    Also a :class:`ValueError`, so callers that caught the bare ``ValueError`` of earlier
+    releases keep working.
+    """
+
+
+class OptionError(InputError):
+    """A command-line option (or the matching :func:`coop_qp.run` argument) is invalid."""
+
+    def __init__(self, option: str, problem: str) -> None:
+        self.option = option
+        self.problem = problem
+        super().__init__(f"{option}: {problem}")
+
+
+class StateError(InputError):
+    """A joint state given to a robot has the wrong size or non-finite values."""
+
+
+class RunLogError(CoopQPError):
+    """A saved run log cannot be read: names the file and what is wrong with it."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"run log {self.path}: {problem}")
+
+
+class ViewerError(CoopQPError):
+    """The live viewer (Meshcat) cannot start, e.g. no free port."""
 
 
 class UnknownFrameError(CoopQPError):
@@ -87,8 +126,8 @@ class UnreachableGraspError(CoopQPError):
         self.orientation_error = orientation_error
         super().__init__(
             f"the grasp of robot {robot!r} is unreachable: the closest configuration within the "
-            f"joint limits misses it by {position_error * 1e3:.1f} mm and "
-            f"{orientation_error:.3f} rad. Move the arm's base closer to the object, change the "
+            f"joint limits misses it by {_length(position_error)} and "
+            f"{orientation_error:.3g} rad. Move the arm's base closer to the object, change the "
             f"grasp, or give 'q0' explicitly."
         )
 

@@ -4,11 +4,15 @@ Tracking errors compare the object frame measured in MuJoCo (free body) with the
 one. Internal wrenches are the null-space part of the weld wrenches measured in MuJoCo
 (non-squeezing decomposition, :mod:`coop_qp.models.grasp`); per tick their size is the RMS over
 grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded torques
-(before MuJoCo clamps them at the actuator limits).
+(before MuJoCo clamps them at the actuator limits). A joint-limit tick is one where some
+joint is more than :data:`JOINT_LIMIT_TOLERANCE` past its position limit (MuJoCo's limits
+are stiff constraints, so only a run that fights them gets there).
 """
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -18,6 +22,7 @@ import pinocchio as pin
 from coop_qp.simulation.log import RunLog
 
 WINDOW = 2.0  # [s] for the first/last error windows
+JOINT_LIMIT_TOLERANCE = 1e-3  # [rad or m] past a position limit counts as a violation
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,8 @@ class Metrics:
     tick_time_p99_us: float
     arms: dict[str, ArmMetrics]
     extra: dict[str, Any] = field(default_factory=dict)
+    joint_limit_ticks: int = 0  # ticks with a joint past its position limit
+    joint_limit_excess_max: float = 0.0  # [rad or m] the largest excess past a limit
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -97,6 +104,15 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
         joint = int(np.unravel_index(np.argmax(ratio), ratio.shape)[1]) if ratio.size else -1
         arms[rec.name] = ArmMetrics(arm_peak, _rms(ratio), f"j{joint + 1}")
         peak = max(peak, arm_peak) if ratio.size else peak
+    beyond = np.zeros(log.ticks, dtype=bool)
+    excess_max = 0.0
+    for rec, q in zip(log.arms, log.q, strict=True):
+        if rec.position_lower is None or rec.position_upper is None or not q.size:
+            continue
+        excess = np.maximum(rec.position_lower - q, q - rec.position_upper)
+        excess = np.where(np.isfinite(excess), excess, -np.inf)  # unlimited joints
+        beyond |= np.any(excess > JOINT_LIMIT_TOLERANCE, axis=1)
+        excess_max = max(excess_max, float(np.max(excess)))
     us = log.tick_time * 1e6
     return Metrics(
         task=log.task,
@@ -119,6 +135,8 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
         tick_time_p99_us=float(np.percentile(us, 99)) if us.size else float("nan"),
         arms=arms,
         extra=extra or {},
+        joint_limit_ticks=int(beyond.sum()),
+        joint_limit_excess_max=max(excess_max, 0.0),
     )
 
 
@@ -136,7 +154,8 @@ def format_summary(m: Metrics) -> str:
         f"max {m.orientation_error_max_rad:8.5f} rad",
         f"  internal wrench (welds) rms {m.internal_force_rms_N:8.3f} N    "
         f"{m.internal_torque_rms_Nm:8.3f} N m",
-        f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}",
+        f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}"
+        f"   joint-limit ticks {m.joint_limit_ticks}",
         f"  controller tick median {m.tick_time_median_us:.0f} us   "
         f"p99 {m.tick_time_p99_us:.0f} us",
         "  arm            peak |tau|/limit (joint)   rms |tau|/limit",
@@ -161,3 +180,27 @@ def json_default(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"cannot write {type(value).__name__} as JSON")
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with numpy types unpacked and non-finite floats replaced by None.
+
+    JSON has no NaN or infinity (``json.dumps`` would write the bare words ``NaN`` and
+    ``Infinity``, which strict readers reject): a metric that has no value is ``null``.
+    """
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def to_json(value: Any) -> str:
+    """Strict JSON text of metrics (non-finite numbers as ``null``), indented, newline-ended."""
+    return json.dumps(json_safe(value), indent=2, allow_nan=False, default=json_default) + "\n"

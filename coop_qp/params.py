@@ -146,5 +146,6 @@ def describe(cls: type) -> list[tuple[str, str, str, str]]:
     rows = []
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc,operator]
-        rows.append((f.name, repr(default), f.metadata.get("unit", ""), f.metadata.get("help", "")))
+        shown = repr(default.value) if isinstance(default, enum.Enum) else repr(default)
+        rows.append((f.name, shown, f.metadata.get("unit", ""), f.metadata.get("help", "")))
     return rows

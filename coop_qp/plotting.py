@@ -17,6 +17,7 @@ import numpy as np
 
 from coop_qp.metrics import WINDOW, tracking_errors
 from coop_qp.models.grasp import internal_magnitudes, paper_projector
+from coop_qp.outputs import atomic_path
 from coop_qp.simulation.log import RunLog
 
 _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
@@ -106,7 +107,8 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
     Args:
         result_or_log: a :class:`~coop_qp.api.RunResult` or a
             :class:`~coop_qp.simulation.log.RunLog`.
-        directory: where to write (created if needed).
+        directory: where to write (created if needed); each PNG is written under a
+            temporary name and renamed into place.
     """
     import matplotlib
 
@@ -245,6 +247,9 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
     fig.tight_layout()
     name = f"{log.task or 'run'}_{log.controller}".replace("/", "_")
     path = directory / f"{name}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return [path]

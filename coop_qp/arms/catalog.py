@@ -71,27 +71,65 @@ _FIELDS = {
 _LIMIT_FIELDS = {"torque", "velocity", "position_lower", "position_upper"}
 
 
-def _vector(path: Path, key: str, value: object) -> np.ndarray:
-    if not isinstance(value, list) or not all(isinstance(x, int | float) for x in value):
-        raise RobotDefinitionError(f"{path}: '{key}' must be a list of numbers, got {value!r}.")
-    return np.array(value, dtype=float)
+def _fail(path: Path, key: str, problem: str) -> RobotDefinitionError:
+    where = f"{path}: field '{key}'" if key else str(path)
+    return RobotDefinitionError(f"{where}: {problem}")
+
+
+def _vector(path: Path, key: str, value: object, positive: bool = False) -> np.ndarray:
+    """A list of numbers [SI]: no NaN; with ``positive``, finite and > 0."""
+    if not isinstance(value, list) or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in value
+    ):
+        raise _fail(path, key, f"must be a list of numbers, got {value!r}.")
+    arr = np.array(value, dtype=float)
+    if arr.size == 0:
+        raise _fail(path, key, "must not be empty.")
+    if np.any(np.isnan(arr)):
+        raise _fail(path, key, f"must not contain NaN, got {value!r}.")
+    if positive and not np.all(np.isfinite(arr) & (arr > 0)):
+        raise _fail(path, key, f"must be positive and finite, got {value!r}.")
+    return arr
+
+
+def _string(path: Path, raw: dict[str, object], key: str, default: str | None = None) -> str:
+    if key not in raw:
+        if default is None:
+            raise _fail(path, key, "required field is missing.")
+        return default
+    value = raw[key]
+    if not isinstance(value, str) or (default is None and not value):
+        raise _fail(path, key, f"must be a non-empty string, got {value!r}.")
+    return value
 
 
 def parse_definition(path: Path) -> RobotDefinition:
-    """Read and check one robot definition file."""
+    """Read and check one robot definition file.
+
+    Raises:
+        RobotDefinitionError: unreadable or invalid TOML, an unknown or missing field, or a
+            field of the wrong type or range; the message names the file and the field.
+    """
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise RobotDefinitionError(f"{path}: not valid TOML ({exc}).") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotDefinitionError(f"{path}: cannot be read ({exc}).") from exc
     unknown = set(raw) - _FIELDS
     if unknown:
         raise RobotDefinitionError(
             f"{path}: unknown field(s) {sorted(unknown)}; allowed: {sorted(_FIELDS)}."
         )
-    for key in ("urdf", "end_effector", "home"):
-        if key not in raw:
-            raise RobotDefinitionError(f"{path}: missing required field '{key}'.")
+    if "home" not in raw:
+        raise _fail(path, "home", "required field is missing.")
     limits_raw = raw.get("limits", {})
+    if not isinstance(limits_raw, dict):
+        raise _fail(
+            path,
+            "limits",
+            f"must be a table [limits] with any of {sorted(_LIMIT_FIELDS)}, got {limits_raw!r}.",
+        )
     unknown = set(limits_raw) - _LIMIT_FIELDS
     if unknown:
         raise RobotDefinitionError(
@@ -99,18 +137,29 @@ def parse_definition(path: Path) -> RobotDefinition:
             f"{sorted(_LIMIT_FIELDS)}."
         )
     limits = LimitOverrides(
-        **{k: _vector(path, f"limits.{k}", v) for k, v in limits_raw.items()}  # type: ignore[arg-type]
+        **{  # type: ignore[arg-type]
+            k: _vector(path, f"limits.{k}", v, positive=k in ("torque", "velocity"))
+            for k, v in limits_raw.items()
+        }
     )
     locked = raw.get("locked_joints", {})
     if not isinstance(locked, dict):
-        raise RobotDefinitionError(f"{path}: 'locked_joints' must be a table name = value.")
+        raise _fail(path, "locked_joints", f"must be a table name = value, got {locked!r}.")
+    for k, v in locked.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise _fail(
+                path, f"locked_joints.{k}", f"must be a finite joint position [rad], got {v!r}."
+            )
+    home = _vector(path, "home", raw["home"])
+    if not np.all(np.isfinite(home)):
+        raise _fail(path, "home", f"must be finite [rad], got {raw['home']!r}.")
     return RobotDefinition(
-        name=str(raw.get("name", path.stem)),
-        description=str(raw.get("description", "")),
-        maker=str(raw.get("maker", "")),
-        urdf=str(raw["urdf"]),
-        end_effector=str(raw["end_effector"]),
-        home=_vector(path, "home", raw["home"]),
+        name=_string(path, raw, "name", path.stem),
+        description=_string(path, raw, "description", ""),
+        maker=_string(path, raw, "maker", ""),
+        urdf=_string(path, raw, "urdf"),
+        end_effector=_string(path, raw, "end_effector"),
+        home=home,
         locked_joints={str(k): float(v) for k, v in locked.items()},
         limits=limits,
         source=path,

@@ -16,7 +16,12 @@ import pinocchio as pin
 
 from coop_qp.arms.catalog import RobotDefinition, robot_definition
 from coop_qp.arms.robot_data import resolve_urdf
-from coop_qp.exceptions import RobotDataError, RobotDefinitionError, UnknownFrameError
+from coop_qp.exceptions import (
+    RobotDataError,
+    RobotDefinitionError,
+    StateError,
+    UnknownFrameError,
+)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -116,6 +121,12 @@ class Robot:
                 f"robot {model_name!r}: only arms with one coordinate per joint are supported."
             )
         self.ee_frame = self.frame_id(self.definition.end_effector)
+        same = [f for f in self.model.frames if f.name == self.definition.end_effector]
+        if len(same) > 1:
+            raise RobotDefinitionError(
+                f"{self.definition.source}: field 'end_effector': {len(same)} frames of the URDF "
+                f"are named {self.definition.end_effector!r}; name a frame that is unique."
+            )
         if self.definition.home.shape != (self.nv,):
             raise RobotDefinitionError(
                 f"{self.definition.source}: 'home' has {self.definition.home.size} values, the arm "
@@ -169,43 +180,88 @@ class Robot:
                         f"{override.size}."
                     )
                 values[key] = override.copy()
-        if np.any(values["torque"] <= 0):
+        src = self.definition.source
+        if not np.all(np.isfinite(values["torque"]) & (values["torque"] > 0)):
             raise RobotDefinitionError(
-                f"robot {self.definition.name!r}: torque limits must be positive, got "
-                f"{values['torque']}; set limits.torque in {self.definition.source}."
+                f"robot {self.definition.name!r}: torque limits must be positive and finite, "
+                f"got {values['torque']}; set limits.torque in {src}."
+            )
+        lo, hi = values["position_lower"], values["position_upper"]
+        if np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
+            bad = [n for n, a, b in zip(self.joint_names, lo, hi, strict=True) if not a <= b]
+            raise RobotDefinitionError(
+                f"{src}: field 'limits': the position limits of joint(s) {bad} have lower > "
+                f"upper (or NaN): lower {lo}, upper {hi}; fix limits.position_lower/upper."
+            )
+        home = self.definition.home
+        outside = [
+            n for n, a, b, h in zip(self.joint_names, lo, hi, home, strict=True) if not a <= h <= b
+        ]
+        if outside:
+            raise RobotDefinitionError(
+                f"{src}: field 'home': joint(s) {outside} lie outside their position limits "
+                f"[{lo}, {hi}] [rad]; give a home posture within them."
             )
         return JointLimits(**values)
 
     def check_state(self, q: npt.ArrayLike, qd: npt.ArrayLike | None = None) -> None:
-        """Raise ValueError unless q (and qd) have the arm's size and are finite."""
-        for label, x in (("q", q), ("qd", qd)):
-            if x is None:
-                continue
-            arr = np.asarray(x)
-            if arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
-                raise ValueError(
-                    f"{self.name}: {label} must be {self.nv} finite values, got {arr!r}."
-                )
+        """Raise :class:`StateError` unless q (and qd) have the arm's size and are finite.
+
+        :class:`StateError` is a ``ValueError`` too.
+        """
+        self._vector("q", q)
+        if qd is not None:
+            self._vector("qd", qd)
+
+    def _vector(self, label: str, x: npt.ArrayLike) -> np.ndarray:
+        """``x`` as a float array of the arm's size, finite; else :class:`StateError`."""
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise StateError(
+                f"{self.name}: {label} must be {self.nv} finite numbers, got {x!r}."
+            ) from None
+        if arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
+            raise StateError(f"{self.name}: {label} must be {self.nv} finite values, got {arr!r}.")
+        return arr
+
+    def _frame(self, frame: int | None) -> int:
+        if frame is None:
+            return self.ee_frame
+        if isinstance(frame, bool) or not isinstance(frame, int | np.integer):
+            raise StateError(f"{self.name}: frame must be a frame index, got {frame!r}.")
+        if not 0 <= frame < self.model.nframes:
+            raise StateError(
+                f"{self.name}: frame index {frame} is out of range [0, {self.model.nframes}); "
+                f"use frame_id(name)."
+            )
+        return int(frame)
 
     def frame_pose(self, q: npt.ArrayLike, frame: int | None = None) -> pin.SE3:
-        """World placement of a frame (default: the end effector)."""
-        frame = self.ee_frame if frame is None else frame
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        """World placement of a frame (default: the end effector).
+
+        Raises:
+            StateError: ``q`` is not ``nv`` finite values [rad], or ``frame`` is no index.
+        """
+        frame = self._frame(frame)
+        pin.framesForwardKinematics(self.model, self.data, self._vector("q", q))
         return self.data.oMf[frame].copy()
 
     def frame_jacobian(self, q: npt.ArrayLike, frame: int | None = None) -> np.ndarray:
         """World-aligned frame Jacobian (6, n) at q."""
-        frame = self.ee_frame if frame is None else frame
-        return pin.computeFrameJacobian(
-            self.model, self.data, np.asarray(q, dtype=float), frame, _LWA
-        )
+        frame = self._frame(frame)
+        return pin.computeFrameJacobian(self.model, self.data, self._vector("q", q), frame, _LWA)
 
     def terms(self, q: npt.ArrayLike, qd: npt.ArrayLike, frame: int | None = None) -> ArmTerms:
-        """Inertia, bias and gravity torques, and frame kinematics at (q, qd)."""
-        frame = self.ee_frame if frame is None else frame
+        """Inertia, bias and gravity torques, and frame kinematics at (q, qd).
+
+        Raises:
+            StateError: ``q`` [rad] or ``qd`` [rad/s] is not ``nv`` finite values.
+        """
+        frame = self._frame(frame)
         model, data = self.model, self.data
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
+        q = self._vector("q", q)
+        qd = self._vector("qd", qd)
         # One pass for M, nle, g, joint Jacobians and the zero-acceleration kinematics.
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacement(model, data, frame)

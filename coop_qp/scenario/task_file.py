@@ -8,6 +8,7 @@ See ``docs/tasks.md`` for every field with its unit.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,35 @@ from coop_qp.spatial import se3
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 DEFAULT_TASK = "two_panda_box"
+MAX_TICKS = 1_000_000
+"""The most control ticks of one run: the log is pre-allocated, about 1 kB per tick."""
+
+
+def tick_count(duration: float, dt: float) -> int:
+    """Control ticks of a run of ``duration`` [s] at step ``dt`` [s].
+
+    Raises:
+        ValueError: not finite and positive, shorter than one step, or over
+            :data:`MAX_TICKS` ticks; the message says which and the fix (callers re-raise it
+            naming the task field or the option).
+    """
+    for label, value in (("duration", duration), ("dt", dt)):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"the {label} must be a number [s], got {value!r}.")
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"the {label} must be positive and finite [s], got {value!r}.")
+    ticks = int(round(duration / dt))
+    if ticks < 1:
+        raise ValueError(
+            f"a duration of {duration!r} s is shorter than one step of {dt!r} s; give at least "
+            f"{dt!r} s."
+        )
+    if ticks > MAX_TICKS:
+        raise ValueError(
+            f"{duration!r} s at a step of {dt!r} s is {ticks:,} ticks; at most {MAX_TICKS:,} "
+            f"fit in the run log (about 1 GB). Shorten the duration or lengthen the step."
+        )
+    return ticks
 
 
 def task_search_path() -> list[Path]:
@@ -254,6 +284,10 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         raise ScenarioError(
             path, "dt", f"the step {dt} s is longer than the duration {duration} s."
         )
+    try:
+        tick_count(duration, dt)
+    except ValueError as exc:
+        raise ScenarioError(path, "duration", str(exc)) from exc
 
     o = top.table_of("object")
     if not top.has("object"):
@@ -301,7 +335,15 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
             path, "trajectory.type", f"got {ttype!r}; allowed: {', '.join(TRAJECTORY_TYPES)}."
         )
     sines = []
-    for k, entry in enumerate(t.table.get("sines", [])):
+    raw_sines = t.table.get("sines", [])
+    if not isinstance(raw_sines, list):
+        raise ScenarioError(
+            path,
+            "trajectory.sines",
+            f"must be a list of tables [[trajectory.sines]] (axis, amplitude, frequency), got "
+            f"{raw_sines!r}.",
+        )
+    for k, entry in enumerate(raw_sines):
         s = _Reader(path, entry, f"trajectory.sines[{k}].")
         s.done({"axis", "amplitude", "frequency"})
         axis = s.get("axis", str)

@@ -7,13 +7,19 @@ It is saved as one ``.npz`` file (arrays) with a JSON header (names and settings
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
+from coop_qp.arms.robot import Robot
+from coop_qp.exceptions import CoopQPError, RunLogError
 from coop_qp.models.rigid_object import InertialParameters
+from coop_qp.outputs import atomic_path
 
 
 @dataclass
@@ -25,6 +31,8 @@ class ArmRecord:
     base: np.ndarray  # (4, 4) homogeneous base placement in the world
     grasp: np.ndarray  # (4, 4) hand frame in the object frame
     torque_limit: np.ndarray  # (n,) [N m]
+    position_lower: np.ndarray | None = None  # (n,) [rad]; None in logs saved before 0.2
+    position_upper: np.ndarray | None = None  # (n,) [rad]
 
 
 @dataclass
@@ -49,6 +57,9 @@ class RunLog:
         status: "ok" or what went wrong.
         object_inertia: (3, 3) the true inertia about the centre of mass [kg m^2], object
             axes (None in logs saved before it was recorded).
+        provenance: what produced the run (task file text, controller and allocator
+            parameters, dt [s], package version, UTC timestamp); empty when unknown.
+        source: the file :meth:`load` read it from (None for a log made in this process).
     """
 
     task: str
@@ -70,6 +81,8 @@ class RunLog:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     status: str = "ok"
     object_inertia: np.ndarray | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+    source: Path | None = None  # the file it was loaded from, if any
 
     @property
     def ticks(self) -> int:
@@ -82,11 +95,43 @@ class RunLog:
             return None
         return InertialParameters(self.object_mass, self.object_com, self.object_inertia)
 
-    def save(self, path: str | Path) -> Path:
-        """Write the log to ``path`` (``.npz``); returns the path written."""
+    def robots(self) -> list[Robot]:
+        """The logged arms, built from their robot files at their logged bases.
+
+        Raises:
+            RunLogError: a robot file no longer matches the log (changed or removed since
+                the run was saved); names the robot and its file.
+        """
+        where = self.source or f"of task {self.task!r}"
+        out = []
+        for a, q in zip(self.arms, self.q, strict=True):
+            try:
+                robot = Robot(a.model, base=pin.SE3(np.asarray(a.base, dtype=float)), name=a.name)
+            except CoopQPError as exc:
+                raise RunLogError(where, f"arm {a.name!r} cannot be rebuilt: {exc}") from exc
+            if robot.nv != q.shape[1]:
+                raise RunLogError(
+                    where,
+                    f"arm {a.name!r} has {q.shape[1]} joints in the log but robot {a.model!r} "
+                    f"({robot.definition.source}) has {robot.nv}: the robot file changed since "
+                    f"the run was saved. Restore it, or run the task again.",
+                )
+            out.append(robot)
+        return out
+
+    @staticmethod
+    def save_path(path: str | Path) -> Path:
+        """The file :meth:`save` writes for ``path`` (its suffix made ``.npz``)."""
         path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(".npz")
+        return path if path.suffix == ".npz" else path.with_suffix(".npz")
+
+    def save(self, path: str | Path) -> Path:
+        """Write the log to ``path`` (suffix made ``.npz``); returns the path written.
+
+        The file is written beside under a temporary name and renamed into place, so an
+        interrupted save leaves the previous file (or none), never a truncated one.
+        """
+        path = self.save_path(path)
         header: dict[str, Any] = {
             "task": self.task,
             "controller": self.controller,
@@ -95,6 +140,7 @@ class RunLog:
             "object_mass": self.object_mass,
             "arms": [{"name": a.name, "model": a.model} for a in self.arms],
             "extra": sorted(self.extra),
+            "provenance": self.provenance,
         }
         arrays: dict[str, np.ndarray] = {
             "header": np.array(json.dumps(header)),
@@ -113,49 +159,188 @@ class RunLog:
             arrays[f"arm{i}_base"] = a.base
             arrays[f"arm{i}_grasp"] = a.grasp
             arrays[f"arm{i}_torque_limit"] = a.torque_limit
+            if a.position_lower is not None and a.position_upper is not None:
+                arrays[f"arm{i}_position_lower"] = a.position_lower
+                arrays[f"arm{i}_position_upper"] = a.position_upper
             arrays[f"arm{i}_q"] = self.q[i]
             arrays[f"arm{i}_qd"] = self.qd[i]
             arrays[f"arm{i}_tau"] = self.tau[i]
         for k, v in self.extra.items():
             arrays[f"extra_{k}"] = v
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> RunLog:
-        """Read a log written by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            arms = [
-                ArmRecord(
-                    name=a["name"],
-                    model=a["model"],
-                    base=z[f"arm{i}_base"],
-                    grasp=z[f"arm{i}_grasp"],
-                    torque_limit=z[f"arm{i}_torque_limit"],
-                )
-                for i, a in enumerate(header["arms"])
-            ]
-            n = len(arms)
-            return cls(
-                task=header["task"],
-                controller=header["controller"],
-                allocator=header["allocator"],
-                status=header["status"],
-                arms=arms,
-                object_size=z["object_size"],
-                object_mass=float(header["object_mass"]),
-                object_com=z["object_com"],
-                t=z["t"],
-                q=[z[f"arm{i}_q"] for i in range(n)],
-                qd=[z[f"arm{i}_qd"] for i in range(n)],
-                tau=[z[f"arm{i}_tau"] for i in range(n)],
-                object_pose=z["object_pose"],
-                desired_pose=z["desired_pose"],
-                grasp_wrenches=z["grasp_wrenches"],
-                internal_wrenches=z["internal_wrenches"],
-                tick_time=z["tick_time"],
-                extra={k: z[f"extra_{k}"] for k in header["extra"]},
-                object_inertia=z["object_inertia"] if "object_inertia" in z.files else None,
+        """Read and check a log written by :meth:`save`.
+
+        Raises:
+            RunLogError: the file is missing, a folder, not a run log (truncated,
+                corrupted, another kind of file), lacks a field, or holds arrays of the
+                wrong shape or non-finite states; the message names the file and the problem.
+        """
+        path = Path(path)
+        if not path.exists():
+            raise RunLogError(path, "no such file.")
+        if path.is_dir():
+            raise RunLogError(path, "is a folder, not a run log (.npz) file.")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                log = _read(z)
+                _check(log)
+                log.source = path
+        except RunLogError as exc:
+            raise RunLogError(path, exc.problem) from exc
+        except (
+            KeyError,
+            OSError,
+            EOFError,
+            ValueError,
+            TypeError,
+            IndexError,
+            AttributeError,
+            zipfile.BadZipFile,
+            zlib.error,
+        ) as exc:
+            raise RunLogError(
+                path,
+                f"cannot be read ({type(exc).__name__}: {exc}); it is truncated, corrupted or "
+                f"not a run log saved by 'coop-qp run --save'.",
+            ) from exc
+        return log
+
+
+def _bad(problem: str) -> RunLogError:
+    return RunLogError("", problem)
+
+
+def _get(z: Any, key: str) -> np.ndarray:
+    if key not in z.files:
+        raise _bad(f"lacks the array '{key}'; it is not a complete coop_qp run log.")
+    return np.asarray(z[key])
+
+
+def _array(z: Any, key: str, shape: tuple[int | None, ...], finite: bool = True) -> np.ndarray:
+    """``z[key]`` as a float array of ``shape`` (None: any size), finite unless told."""
+    arr = _get(z, key)
+    if arr.dtype.kind not in "fiu":
+        raise _bad(f"'{key}' holds {arr.dtype} values, not numbers.")
+    arr = arr.astype(float)
+    if arr.ndim != len(shape) or any(
+        n is not None and m != n for m, n in zip(arr.shape, shape, strict=True)
+    ):
+        dims = ["*" if n is None else str(n) for n in shape]
+        want = f"({dims[0]},)" if len(dims) == 1 else f"({', '.join(dims)})"
+        raise _bad(f"'{key}' has shape {arr.shape}, expected {want}.")
+    if finite and not np.all(np.isfinite(arr)):
+        raise _bad(f"'{key}' holds non-finite values (NaN or inf).")
+    return arr
+
+
+def _read(z: Any) -> RunLog:
+    """A :class:`RunLog` from an open npz, every array checked for shape."""
+    header = json.loads(str(_get(z, "header")[()]))
+    if not isinstance(header, dict):
+        raise _bad("its header is not a table.")
+    for key, tp in (
+        ("task", str),
+        ("controller", str),
+        ("allocator", str),
+        ("status", str),
+        ("object_mass", int | float),
+        ("arms", list),
+        ("extra", list),
+    ):
+        if not isinstance(header.get(key), tp):
+            raise _bad(f"its header lacks '{key}' or has a {type(header.get(key)).__name__}.")
+    t = _array(z, "t", (None,))
+    T = t.shape[0]
+    if T == 0:
+        raise _bad(f"has no ticks (the run stopped before its first one: {header['status']}).")
+    if np.any(np.diff(t) <= 0):
+        raise _bad("its times 't' do not increase.")
+    n = len(header["arms"])
+    if n < 1:
+        raise _bad("has no arms.")
+    arms = []
+    q, qd, tau = [], [], []
+    for i, a in enumerate(header["arms"]):
+        if not (isinstance(a, dict) and isinstance(a.get("name"), str)):
+            raise _bad(f"arm {i} of its header has no name.")
+        if not isinstance(a.get("model"), str):
+            raise _bad(f"arm {i} of its header has no robot model.")
+        limit = _array(z, f"arm{i}_torque_limit", (None,))
+        nv = limit.shape[0]
+        qi = _array(z, f"arm{i}_q", (T, nv))
+        if np.any(limit <= 0):
+            raise _bad(f"'arm{i}_torque_limit' must be positive, got {limit}.")
+        lower = upper = None
+        if f"arm{i}_position_lower" in z.files:
+            lower = _array(z, f"arm{i}_position_lower", (nv,), finite=False)
+            upper = _array(z, f"arm{i}_position_upper", (nv,), finite=False)
+        arms.append(
+            ArmRecord(
+                name=a["name"],
+                model=a["model"],
+                base=_array(z, f"arm{i}_base", (4, 4)),
+                grasp=_array(z, f"arm{i}_grasp", (4, 4)),
+                torque_limit=limit,
+                position_lower=lower,
+                position_upper=upper,
             )
+        )
+        q.append(qi)
+        qd.append(_array(z, f"arm{i}_qd", (T, nv)))
+        tau.append(_array(z, f"arm{i}_tau", (T, nv)))
+    extra = {}
+    for k in header["extra"]:
+        if not isinstance(k, str):
+            raise _bad(f"its header names an extra series {k!r} that is not a string.")
+        arr = _get(z, f"extra_{k}")
+        if arr.ndim < 1 or arr.shape[0] != T:
+            raise _bad(f"'extra_{k}' has shape {arr.shape}, expected ({T}, ...).")
+        extra[k] = arr
+    size = _array(z, "object_size", (3,))
+    if np.any(size <= 0):
+        raise _bad(f"'object_size' must be positive, got {size}.")
+    mass = float(header["object_mass"])
+    if not (np.isfinite(mass) and mass > 0):
+        raise _bad(f"its object mass must be positive and finite, got {mass}.")
+    provenance = header.get("provenance", {})
+    return RunLog(
+        task=header["task"],
+        controller=header["controller"],
+        allocator=header["allocator"],
+        status=header["status"],
+        arms=arms,
+        object_size=size,
+        object_mass=mass,
+        object_com=_array(z, "object_com", (3,)),
+        t=t,
+        q=q,
+        qd=qd,
+        tau=tau,
+        object_pose=_array(z, "object_pose", (T, 4, 4)),
+        desired_pose=_array(z, "desired_pose", (T, 4, 4)),
+        grasp_wrenches=_array(z, "grasp_wrenches", (T, n, 6)),
+        internal_wrenches=_array(z, "internal_wrenches", (T, n, 6)),
+        tick_time=_array(z, "tick_time", (T,)),
+        extra=extra,
+        object_inertia=(
+            _array(z, "object_inertia", (3, 3)) if "object_inertia" in z.files else None
+        ),
+        provenance=provenance if isinstance(provenance, dict) else {},
+    )
+
+
+def _check(log: RunLog) -> None:
+    """Poses must be rigid transforms (a bit flip in a float can keep it finite)."""
+    named = [("object_pose", log.object_pose), ("desired_pose", log.desired_pose)]
+    for i, a in enumerate(log.arms):
+        named += [(f"arm{i}_base", a.base[None]), (f"arm{i}_grasp", a.grasp[None])]
+    for key, poses in named:
+        R = poses[:, :3, :3]
+        err = np.abs(np.einsum("tij,tkj->tik", R, R) - np.eye(3)).max()
+        if err > 1e-6 or np.abs(poses[:, 3, :] - [0, 0, 0, 1]).max() > 1e-9:
+            raise _bad(f"'{key}' holds matrices that are not rigid transforms (error {err:.3g}).")

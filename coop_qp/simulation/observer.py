@@ -72,7 +72,7 @@ class Progress(Protocol):
 
 def feed_log(observer: RunObserver, log: RunLog) -> None:
     """Play a saved run through an observer, tick by tick (e.g. into a live viewer)."""
-    arms = [Robot(a.model, pin.SE3(a.base), a.name) for a in log.arms]
+    arms = log.robots()
     observer.on_start(arms, log.object_size, [pin.SE3(a.grasp) for a in log.arms])
     limits = [a.torque_limit for a in log.arms]
     for k in range(log.ticks):

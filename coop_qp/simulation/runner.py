@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.controllers.controller import Controller
-from coop_qp.exceptions import CoopQPError
+from coop_qp.exceptions import CoopQPError, InputError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
 from coop_qp.simulation.log import ArmRecord, RunLog
@@ -72,6 +72,11 @@ def run_closed_loop(
     scene.forward()
     dt = scene.model.opt.timestep
     ticks = int(round(settings.duration / dt))
+    if ticks < 1:
+        raise InputError(
+            f"a run of {settings.duration!r} s at a step of {dt!r} s has no tick; give a "
+            f"duration of at least one step."
+        )
     grasps = [obj_pose0.actInv(scene_hand) for scene_hand in _hand_poses(scene)]
 
     t_log = np.zeros(ticks)
@@ -121,6 +126,9 @@ def run_closed_loop(
 
         # The constraint forces of this step act between the state of this tick and the next.
         wrenches = scene.grasp_wrenches()
+        if not np.all(np.isfinite(wrenches)):
+            status = f"diverged at t = {scene.time:.4f} s: non-finite weld wrenches"
+            break
         split = split_wrenches(wrenches, scene.grasp_points())
         t_log[k] = t
         for i in range(n):
@@ -160,7 +168,13 @@ def run_closed_loop(
 
     records = [
         ArmRecord(
-            a.name, a.definition.name, _se3_matrix(a.base), _se3_matrix(g), a.limits.torque.copy()
+            a.name,
+            a.definition.name,
+            _se3_matrix(a.base),
+            _se3_matrix(g),
+            a.limits.torque.copy(),
+            a.limits.position_lower.copy(),
+            a.limits.position_upper.copy(),
         )
         for a, g in zip(arms, grasps, strict=True)
     ]

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arrows import nice_force_scale
@@ -121,9 +120,7 @@ def scene_for_log(log: RunLog, style: SceneStyle | None = None) -> TeamScene:
             float(np.max(np.linalg.norm(log.internal_wrenches[..., :3], axis=-1), initial=0.0)),
         )
         style = SceneStyle(newtons_per_metre=nice_force_scale(largest))
-    arms = [
-        Robot(a.model, base=pin.SE3(np.asarray(a.base, dtype=float)), name=a.name) for a in log.arms
-    ]
+    arms = log.robots()
     grasps = [np.asarray(a.grasp, dtype=float) for a in log.arms]
     return TeamScene(arms, log.object_size, grasps, style)
 

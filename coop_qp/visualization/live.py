@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.arms.robot import Robot
+from coop_qp.exceptions import ViewerError
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import require_meshcat
@@ -94,7 +95,13 @@ class LiveViewer:
 
         self._ext = umsgpack.Ext
         if visualizer is None:
-            visualizer = meshcat.Visualizer()
+            try:
+                visualizer = meshcat.Visualizer()
+            except Exception as exc:  # meshcat raises bare Exception when no port is free
+                raise ViewerError(
+                    f"the Meshcat server did not start ({exc}); free a port in 7000-7099 "
+                    f"(or 6000-6099 for its ZMQ socket), or run without --view."
+                ) from exc
         self.visualizer = visualizer
         self.max_rate = float(max_rate)
         self.realtime_factor = realtime_factor

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from coop_qp.outputs import atomic_write_text
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import colors
 from coop_qp.visualization import threejs as js
@@ -201,9 +202,11 @@ def write_html(
     style: SceneStyle | None = None,
     title: str | None = None,
 ) -> Path:
-    """Write the replay page of ``log`` to ``path`` (see :func:`render_html`); returns the path."""
+    """Write the replay page of ``log`` to ``path`` (see :func:`render_html`); returns the path.
+
+    The page is written under a temporary name beside ``path`` and renamed into place.
+    """
     path = Path(path)
     text = render_html(log, fps=fps, style=style, title=title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    atomic_write_text(path, text)
     return path

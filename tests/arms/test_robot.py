@@ -76,5 +76,7 @@ def test_bad_definition_files(tmp_path):
     with pytest.raises(RobotDefinitionError, match=r"bad\.toml: unknown field\(s\) \['colour'\]"):
         parse_definition(path)
     path.write_text('urdf = "x.urdf"\nhome = [0.0]\n')
-    with pytest.raises(RobotDefinitionError, match="missing required field 'end_effector'"):
+    with pytest.raises(
+        RobotDefinitionError, match="bad.toml: field 'end_effector': required field is missing."
+    ):
         parse_definition(path)
