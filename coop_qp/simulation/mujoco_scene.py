@@ -28,6 +28,10 @@ Choices, and why:
   (``solref = 0.02``) a loaded joint creeps as if viscous, and in the closed chain the
   xArm7's 1 N m friction let the three-arm task drift 2.6 mm and 0.019 rad; stiff, it
   sticks like dry friction (0.16 mm, 0.001 rad).
+* Joint position limits get the same stiff ``solref``/``solimp``. With MuJoCo's soft
+  default a Panda that a runaway controller pushed into its limit went 0.2 rad past it for
+  957 ticks; stiff, a limit holds (the metrics count the ticks past it). A run that stays
+  inside its limits is unaffected.
 """
 
 from __future__ import annotations
@@ -208,6 +212,9 @@ class Scene:
         friction = self.model.dof_frictionloss > 0
         self.model.dof_solref[friction] = [timeconst, welds.dampratio]
         self.model.dof_solimp[friction, :3] = welds.solimp
+        limited = self.model.jnt_limited.astype(bool)
+        self.model.jnt_solref[limited] = [timeconst, welds.dampratio]
+        self.model.jnt_solimp[limited, :3] = welds.solimp
         self.data = mujoco.MjData(self.model)
         self.set_object_pose(object_pose)
 
