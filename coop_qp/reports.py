@@ -40,7 +40,11 @@ def adaptive_report(log: RunLog, params: AdaptiveParams) -> dict[str, Any]:
     out: dict[str, Any] = {
         "adaptation": params.adaptation,
         "internal_split": params.internal_split.value,
+        "motion_split": params.motion_split.value,
     }
+    frozen = log.extra.get("adaptation_frozen")
+    if frozen is not None:
+        out["adaptation_frozen_ticks"] = int(np.nansum(frozen))
     theta = log.extra.get("theta_hat")
     if theta is not None and len(theta):
         final = theta[-1]

@@ -9,7 +9,8 @@ world axes. With ``e = [p_1 - p_1d; log3(R_1 R_1d^T)]`` [m; rad], ``R_e = R_1 R_
     s     = nu_1 - nu_r                                          sliding twist
     v     = Y(z, nu, nu_r, a_r) theta_hat - K_D s                object command at p_1
     theta_hat' = -Gamma Y^T s, projected on {J(theta) >= 0}      adaptation (projection)
-    [u_m1, u_m2] = minimum-norm split of v (corrected 4.19-4.20)
+                 (frozen on ticks whose torques exceed a limit: the actuator clips them)
+    [u_m1, u_m2] = minimum-norm split of v (corrected 4.19-4.20), or weighted by 1/taubar
     u_f   = P (f_d - K_fp e_f - K_fI int e_f),  e_f = P F_c - f_d    internal force (4.3)
             (P: the paper's I - W_A^+ W, or Erhart-Hirche's, ``internal_split``)
     u_i   = Lambda_i a_r,i + mu_i - 1/2 dLambda_i/dt s_i + u_mi + u_fi     hand i
@@ -45,7 +46,14 @@ from coop_qp.arms.operational import effector_terms
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.models.augmented_object import null_space_projector
 from coop_qp.models.closed_chain import OperationalInertiaRate, hand_maps
-from coop_qp.models.grasp import InternalSplit, min_norm_split, squeeze_wrench, two_arm_projector
+from coop_qp.models.grasp import (
+    InternalSplit,
+    MotionSplitRule,
+    min_norm_split,
+    squeeze_wrench,
+    torque_weighted_split,
+    two_arm_projector,
+)
 from coop_qp.models.regressor import (
     ConsistentProjection,
     inertial_from_parameters,
@@ -100,6 +108,16 @@ class AdaptiveParams:
         20.0, unit="N m/rad", nonnegative=True, help="pull to the initial posture, null space"
     )
     friction_compensation: bool = param(True, help="cancel the URDF joint damping and friction")
+    motion_split: MotionSplitRule = param(
+        MotionSplitRule.MIN_NORM,
+        help="share of v: 'min_norm' (paper 4.19-4.20) or 'torque_weighted' (weighted by "
+        "1/taubar through each arm's Jacobian: the weaker arm carries less)",
+    )
+    freeze_when_saturated: bool = param(
+        True,
+        help="skip the adaptation on ticks whose commanded torque exceeds a limit (the "
+        "simulator clips it, so the error no longer follows from theta_hat)",
+    )
 
     def __post_init__(self) -> None:
         if self.kf_p >= 1.0:
@@ -276,7 +294,16 @@ class AdaptiveController(Controller):
             obj.pose.rotation, obj.pose.translation - p_1, hand_1.twist, sr.nu_r, sr.a_r
         )
         v = Y @ self.theta - self.K_D * sr.s
-        split = min_norm_split(v, p_1, p_2)
+        if p.motion_split is MotionSplitRule.TORQUE_WEIGHTED:
+            split = torque_weighted_split(
+                v,
+                p_1,
+                p_2,
+                (effectors[0].arm.J, effectors[1].arm.J),
+                (team.arms[0].limits.torque, team.arms[1].limits.torque),
+            )
+        else:
+            split = min_norm_split(v, p_1, p_2)
 
         # Internal wrench: feedforward + PI (4.3), from the (one tick old) wrist wrenches.
         f_d = self.f_d(t)
@@ -313,8 +340,16 @@ class AdaptiveController(Controller):
 
         self.last = AdaptiveCommand(sr, v, split.stacked, u_f)
 
-        # Adaptation, explicit Euler, after the torques used this tick's estimate.
-        if p.adaptation and dt > 0:
+        # Adaptation, explicit Euler, after the torques used this tick's estimate. Where a
+        # torque exceeds its limit the actuator clips it: the motion error then comes from
+        # the clipping, not from theta_hat, and adapting on it drives the estimates away
+        # (a 16 kg box estimated at 103 kg). Freezing the update is the standard remedy.
+        ratio = max(
+            float(np.max(np.abs(tau) / a.limits.torque))
+            for tau, a in zip(torques, team.arms, strict=True)
+        )
+        frozen = p.freeze_when_saturated and ratio > 1.0
+        if p.adaptation and dt > 0 and not frozen:
             self.theta = self.theta - self.Gamma @ (Y.T @ sr.s) * dt
             if p.projection:
                 self.theta = self.metric.project(self.theta)
@@ -328,5 +363,6 @@ class AdaptiveController(Controller):
             "sliding": sr.s,
             "internal_wrench": internal,
             "f_d": f_d,
+            "adaptation_frozen": float(frozen),
         }
         return ControlOutput(torques=tuple(torques), reference=ref, info=info)

@@ -284,3 +284,57 @@ def min_norm_split(v: npt.ArrayLike, p_1: npt.ArrayLike, p_2: npt.ArrayLike) -> 
     K = transfer_matrix(p_1, p_2)
     u_1 = np.linalg.solve(np.eye(6) + K @ K.T, v)
     return MotionSplit(u_1=u_1, u_2=K.T @ u_1)
+
+
+class MotionSplitRule(enum.Enum):
+    """How a two-arm controller shares the object command ``v`` between the hands.
+
+    ``MIN_NORM``: the minimum of ``|u_1|^2 + |u_2|^2`` (:func:`min_norm_split`), blind to
+    the arms. ``TORQUE_WEIGHTED``: the minimum of ``sum_i |diag(1/taubar_i) J_i^T u_i|^2``
+    (:func:`torque_weighted_split`): each hand's share is weighted by what it costs its
+    joints relative to their limits, so the weaker arm carries less.
+    """
+
+    MIN_NORM = "min_norm"
+    TORQUE_WEIGHTED = "torque_weighted"
+
+
+def torque_weighted_split(
+    v: npt.ArrayLike,
+    p_1: npt.ArrayLike,
+    p_2: npt.ArrayLike,
+    jacobians: tuple[npt.ArrayLike, npt.ArrayLike],
+    torque_limits: tuple[npt.ArrayLike, npt.ArrayLike],
+) -> MotionSplit:
+    """Minimum of ``1/2 sum_i |diag(1/taubar_i) J_i^T u_i|^2`` subject to ``u_1 + K u_2 = v``.
+
+    With ``M_i = J_i diag(taubar_i)^-2 J_i^T`` (6, 6): ``u_1 = M_1^-1 l``,
+    ``u_2 = M_2^-1 K^T l``, ``(M_1^-1 + K M_2^-1 K^T) l = v``. ``M_i`` is regularized by
+    1e-9 of its trace (a singular arm would otherwise get an undefined share). With
+    ``M_1 = M_2 = I`` this is :func:`min_norm_split`.
+
+    Args:
+        v: (6,) motion command about ``p_1`` [N; N m], world axes.
+        p_1, p_2: grasp points [m], world.
+        jacobians: each hand's (6, n_i) frame Jacobian, world-aligned axes.
+        torque_limits: each arm's (n_i,) joint torque limits ``taubar_i`` [N m], positive.
+    """
+    v = np.asarray(v, dtype=float)
+    if v.shape != (6,):
+        raise ValueError(f"v must be a 6-vector [N; N m], got shape {v.shape}.")
+    inverses = []
+    for J, limit in zip(jacobians, torque_limits, strict=True):
+        J = np.asarray(J, dtype=float)
+        limit = np.asarray(limit, dtype=float)
+        if J.ndim != 2 or J.shape[0] != 6 or limit.shape != (J.shape[1],):
+            raise ValueError(
+                f"need a (6, n) Jacobian and n torque limits, got {J.shape} and {limit.shape}."
+            )
+        if not np.all(limit > 0):
+            raise ValueError(f"torque limits must be positive [N m], got {limit}.")
+        M = (J / limit**2) @ J.T
+        M += 1e-9 * max(float(np.trace(M)), 1e-300) * np.eye(6)
+        inverses.append(np.linalg.inv(M))
+    K = transfer_matrix(p_1, p_2)
+    lam = np.linalg.solve(inverses[0] + K @ inverses[1] @ K.T, v)
+    return MotionSplit(u_1=inverses[0] @ lam, u_2=inverses[1] @ K.T @ lam)

@@ -165,15 +165,30 @@ def inertial_from_parameters(theta: npt.ArrayLike) -> tuple[float, np.ndarray, n
     return m, com, I_o + m * C @ C  # I_c = I_o + m [c x]^2 (parallel axes)
 
 
-def is_physically_consistent(theta: npt.ArrayLike, tolerance: float = 0.0) -> bool:
+RELATIVE_TOLERANCE = 1e-9
+"""Default tolerance of :func:`is_physically_consistent`, relative to the pseudo-inertia's
+largest eigenvalue: a projection that clips an eigenvalue to exactly 0 leaves round-off of
+1e-16 of that size, which a zero tolerance called inconsistent on half of the ticks."""
+
+
+def is_physically_consistent(theta: npt.ArrayLike, tolerance: float | None = None) -> bool:
     """True if ``theta`` is a rigid body: positive mass and a positive semidefinite
     pseudo-inertia ``[[Sigma, h], [h^T, m]]``, ``Sigma = tr(I_o)/2 I - I_o`` (Wensing et al.,
     "Linear matrix inequalities for physically consistent inertial parameter identification",
-    RA-L 2017)."""
+    RA-L 2017).
+
+    Args:
+        theta: the ten inertial parameters (see :func:`parameters_from_inertial`).
+        tolerance: the most negative eigenvalue accepted [kg m^2]; by default
+            :data:`RELATIVE_TOLERANCE` times the largest eigenvalue's size.
+    """
     theta = np.asarray(theta, dtype=float)
-    if theta[0] <= 0:
+    if not np.all(np.isfinite(theta)) or theta[0] <= 0:
         return False
-    return bool(np.linalg.eigvalsh(pseudo_inertia(theta))[0] >= -tolerance)
+    eig = np.linalg.eigvalsh(pseudo_inertia(theta))
+    if tolerance is None:
+        tolerance = RELATIVE_TOLERANCE * float(np.max(np.abs(eig)))
+    return bool(eig[0] >= -tolerance)
 
 
 def pinocchio_inertia(theta: npt.ArrayLike) -> pin.Inertia:

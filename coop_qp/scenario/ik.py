@@ -9,7 +9,6 @@ import pinocchio as pin
 from coop_qp.arms.robot import Robot
 from coop_qp.exceptions import UnreachableGraspError
 
-
 POSITION_TOLERANCE = 1e-6  # [m] a grasp is reached when the hand is this close ...
 ORIENTATION_TOLERANCE = 1e-5  # [rad] ... and this well aligned
 
