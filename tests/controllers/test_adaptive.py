@@ -248,3 +248,23 @@ def test_adaptation_meets_the_issue_targets(task: str) -> None:
     assert abs(m["estimates"]["mass_kg"] - m["truth"]["mass_kg"]) <= 0.1 * m["truth"]["mass_kg"]
     assert m["estimates_physically_consistent"]
     assert m["internal_force_error_rms_N"] <= 0.1 * m["f_d_N"]
+
+
+@pytest.mark.slow
+def test_adaptation_frozen_while_saturated():
+    """A 16 kg box known exactly, beyond a Panda's torques: without the freeze the estimate
+    runs away on clipped torques; with it, it stays at the truth."""
+    import dataclasses
+    from pathlib import Path
+
+    from coop_qp.scenario.task_file import load_scenario
+
+    task = load_scenario(Path(__file__).parents[1] / "data" / "heavy_ur5_panda_adaptive.toml")
+    frozen = run(task).metrics.extra
+    assert frozen["adaptation_frozen_ticks"] > 0
+    assert abs(frozen["mass_estimate_kg"] - 16.0) < 0.5
+    params = dataclasses.replace(task.controller.params, freeze_when_saturated=False)
+    free = dataclasses.replace(task, controller=dataclasses.replace(task.controller, params=params))
+    drifted = run(free).metrics.extra
+    assert drifted["adaptation_frozen_ticks"] == 0
+    assert drifted["mass_estimate_kg"] > 30.0

@@ -85,3 +85,160 @@ def test_console_script_is_installed():
         [sys.executable, "-m", "coop_qp.cli", "robots"], capture_output=True, text=True, check=False
     )
     assert res.returncode == 0 and "panda" in res.stdout
+
+
+def test_version_and_help_list_the_registries(capsys):
+    """--version prints the package version; --help lists every registered name and param."""
+    from coop_qp import __version__
+    from coop_qp.allocators.registry import allocator_registry
+    from coop_qp.controllers.registry import controller_registry
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out == f"coop-qp {__version__}\n"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    for name in [*controller_registry(), *allocator_registry()]:
+        assert f"\n  {name} " in text
+    assert "      kf_p = 0.3  proportional internal-force gain, < 1" in text
+    assert "      torques = 'eliminated'" in text
+    assert "  2    bad input: a task or robot file, an option, an output path, a run log" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--duration", "0"], "--duration: the duration must be positive and finite [s], got 0.0."),
+        (
+            ["--duration", "nan"],
+            "--duration: the duration must be positive and finite [s], got nan.",
+        ),
+        (
+            ["--duration", "-1"],
+            "--duration: the duration must be positive and finite [s], got -1.0.",
+        ),
+        (
+            ["--duration", "1e-5"],
+            "--duration: a duration of 1e-05 s is shorter than one step of 0.001 s; give at "
+            "least 0.001 s.",
+        ),
+        (
+            ["--duration", "1e7"],
+            "--duration: 10000000.0 s at a step of 0.001 s is 10,000,000,000 ticks; at most "
+            "1,000,000 fit in the run log (about 1 GB). Shorten the duration or lengthen the step.",
+        ),
+        (
+            ["--controller", "bogus"],
+            "--controller: unknown controller 'bogus'. Known: adaptive, augmented_object, qp, "
+            "qp_minimax.",
+        ),
+        (
+            ["three_arm_box", "--controller", "adaptive"],
+            "--controller: the 'adaptive' controller handles at most 2 arms, task "
+            "'three_arm_box' has 3; choose another controller.",
+        ),
+        (
+            ["--allocator", "alhpa"],
+            "--allocator: unknown allocator 'alhpa'. Known: alpha, equal, non_squeezing, qp. "
+            "Did you mean 'alpha'?",
+        ),
+        (
+            ["--controller", "qp", "--allocator", "equal"],
+            "--allocator: the 'qp' controller does not use an allocator; leave --allocator out "
+            "or choose --controller augmented_object.",
+        ),
+    ],
+)
+def test_bad_options_exit_2_with_the_option_named(argv, message, capsys):
+    """A bad option is named as the option (not as a task field), exit code 2."""
+    assert main(["run", "-q", *argv]) == 2
+    assert capsys.readouterr().err == f"coop-qp: error: {message}\n"
+
+
+def test_output_paths_are_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    """A folder, a path under a file: exit 2 naming the option, before anything is simulated."""
+    import coop_qp.api
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("simulated despite a bad output path")
+
+    monkeypatch.setattr(coop_qp.api, "run", no_run)
+    a_file = tmp_path / "f.txt"
+    a_file.write_text("x")
+    cases = [
+        (["--json", str(tmp_path)], f"--json {tmp_path}: is a folder; give a file name inside it."),
+        (
+            ["--save", str(a_file / "run.npz")],
+            f"--save {a_file / 'run.npz'}: lies under {a_file}, which is a file.",
+        ),
+        (["--plot", str(a_file)], f"--plot {a_file}: is a file; give a folder."),
+        (
+            ["--json", str(tmp_path / "ok.json"), "--html", str(a_file / "x.html")],
+            f"--html {a_file / 'x.html'}: lies under {a_file}, which is a file.",
+        ),
+    ]
+    for argv, message in cases:
+        assert main(["run", "-q", *argv]) == 2
+        assert capsys.readouterr().err == f"coop-qp: error: {message}\n"
+    assert main(["replay", str(a_file), "--html", str(tmp_path)]) == 2
+    assert "--html" in capsys.readouterr().err
+
+
+def test_metrics_json_has_null_not_nan(tmp_path):
+    """Non-finite metrics are written as null: the file is strict JSON."""
+    from coop_qp.cli import write_json
+
+    path = tmp_path / "m.json"
+    write_json(path, {"a": float("nan"), "b": [1.0, float("inf")], "c": 2})
+    text = path.read_text()
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": 2}
+    assert "NaN" not in text and "Infinity" not in text
+
+
+def test_internal_error_exit_3_with_saved_traceback(monkeypatch, capsys, tmp_path):
+    """A bug (not a CoopQPError) exits 3 with one line asking for a report and a traceback file."""
+    import coop_qp.cli as cli
+
+    def broken(args):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(cli, "_cmd_tasks", broken)
+    monkeypatch.setattr(cli.tempfile, "gettempdir", lambda: str(tmp_path))
+    assert main(["tasks"]) == 3
+    err = capsys.readouterr().err
+    assert err.startswith("coop-qp: internal error (ZeroDivisionError: boom); this is a bug")
+    assert err.count("\n") == 1
+    saved = list(tmp_path.glob("coop_qp-crash-*.txt"))
+    assert len(saved) == 1 and str(saved[0]) in err
+    assert 'raise ZeroDivisionError("boom")' in saved[0].read_text()
+
+
+def test_broken_pipe_is_quiet():
+    """'coop-qp tasks | head -1': no traceback on stderr."""
+    proc = subprocess.run(
+        f"{sys.executable} -m coop_qp.cli tasks | head -c 10",
+        shell=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
+    assert len(proc.stdout) == 10
+
+
+def test_robots_lists_the_good_and_names_the_broken(tmp_path, monkeypatch, capsys):
+    """A broken robot file does not hide the others: listed, the broken one named, exit 2."""
+    (tmp_path / "bad.toml").write_text(
+        'urdf = "x.urdf"\nend_effector = "e"\nhome = [0.0]\nlimits = 5\n'
+    )
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(tmp_path))
+    assert main(["robots"]) == 2
+    captured = capsys.readouterr()
+    assert "\npanda " in captured.out and "\nur5 " in captured.out
+    assert captured.err == (
+        f"coop-qp: broken robot file bad: {tmp_path / 'bad.toml'}: field 'limits': must be a "
+        "table [limits] with any of ['position_lower', 'position_upper', 'torque', "
+        "'velocity'], got 5.\n"
+    )

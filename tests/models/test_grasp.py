@@ -92,3 +92,23 @@ def test_moore_penrose_split_depends_on_the_unit_of_length_ours_does_not(rng):
     ours_m = split_wrenches(F, pts).internal
     ours_mm = split_wrenches(F * to_mm, pts * 1e3).internal / to_mm
     np.testing.assert_allclose(ours_m, ours_mm, atol=1e-9)
+
+
+def test_torque_weighted_split_sums_to_v_and_spares_the_weaker_arm(rng):
+    """The 1/taubar split satisfies u_1 + K u_2 = v, is the min-norm split for M_i = I, and
+    loads the arm with the lower limits less than the min-norm split does."""
+    from coop_qp.models.grasp import min_norm_split, torque_weighted_split, transfer_matrix
+
+    p_1, p_2 = np.array([0.4, -0.15, 0.3]), np.array([0.4, 0.15, 0.3])
+    v = rng.normal(size=6) * [20, 20, 20, 2, 2, 2]
+    J = [rng.normal(size=(6, 7)), rng.normal(size=(6, 6))]
+    strong, weak = np.full(7, 80.0), np.full(6, 8.0)
+    split = torque_weighted_split(v, p_1, p_2, (J[0], J[1]), (strong, weak))
+    K = transfer_matrix(p_1, p_2)
+    np.testing.assert_allclose(split.u_1 + K @ split.u_2, v, atol=1e-9)
+    eye = torque_weighted_split(v, p_1, p_2, (np.eye(6), np.eye(6)), (np.ones(6), np.ones(6)))
+    plain = min_norm_split(v, p_1, p_2)
+    np.testing.assert_allclose(eye.u_1, plain.u_1, atol=1e-8)
+    np.testing.assert_allclose(eye.u_2, plain.u_2, atol=1e-8)
+    weak_ratio = np.max(np.abs(J[1].T @ split.u_2) / weak)
+    assert weak_ratio < np.max(np.abs(J[1].T @ plain.u_2) / weak)

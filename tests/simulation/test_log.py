@@ -1,0 +1,169 @@
+"""Run logs: saved atomically with their provenance, and read back only when they are sound."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coop_qp.api import run
+from coop_qp.exceptions import RunLogError
+from coop_qp.simulation.log import RunLog
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory) -> tuple[RunLog, Path]:
+    log = run("two_panda_box", duration=0.05).log
+    path = log.save(tmp_path_factory.mktemp("log") / "run.npz")
+    return log, path
+
+
+def _rewrite(src: Path, dst: Path, **changes: object) -> Path:
+    """A copy of the npz at ``src`` with arrays replaced (a value of None drops the key)."""
+    with np.load(src) as z:
+        arrays = {k: z[k] for k in z.files}
+    for k, v in changes.items():
+        if v is None:
+            arrays.pop(k)
+        else:
+            arrays[k] = v  # type: ignore[assignment]
+    np.savez(dst, **arrays)  # type: ignore[arg-type]
+    return dst
+
+
+def test_round_trip_with_provenance(saved):
+    """A saved log reads back equal, with the task file text, parameters, dt and version."""
+    log, path = saved
+    back = RunLog.load(path)
+    np.testing.assert_array_equal(back.q[0], log.q[0])
+    np.testing.assert_array_equal(back.arms[1].position_lower, log.arms[1].position_lower)
+    prov = back.provenance
+    assert prov["task_file_text"].startswith('name = "two_panda_box"')
+    assert prov["controller_params"]["kp"] == 400.0
+    assert prov["allocator"] == "alpha"
+    assert prov["dt"] == 0.001 and prov["duration"] == 0.05
+    assert prov["coop_qp_version"] and prov["created_utc"].endswith("+00:00")
+
+
+def test_corrupt_logs_are_named(saved, tmp_path):
+    """Every kind of bad file raises RunLogError naming the file and the problem."""
+    _, good = saved
+    data = good.read_bytes()
+    cases: dict[str, tuple[Path, str]] = {}
+
+    def case(name: str, content: bytes, message: str) -> None:
+        p = tmp_path / f"{name}.npz"
+        p.write_bytes(content)
+        cases[name] = (p, message)
+
+    case("truncated", data[: len(data) // 3], "cannot be read")
+    flipped = bytearray(data)
+    flipped[len(data) // 2] ^= 0xFF
+    case("flipped", bytes(flipped), "cannot be read")
+    case("empty", b"", "cannot be read (EOFError")
+    case("text", b"hello\n", "cannot be read")
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    cases["other"] = (tmp_path / "other.npz", "lacks the array 'header'")
+    cases["missing"] = (
+        _rewrite(good, tmp_path / "missing.npz", arm0_qd=None),
+        "lacks the array 'arm0_qd'",
+    )
+    with np.load(good) as z:
+        q, pose, t, header = z["arm0_q"], z["object_pose"].copy(), z["t"], str(z["header"])
+    cases["shape"] = (
+        _rewrite(good, tmp_path / "shape.npz", arm0_q=q[:, :3]),
+        "'arm0_q' has shape (50, 3), expected (50, 7).",
+    )
+    pose[3, 0, 0] = np.nan
+    cases["nan"] = (
+        _rewrite(good, tmp_path / "nan.npz", object_pose=pose),
+        "'object_pose' holds non-finite values (NaN or inf).",
+    )
+    bent = pose.copy()
+    bent[3] = np.eye(4)
+    bent[3, 0, 0] = 2.0
+    cases["bent"] = (
+        _rewrite(good, tmp_path / "bent.npz", object_pose=bent),
+        "'object_pose' holds matrices that are not rigid transforms",
+    )
+    cases["zero"] = (
+        _rewrite(good, tmp_path / "zero.npz", t=t[:0]),
+        "has no ticks (the run stopped before its first one: ok).",
+    )
+    cases["header"] = (
+        _rewrite(good, tmp_path / "header.npz", header=np.array("{not json")),
+        "cannot be read (JSONDecodeError",
+    )
+    bad_header = json.loads(header)
+    del bad_header["arms"]
+    cases["no_arms"] = (
+        _rewrite(good, tmp_path / "no_arms.npz", header=np.array(json.dumps(bad_header))),
+        "its header lacks 'arms' or has a NoneType.",
+    )
+    (tmp_path / "folder.npz").mkdir()
+    cases["folder"] = (tmp_path / "folder.npz", "is a folder, not a run log (.npz) file.")
+    cases["absent"] = (tmp_path / "absent.npz", "no such file.")
+    for name, (path, message) in cases.items():
+        with pytest.raises(RunLogError) as info:
+            RunLog.load(path)
+        assert str(info.value).startswith(f"run log {path}: "), name
+        assert message in str(info.value), (name, str(info.value))
+
+
+def test_changed_robot_file_is_named(saved, tmp_path, monkeypatch):
+    """A log whose robot file now has another number of joints cannot be rebuilt: says so."""
+    _, good = saved
+    robots = tmp_path / "robots"
+    robots.mkdir()
+    text = (Path(__file__).parents[2] / "robots" / "panda.toml").read_text()
+    # Lock one more joint: the Panda of the log had 7, the file now makes 6.
+    text = text.replace(
+        "panda_finger_joint2 = 0.0 }", "panda_finger_joint2 = 0.0, panda_joint7 = 0.0 }"
+    )
+    text = text.replace(
+        "home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]",
+        "home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571]",
+    )
+    (robots / "panda.toml").write_text(text)
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(robots))
+    log = RunLog.load(good)
+    with pytest.raises(RunLogError, match="has 7 joints in the log but robot 'panda'") as info:
+        log.robots()
+    assert "the robot file changed since the run was saved" in str(info.value)
+
+
+def test_a_killed_save_leaves_the_old_file(saved, tmp_path):
+    """Killing a process in the middle of a save leaves the previous log whole and no debris."""
+    log, _ = saved
+    target = tmp_path / "big.npz"
+    old = log.save(target)
+    before = old.read_bytes()
+    script = (
+        "import numpy as np, sys\n"
+        "from coop_qp.simulation.log import RunLog\n"
+        f"log = RunLog.load({str(target)!r})\n"
+        "log.extra['noise'] = np.random.default_rng(0).normal(size=(log.ticks, 400000))\n"
+        "print('saving', flush=True)\n"
+        f"log.save({str(target)!r})\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=env
+    )
+    assert proc.stdout is not None and proc.stdout.readline() == "saving\n"
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".big.npz.*.tmp")) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)  # part of the 160 MB written
+    assert proc.poll() is None and list(tmp_path.glob(".big.npz.*.tmp")), "not killed mid-save"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert target.read_bytes() == before
+    RunLog.load(target)
