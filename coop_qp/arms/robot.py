@@ -62,7 +62,10 @@ class ArmTerms:
 
 
 def _load_urdf_model(definition: RobotDefinition) -> pin.Model:
-    path = resolve_urdf(definition.urdf)
+    try:
+        path = resolve_urdf(definition.urdf)
+    except RobotDataError as exc:
+        raise RobotDataError(f"{definition.source}: field 'urdf': {exc}") from exc
     try:
         return pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:

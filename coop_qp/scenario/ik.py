@@ -70,6 +70,8 @@ def solve_ik(
     Raises:
         UnreachableGraspError: no solution within the limits; says by how much it misses.
     """
+    if not np.all(np.isfinite(target.homogeneous)):
+        raise UnreachableGraspError(robot.name, np.inf, np.inf)
     lo = robot.limits.position_lower + margin
     hi = robot.limits.position_upper - margin
     if seed is not None:
@@ -93,12 +95,18 @@ def solve_ik(
                 N = np.eye(robot.nv) - J.T @ np.linalg.solve(JJt, J)
                 dq += N @ (0.1 * (q0 - q))
             q = np.clip(q + dq, lo, hi)
-        for _ in range(20):  # polish: no pull, a damping floor far below the tolerances
+            if not np.all(np.isfinite(q)):
+                break
+        for _ in range(
+            20 if np.all(np.isfinite(q)) else 0
+        ):  # polish: no pull, a damping floor far below the tolerances
             err, _ = _error(robot, q, target)
             if np.linalg.norm(err) < tolerance:
                 break
             dq, _ = _step(robot, q, target, 1e-12)
             q = np.clip(q + dq, lo, hi)
+        if not np.all(np.isfinite(q)):
+            continue
         err, residual = _error(robot, q, target)
         if np.linalg.norm(err) < best_err:
             best_q, best_err = q.copy(), float(np.linalg.norm(err))

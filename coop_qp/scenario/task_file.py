@@ -28,6 +28,7 @@ from coop_qp.spatial import se3
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 DEFAULT_TASK = "two_panda_box"
 MAX_TICKS = 1_000_000
+MAX_DISTANCE = 100.0  # [m] bound on every position in a task (a typo, not a workspace)
 """The most control ticks of one run: the log is pre-allocated, about 1 kB per tick."""
 
 
@@ -195,10 +196,19 @@ class _Reader:
         if name not in self.table:
             raise ScenarioError(self.path, self.key(name), "required field is missing.")
         r.done({"xyz", "rpy"})
-        return Pose(
-            xyz=r.get("xyz", np.ndarray, np.zeros(3), length=3, unit="m"),
-            rpy=r.get("rpy", np.ndarray, np.zeros(3), length=3, unit="rad"),
-        )
+        xyz = r.get("xyz", np.ndarray, np.zeros(3), length=3, unit="m")
+        if np.any(np.abs(xyz) > MAX_DISTANCE):
+            raise ScenarioError(
+                self.path,
+                r.key("xyz"),
+                f"must lie within {MAX_DISTANCE:g} m of the origin, got {xyz.tolist()}.",
+            )
+        rpy = r.get("rpy", np.ndarray, np.zeros(3), length=3, unit="rad")
+        if np.any(np.abs(rpy) > 100.0):
+            raise ScenarioError(
+                self.path, r.key("rpy"), f"must be angles within +-100 rad, got {rpy.tolist()}."
+            )
+        return Pose(xyz=xyz, rpy=rpy)
 
     def done(self, allowed: set[str]) -> None:
         unknown_keys(self.path, self.prefix, self.table, allowed)
