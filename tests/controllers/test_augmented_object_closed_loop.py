@@ -50,7 +50,8 @@ def test_non_squeezing_allocator_commands_no_squeeze():
 
 def test_singular_configuration_ends_the_run_with_a_status(tmp_path: Path):
     """UR5s whose wrists pass through their singularity during the turn: the run stops with
-    a status naming the singular arm, never with NaN torques."""
+    a status (the singular arm, or the divergence when a joint hits its stiff limit first),
+    never with NaN torques."""
     text = Path(load_scenario("two_ur5_box").path).read_text()
     text = text.replace(
         "xyz = [0.45, -0.6, 0.0], rpy = [0.0, 0.0, 1.5708]",
@@ -63,8 +64,12 @@ def test_singular_configuration_ends_the_run_with_a_status(tmp_path: Path):
     path = tmp_path / "singular.toml"
     path.write_text(text)
     result = run(path)
-    assert result.metrics.status.startswith("controller failed at t = ")
-    assert "is singular (condition number" in result.metrics.status
+    status = result.metrics.status
+    # Since the MuJoCo joint limits are stiff, the left UR5 reaches a limit at 2.4 s, before
+    # the singularity (with MuJoCo's soft limits it went past it and failed singular at 2.1 s).
+    assert (
+        status.startswith("controller failed at t = ") and "is singular (condition number" in status
+    ) or (status.startswith("diverged at t = ") and result.metrics.joint_limit_ticks > 0)
     assert all(np.all(np.isfinite(t)) for t in result.log.tau)
     assert 0 < result.log.ticks < 3000
 
