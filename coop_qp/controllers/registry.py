@@ -17,7 +17,7 @@ from coop_qp.controllers.adaptive import AdaptiveController, AdaptiveParams
 from coop_qp.controllers.augmented_object import AugmentedObjectController, AugmentedObjectParams
 from coop_qp.controllers.controller import Controller
 from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
-from coop_qp.exceptions import UnknownNameError
+from coop_qp.exceptions import AllocatorNotUsedError, UnknownNameError
 from coop_qp.models.team import Team
 from coop_qp.models.trajectory import Trajectory
 from coop_qp.plugins import load_entry_points
@@ -120,3 +120,11 @@ def controller_entry(name: str) -> ControllerEntry:
     if name not in registry:
         raise UnknownNameError("controller", name, registry)
     return registry[name]
+
+
+def check_allocator_use(controller: str, allocator: str | None) -> None:
+    """Raise :class:`AllocatorNotUsedError` if ``allocator`` is named for a controller that
+    shares no ``F_o`` (it would be silently ignored)."""
+    if allocator is not None and not controller_entry(controller).uses_allocator:
+        allocating = [e.name for e in controller_registry().values() if e.uses_allocator]
+        raise AllocatorNotUsedError(controller, allocator, allocating)

@@ -13,8 +13,8 @@ import pinocchio as pin
 from coop_qp.allocators.registry import make_allocator
 from coop_qp.arms.robot import Robot
 from coop_qp.controllers.controller import Controller
-from coop_qp.controllers.registry import controller_entry, controller_registry
-from coop_qp.exceptions import AllocatorNotUsedError, ScenarioError, UnreachableGraspError
+from coop_qp.controllers.registry import check_allocator_use, controller_entry
+from coop_qp.exceptions import ScenarioError, UnreachableGraspError
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.models.team import Team
 from coop_qp.models.trajectory import Hold, MinimumJerk, SumOfSines, Trajectory
@@ -111,9 +111,7 @@ def assemble(
     spec = scenario.controller
     ctype = controller or spec.type
     entry = controller_entry(ctype)
-    if allocator is not None and not entry.uses_allocator:
-        allocating = [e.name for e in controller_registry().values() if e.uses_allocator]
-        raise AllocatorNotUsedError(ctype, allocator, allocating)
+    check_allocator_use(ctype, allocator)
     params = spec.params if ctype == spec.type else entry.params()
     alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]

@@ -211,7 +211,9 @@ def test_bad_robot_files_are_named(tmp_path: Path) -> None:
     bad.write_text(
         f'urdf = "x.urdf"\npackage_dirs = ["missing"]\nend_effector = "tool0"\nhome = {_HOME}\n'
     )
-    with pytest.raises(RobotDefinitionError, match=r"package_dirs entry 'missing' is not a folder"):
+    with pytest.raises(
+        RobotDefinitionError, match=r"field 'package_dirs': entry 'missing' is not a folder"
+    ):
         parse_definition(bad)
 
 
