@@ -45,8 +45,14 @@ def check_output_path(path: str | Path, what: str = "output", folder: bool = Fal
         target_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputPathError(p, what, f"its folder cannot be created ({exc.strerror})") from exc
-    if not os.access(target_dir, os.W_OK | os.X_OK):
-        raise OutputPathError(p, what, f"the folder {target_dir} is not writable")
+    try:  # the only reliable test (permissions, read-only mounts, /proc): write a file there
+        fd, probe = tempfile.mkstemp(prefix=".coop_qp-probe.", dir=target_dir)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputPathError(
+            p, what, f"the folder {target_dir} is not writable ({exc.strerror})"
+        ) from exc
     if not folder and p.exists() and not os.access(p, os.W_OK):
         raise OutputPathError(p, what, "exists and is not writable")
     return p
@@ -60,8 +66,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     never replaces a good file and leaves no debris.
     """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    except OSError as exc:
+        raise OutputPathError(p, "output", f"cannot be written ({exc.strerror})") from exc
     os.close(fd)
     tmp_path = Path(tmp)
     umask = os.umask(0)
@@ -70,6 +79,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp_path
         os.replace(tmp_path, p)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise OutputPathError(p, "output", f"cannot be written ({exc.strerror})") from exc
     except BaseException:
         with contextlib.suppress(OSError):
             tmp_path.unlink()
