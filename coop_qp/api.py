@@ -34,6 +34,7 @@ def make_scene(assembly: Assembly) -> Scene:
         sc.object_pose.se3(),
         [a.grasp.se3() for a in sc.arms],
         timestep=sc.dt,
+        pads=[a.pad for a in sc.arms],
     )
 
 

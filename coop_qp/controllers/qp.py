@@ -17,10 +17,12 @@ import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.controllers.gains import ObjectTracking
+from coop_qp.models.contact import ContactPad
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Trajectory
 from coop_qp.params import param
+from coop_qp.qp.cooperative.contact_constraints import ConeSettings
 from coop_qp.qp.cooperative.costs import CostWeights
 from coop_qp.qp.cooperative.formulation import (
     FormulationSettings,
@@ -84,6 +86,24 @@ class QPParams(ObjectTracking):
     squeeze: float | None = param(
         None, unit="N", help="desired squeeze towards the grasp centroid (equality); off if unset"
     )
+    contact_min_force: float = param(
+        5.0, unit="N", positive=True, help="friction grasps: smallest normal force of each pad"
+    )
+    contact_max_force: float = param(
+        200.0, unit="N", positive=True, help="friction grasps: largest normal force (crushing)"
+    )
+    contact_margin: float = param(
+        0.2,
+        unit="-",
+        nonnegative=True,
+        help="friction grasps: fraction of each pad's cone kept free (0: up to the boundary)",
+    )
+    contact_centring_weight: float = param(
+        1.0,
+        unit="-",
+        nonnegative=True,
+        help="friction grasps: weight of the pads' moments (centre of pressure off centre)",
+    )
     joint_limits: bool = param(True, help="joint position/velocity limits as acceleration bounds")
     joint_limit_horizon: float = param(
         0.1, unit="s", positive=True, help="horizon of the joint-limit acceleration bounds"
@@ -103,12 +123,23 @@ class QPParams(ObjectTracking):
                 f"internal_margin must be in [0, 1), got {self.internal_margin!r}; it is the "
                 f"fraction of the internal-wrench bounds kept free (0.01 = 1 %)."
             )
+        if not 0.0 <= self.contact_margin < 1.0:
+            raise ValueError(
+                f"contact_margin must be in [0, 1), got {self.contact_margin!r}; it is the "
+                f"fraction of each pad's friction cone kept free (0.2 = 20 %)."
+            )
         if self.squeeze is not None and not np.isfinite(self.squeeze):
             raise ValueError(f"squeeze must be a finite force [N], got {self.squeeze!r}.")
 
 
-def settings_from_params(params: QPParams, variant: Variant) -> FormulationSettings:
-    """The formulation a parameter table describes."""
+def settings_from_params(
+    params: QPParams, variant: Variant, pads: tuple[ContactPad | None, ...] = ()
+) -> FormulationSettings:
+    """The formulation a parameter table describes; ``pads`` per arm (None: a weld).
+
+    With friction grasps the per-axis internal-wrench bounds are replaced by the pads'
+    cones (with the minimum and maximum normal force): a squeeze the cones need would
+    otherwise be clipped by bounds picked for welds."""
     p = params
     weights = CostWeights(
         tracking=np.array([p.tracking_weight] * 3 + [p.tracking_weight_rot] * 3),
@@ -119,7 +150,8 @@ def settings_from_params(params: QPParams, variant: Variant) -> FormulationSetti
         regularization=p.regularization,
         peak=p.peak_weight,
     )
-    bounds = p.internal_wrench_bounds
+    contacts = any(pad is not None for pad in pads)
+    bounds = p.internal_wrench_bounds and not contacts
     keep = 1.0 - p.internal_margin
     return FormulationSettings(
         variant=variant,
@@ -129,6 +161,9 @@ def settings_from_params(params: QPParams, variant: Variant) -> FormulationSetti
         internal_moment=keep * p.internal_moment_max if bounds else None,
         squeeze=p.squeeze,
         joint_limit_horizon=p.joint_limit_horizon if p.joint_limits else None,
+        pads=tuple(pads) if contacts else (),
+        cones=ConeSettings(p.contact_min_force, p.contact_max_force, p.contact_margin),
+        pad_centring=p.contact_centring_weight,
     )
 
 
@@ -158,7 +193,7 @@ class QPController(Controller):
         )
         self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
         self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
-        self.settings = settings_from_params(p, self.variant)
+        self.settings = settings_from_params(p, self.variant, team.pads)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
         self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances))
@@ -210,9 +245,11 @@ class QPController(Controller):
         result = self.solver.solve(problem)
         self.last = result
         internal = np.full((tick.n_arms, 6), np.nan)
+        planned = np.full((tick.n_arms, 6), np.nan)
         if result.found:
             decoded = decode(self.layout, tick, result.solution.x)
             internal = (tick.object.internal @ decoded.wrenches.reshape(-1)).reshape(-1, 6)
+            planned = decoded.wrenches
             # The solver meets the limits to its tolerance (1e-9 of the limit); clip that away.
             torques = tuple(
                 np.clip(tau, -a.torque_limit, a.torque_limit)
@@ -236,6 +273,7 @@ class QPController(Controller):
             "qp_relaxed_priorities": relaxed_mask,
             "qp_peak_ratio": ratio,
             "qp_internal_wrench": internal,
+            "qp_grasp_wrenches": planned,
         }
         return ControlOutput(torques=torques, reference=tick.reference, info=info)
 

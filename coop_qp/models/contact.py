@@ -66,9 +66,7 @@ class ContactPad:
 
     def __post_init__(self) -> None:
         if len(self.size) != 2 or not all(math.isfinite(s) and s > 0 for s in self.size):
-            raise ValueError(
-                f"pad size must be two positive edge lengths [m], got {self.size!r}."
-            )
+            raise ValueError(f"pad size must be two positive edge lengths [m], got {self.size!r}.")
         if not (math.isfinite(self.friction) and self.friction > 0):
             raise ValueError(
                 f"pad friction must be a positive coefficient, got {self.friction!r} "

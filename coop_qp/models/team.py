@@ -17,6 +17,7 @@ import pinocchio as pin
 
 from coop_qp.arms.operational import EffectorTerms, effector_terms, shift_to_point
 from coop_qp.arms.robot import ArmTerms, Robot
+from coop_qp.models.contact import ContactPad
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.spatial import cross
 
@@ -47,9 +48,17 @@ class Team:
         arms: the arms at their base poses.
         obj: the object as the controller believes it (mass, centre of mass, inertia).
         grasps: per arm, the hand frame placement in the object frame.
+        pads: per arm, the friction pad of a contact grasp (hand frame = contact frame),
+            or None for a rigid (weld) grasp; default: every grasp rigid.
     """
 
-    def __init__(self, arms: Sequence[Robot], obj: RigidObject, grasps: Sequence[pin.SE3]) -> None:
+    def __init__(
+        self,
+        arms: Sequence[Robot],
+        obj: RigidObject,
+        grasps: Sequence[pin.SE3],
+        pads: Sequence[ContactPad | None] | None = None,
+    ) -> None:
         if len(arms) < 2:
             raise ValueError(f"a team needs at least two arms, got {len(arms)}.")
         if len(grasps) != len(arms):
@@ -57,14 +66,23 @@ class Team:
         names = [a.name for a in arms]
         if len(set(names)) != len(names):
             raise ValueError(f"arm names must be unique, got {names}.")
+        pads = list(pads) if pads is not None else [None] * len(arms)
+        if len(pads) != len(arms):
+            raise ValueError(f"need one pad (or None) per arm, got {len(pads)} for {len(arms)}.")
         self.arms = list(arms)
         self.object = obj
         self.grasps = [g.copy() for g in grasps]
+        self.pads: tuple[ContactPad | None, ...] = tuple(pads)
         self._grasp_inv = [g.inverse() for g in self.grasps]
 
     @property
     def n_arms(self) -> int:
         return len(self.arms)
+
+    @property
+    def has_contacts(self) -> bool:
+        """Whether any grasp is a friction pad."""
+        return any(p is not None for p in self.pads)
 
     @property
     def dofs(self) -> list[int]:

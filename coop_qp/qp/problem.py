@@ -34,6 +34,7 @@ class Priority(IntEnum):
     TRACKING = 2  # the object acceleration task where it is a constraint (minimax variant)
     INTERNAL_WRENCH = 3  # bounds on the internal wrench
     JOINT_LIMITS = 4  # joint position and velocity limits as acceleration bounds
+    FRICTION_CONE = 5  # friction grasps: each pad's wrench in its cone (gives way last)
     HARD = 100
 
 

@@ -49,6 +49,7 @@ RELAXATION_ORDER: tuple[Priority, ...] = (
     Priority.TRACKING,
     Priority.INTERNAL_WRENCH,
     Priority.JOINT_LIMITS,
+    Priority.FRICTION_CONE,
 )
 REGULARIZATION = 1e-10  # mu on x and on the free slacks: keeps every stage strictly convex
 ANCHOR_WEIGHT = 1e4  # W: holds a given-way row at its least violation in later stages

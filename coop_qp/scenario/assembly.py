@@ -111,7 +111,9 @@ def assemble(
     alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]
     believed = RigidObject(size=scenario.object.size, inertial=scenario.belief)
-    team = Team(arms, believed, [a.grasp.se3() for a in scenario.arms])
+    team = Team(
+        arms, believed, [a.grasp.se3() for a in scenario.arms], [a.pad for a in scenario.arms]
+    )
     q0 = initial_configuration(scenario, arms)
     trajectory = build_trajectory(scenario)
     ctrl = entry.build(team, trajectory, alloc, params)

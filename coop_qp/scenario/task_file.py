@@ -20,6 +20,7 @@ from coop_qp.allocators.registry import allocator_entry
 from coop_qp.arms.catalog import known_robots
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
+from coop_qp.models.contact import DEFAULT_PAD_FRICTION, DEFAULT_PAD_SIZE, ContactPad
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
 from coop_qp.params import convert, from_table, unknown_keys
 from coop_qp.spatial import se3
@@ -75,6 +76,10 @@ class ArmSpec:
     base: Pose
     grasp: Pose  # hand frame in the object frame
     q0: np.ndarray | None = None  # [rad]; None: solved by IK from the grasp
+    pad: ContactPad | None = None  # grasp.type = "contact": the friction pad; None: a weld
+
+
+GRASP_TYPES = ("weld", "contact")
 
 
 @dataclass(frozen=True)
@@ -230,6 +235,59 @@ def _controller(c: _Reader, n_arms: int) -> ControllerSpec:
     return ControllerSpec(type=ctype, allocator=allocator, params=params)
 
 
+_PAD_FIELDS = {"type", "size", "friction", "torsional", "thickness"}
+
+
+def _grasp_pose(r: _Reader) -> Pose:
+    """``robots[k].grasp``'s placement (its other fields are the pad's, :func:`_pad`)."""
+    g = r.table_of("grasp")
+    if not r.has("grasp"):
+        raise ScenarioError(r.path, r.key("grasp"), "required field is missing.")
+    g.done({"xyz", "rpy"} | _PAD_FIELDS)
+    return Pose(
+        xyz=g.get("xyz", np.ndarray, np.zeros(3), length=3, unit="m"),
+        rpy=g.get("rpy", np.ndarray, np.zeros(3), length=3, unit="rad"),
+    )
+
+
+def _pad(r: _Reader, box: np.ndarray) -> ContactPad | None:
+    """``robots[k].grasp.type = "contact"``: the pad, on a face of the box with the hand's z
+    axis along the inward normal; ``"weld"`` (default): None."""
+    g = r.table_of("grasp")
+    gtype = g.get("type", str, "weld")
+    if gtype not in GRASP_TYPES:
+        raise ScenarioError(
+            r.path, g.key("type"), f"got {gtype!r}; allowed: {', '.join(GRASP_TYPES)}."
+        )
+    if gtype == "weld":
+        extra = sorted(set(g.table) & (_PAD_FIELDS - {"type"}))
+        if extra:
+            raise ScenarioError(
+                r.path, g.key(extra[0]), 'is a pad field: set type = "contact" to use it.'
+            )
+        return None
+    size = g.get("size", np.ndarray, np.array(DEFAULT_PAD_SIZE), length=2, positive=True, unit="m")
+    pad = ContactPad(
+        size=(float(size[0]), float(size[1])),
+        friction=g.get("friction", float, DEFAULT_PAD_FRICTION, positive=True, unit="-"),
+        torsional=g.get("torsional", float, 0.0, nonnegative=True, unit="m"),
+        thickness=g.get("thickness", float, 0.01, positive=True, unit="m"),
+    )
+    pose = _grasp_pose(r).se3()
+    z = pose.rotation[:, 2]
+    k = int(np.argmax(np.abs(z)))
+    outward = -np.sign(z[k])
+    if abs(z[k]) < 0.999 or abs(pose.translation[k] - outward * box[k] / 2) > 1e-3:
+        raise ScenarioError(
+            r.path,
+            g.key("xyz"),
+            f"a contact grasp puts the pad centre on a face of the box with the hand's z axis "
+            f"into the box; the hand is at {pose.translation.tolist()} with z axis "
+            f"{np.round(z, 3).tolist()} (box edges {box.tolist()} m).",
+        )
+    return pad
+
+
 def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
     """Validate a parsed TOML document into a :class:`Scenario`."""
     top = _Reader(path, data, "")
@@ -285,8 +343,9 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
                 name=r.get("name", str, f"{model}_{k}"),
                 model=model,
                 base=r.pose("base"),
-                grasp=r.pose("grasp"),
+                grasp=_grasp_pose(r),
                 q0=r.get("q0", np.ndarray, None, unit="rad"),
+                pad=_pad(r, size),
             )
         )
     names = [a.name for a in arms]

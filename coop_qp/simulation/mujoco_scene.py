@@ -1,7 +1,8 @@
 """The MuJoCo scene of a team, built in-process with ``mujoco.MjSpec`` from the same URDFs.
 
 N arms at their base poses, the object as a free body, one weld equality constraint per
-grasp and one torque actuator per joint whose force range is the joint's torque limit.
+weld grasp (a friction pad per contact grasp, :mod:`coop_qp.simulation.contacts`) and one
+torque actuator per joint whose force range is the joint's torque limit.
 
 Choices, and why:
 
@@ -9,7 +10,8 @@ Choices, and why:
   bounds or balancing), so the bodies and inertias are exactly Pinocchio's. The URDF text
   is :func:`coop_qp.arms.packages.prepare_urdf`'s: visuals dropped, ``package://`` URIs
   resolved through the robot's package folders, non-STL collision meshes converted to STL.
-* Contacts are disabled: the welds model the grasp, and the arms' own collision meshes
+* Contacts are disabled unless a grasp is a pad (then only pad-object pairs collide,
+  :mod:`coop_qp.simulation.contacts`): the welds model the grasp, and the arms' own collision meshes
   would otherwise touch the object and each other at the grasp. The meshes stay as geoms
   for visualisation.
 * Welds are stiff: ``solref = (2 dt, 1)`` (MuJoCo's stiffest stable time constant for the
@@ -43,7 +45,16 @@ import pinocchio as pin
 from coop_qp.arms.packages import prepare_urdf
 from coop_qp.arms.robot import Robot
 from coop_qp.exceptions import ModelMismatchError, RobotDataError
+from coop_qp.models.contact import ContactPad
 from coop_qp.models.rigid_object import RigidObject
+from coop_qp.simulation.contacts import (
+    FIXTURE,
+    ContactSettings,
+    PadContacts,
+    add_pad,
+    pad_geom_name,
+    read_pad_contacts,
+)
 from coop_qp.spatial import cross
 
 _COMPILER_TAG = (
@@ -51,6 +62,7 @@ _COMPILER_TAG = (
     'discardvisual="true" balanceinertia="false" boundmass="0" boundinertia="0"/></mujoco>'
 )
 OBJECT_BODY = "object"
+OBJECT_GEOM = "object_box"
 
 
 @dataclass(frozen=True)
@@ -120,6 +132,9 @@ class Scene:
         grasps: per arm, the hand (end-effector) frame placement in the object frame.
         timestep: simulation step [s].
         welds: weld stiffness settings.
+        pads: per arm, the friction pad of a contact grasp, or None for a weld (default:
+            every grasp a weld).
+        contacts: pad-object contact settings.
     """
 
     def __init__(
@@ -130,10 +145,18 @@ class Scene:
         grasps: Sequence[pin.SE3],
         timestep: float = 1e-3,
         welds: WeldSettings | None = None,
+        pads: Sequence[ContactPad | None] | None = None,
+        contacts: ContactSettings | None = None,
     ) -> None:
         if len(grasps) != len(arms):
             raise ValueError(f"need one grasp per arm, got {len(grasps)} for {len(arms)} arms.")
+        pads = list(pads) if pads is not None else [None] * len(arms)
+        if len(pads) != len(arms):
+            raise ValueError(f"need one pad (or None) per arm, got {len(pads)} for {len(arms)}.")
+        self.pads = pads
+        self.has_contacts = any(p is not None for p in pads)
         welds = welds or WeldSettings()
+        contacts = contacts or ContactSettings()
         self.arms = list(arms)
         self.object = obj
         spec = mujoco.MjSpec()
@@ -141,7 +164,10 @@ class Scene:
         spec.option.timestep = timestep
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        if self.has_contacts:
+            spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        else:
+            spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
         spec.option.gravity = [0.0, 0.0, -9.81]
         spec.compiler.fusestatic = False
         spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -164,6 +190,7 @@ class Scene:
         body.fullinertia = obj.inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
         body.explicitinertial = True
         body.add_geom(
+            name=OBJECT_GEOM,
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=obj.size / 2,
             rgba=[0.85, 0.55, 0.2, 1.0],
@@ -174,11 +201,26 @@ class Scene:
         )
 
         timeconst = welds.timeconst if welds.timeconst is not None else 2 * timestep
-        for robot, prefix, grasp in zip(self.arms, self.prefixes, grasps, strict=True):
+        if self.has_contacts:
+            for geom in spec.geoms:  # only the explicit pad-object pairs collide
+                geom.contype = 0
+                geom.conaffinity = 0
+        for robot, prefix, grasp, pad in zip(self.arms, self.prefixes, grasps, pads, strict=True):
             hand = self._hand_body_name(robot)
             # MuJoCo weld relpose: pose of body2 (object) in body1 (hand frame's body).
             hand_in_body = self._hand_offset(robot)
             rel = hand_in_body * grasp.inverse()
+            if pad is not None:
+                add_pad(
+                    spec,
+                    spec.body(prefix + hand),
+                    hand_in_body,
+                    pad,
+                    prefix,
+                    OBJECT_GEOM,
+                    timestep,
+                    contacts,
+                )
             spec.add_equality(
                 type=mujoco.mjtEq.mjEQ_WELD,
                 name=f"{prefix}grasp",
@@ -190,6 +232,7 @@ class Scene:
                 ),
                 solref=[timeconst, welds.dampratio],
                 solimp=[*welds.solimp, 0.5, 2.0],
+                active=pad is None,
             )
             for name in robot.joint_names:
                 spec.add_actuator(
@@ -199,6 +242,17 @@ class Scene:
                     gainprm=[1.0] + [0.0] * 9,
                     ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 )
+        if self.has_contacts:
+            # Holds the object in place while the pads are pressed (runner.settle).
+            spec.add_equality(
+                type=mujoco.mjtEq.mjEQ_WELD,
+                name=FIXTURE,
+                name1=OBJECT_BODY,
+                objtype=mujoco.mjtObj.mjOBJ_BODY,
+                data=np.concatenate([np.zeros(6), [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]]),
+                solref=[timeconst, welds.dampratio],
+                solimp=[*welds.solimp, 0.5, 2.0],
+            )
         for robot, prefix in zip(self.arms, self.prefixes, strict=True):
             for name, limit in zip(robot.joint_names, robot.limits.torque, strict=True):
                 spec.actuator(f"{prefix}{name}_motor").ctrlrange = [-limit, limit]
@@ -257,6 +311,12 @@ class Scene:
         self.object_dofs = np.arange(m.jnt_dofadr[free], m.jnt_dofadr[free] + 6)
         self.object_body = m.body(OBJECT_BODY).id
         self.weld_ids = [m.equality(f"{p}grasp").id for p in self.prefixes]
+        self.pad_geoms = [
+            m.geom(pad_geom_name(p)).id if pad is not None else -1
+            for p, pad in zip(self.prefixes, self.pads, strict=True)
+        ]
+        self.object_geom = m.geom(OBJECT_GEOM).id
+        self.fixture_id = m.equality(FIXTURE).id if self.has_contacts else -1
         if m.nu != sum(r.nv for r in self.arms):
             raise ModelMismatchError(
                 f"MuJoCo has {m.nu} actuators for {sum(r.nv for r in self.arms)} joints."
@@ -322,18 +382,55 @@ class Scene:
         out = np.zeros((len(self.weld_ids), 6))
         J = d.efc_J.reshape(-1, m.nv) if d.nefc else np.zeros((0, m.nv))
         for k, eq in enumerate(self.weld_ids):
+            if self.pads[k] is not None:
+                continue
             rows = rows_all[d.efc_id[rows_all] == eq]
             if rows.size == 0:
                 continue
             gen = J[rows][:, self.object_dofs].T @ d.efc_force[rows]
             out[k, :3] = gen[:3]
             out[k, 3:] = R @ gen[3:]
-        if at == "object":
-            return out
-        if at != "grasp":
+        if at not in ("grasp", "object"):
             raise ValueError(f"'at' must be 'grasp' or 'object', got {at!r}.")
-        for k, p in enumerate(self.grasp_points()):
-            out[k, 3:] += cross(origin - p, out[k, :3])
+        points = self.grasp_points()
+        for k, p in enumerate(points):
+            if self.pads[k] is None:
+                out[k, 3:] += cross(origin - p, out[k, :3])
+            else:
+                out[k] = self.pad_contacts(k).wrench  # about the pad centre = grasp point
+            if at == "object":
+                out[k, 3:] += cross(p - origin, out[k, :3])
+        return out
+
+    def pad_contacts(self, i: int) -> PadContacts:
+        """The contacts of arm ``i``'s pad with the object (last step); arm ``i`` must hold
+        the object by a pad."""
+        if self.pads[i] is None:
+            raise ValueError(f"arm {i} holds the object by a weld, not a pad.")
+        return read_pad_contacts(
+            self.model, self.data, self.pad_geoms[i], self.object_geom, self.grasp_points()[i]
+        )
+
+    def set_fixture(self, active: bool) -> None:
+        """Hold (or release) the object in its current pose by a weld to the world."""
+        if self.fixture_id < 0:
+            raise ValueError("the scene has no fixture: no grasp is a pad.")
+        if active:
+            # relpose of the world in the object at the current pose.
+            pose = self.object_pose().inverse()
+            self.model.eq_data[self.fixture_id, 3:6] = pose.translation
+            self.model.eq_data[self.fixture_id, 6:10] = _quat_wxyz(pose.rotation)
+        self.data.eq_active[self.fixture_id] = int(active)
+
+    def hand_poses(self) -> list[pin.SE3]:
+        """Hand frame placements in the world as MuJoCo has them."""
+        out = []
+        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
+            body = self.model.body(prefix + self._hand_body_name(robot)).id
+            placement = pin.SE3(
+                self.data.xmat[body].reshape(3, 3).copy(), self.data.xpos[body].copy()
+            )
+            out.append(placement * self._hand_offset(robot))
         return out
 
     def grasp_points(self) -> np.ndarray:

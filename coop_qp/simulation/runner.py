@@ -19,21 +19,60 @@ from coop_qp.controllers.controller import Controller
 from coop_qp.exceptions import CoopQPError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
+from coop_qp.simulation.contacts import ContactMonitor
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import Progress, RunObserver
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond this a run is declared diverged
 MAX_WELD_VIOLATION = 0.02  # [m or rad]
+MAX_SLIP = 0.005  # [m] a pad that slid this far on the object has lost its grasp
+MAX_SLIP_ROT = 0.05  # [rad]
+SETTLE_TIME = 0.6  # [s] friction grasps: pressed on the fixture for half, then on their own
 
 
 @dataclass(frozen=True)
 class LoopSettings:
-    """How long to run and what to declare as divergence."""
+    """How long to run and what to declare as divergence or a lost grasp.
+
+    ``settle`` [s] (friction grasps only): before the task's clock starts, the controller
+    holds the start pose for this long, the object on a fixture for the first half (the
+    pads are pressed to their squeeze), on its pads alone for the second; None: 0.6 s
+    with pads, 0 with welds only.
+    """
 
     duration: float  # [s]
     max_joint_speed: float = MAX_JOINT_SPEED
     max_weld_violation: float = MAX_WELD_VIOLATION
+    max_slip: float = MAX_SLIP  # [m]
+    max_slip_rot: float = MAX_SLIP_ROT  # [rad]
+    settle: float | None = None
+
+
+def settle(scene: Scene, controller: Controller, time: float) -> None:
+    """Press the pads before the task starts (:class:`LoopSettings`): the controller runs at
+    the reference of t = 0 for ``time`` [s], the object on the fixture for the first half;
+    the clock then reads 0. The controller sees times from ``-time`` to 0 (every trajectory
+    holds its start pose before 0), so its integrators run."""
+    dt = scene.model.opt.timestep
+    steps = int(round(time / dt))
+    scene.data.time = -steps * dt
+    scene.set_fixture(True)
+    scene.forward()
+    n = len(scene.arms)
+    wrenches = scene.grasp_wrenches()
+    for k in range(steps):
+        if k == steps // 2:
+            scene.set_fixture(False)
+        states = [scene.arm_state(i) for i in range(n)]
+        state = TeamState(
+            q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
+        )
+        out = controller.compute(min(scene.time, 0.0), state)
+        scene.set_torques(out.torques)
+        scene.step()
+        wrenches = scene.grasp_wrenches()
+    scene.data.time = 0.0
 
 
 def _se3_matrix(p: pin.SE3) -> np.ndarray:
@@ -97,6 +136,17 @@ def run_closed_loop(
         grasp_wrenches=wrenches,
     )
     controller.reset(state)
+    monitor = None
+    if scene.has_contacts:
+        settle_time = SETTLE_TIME if settings.settle is None else settings.settle
+        if settle_time > 0:
+            try:
+                settle(scene, controller, settle_time)
+            except CoopQPError as exc:
+                status = f"controller failed while settling the grasp: {exc}"
+                ticks = 0
+        wrenches = scene.grasp_wrenches()
+        monitor = ContactMonitor(scene, ticks)
     done = 0
     for k in range(ticks):
         t = scene.time
@@ -130,6 +180,8 @@ def run_closed_loop(
         desired_log[k] = _se3_matrix(out.reference.pose)
         wrench_log[k] = wrenches
         internal_log[k] = split.internal
+        if monitor is not None:
+            monitor.record(k, wrenches)
         for key, value in out.info.items():
             arr = np.atleast_1d(np.asarray(value, dtype=float))
             if key not in extra:
@@ -154,9 +206,16 @@ def run_closed_loop(
         if violation > settings.max_weld_violation:
             status = f"diverged at t = {scene.time:.4f} s: weld residual {violation:.3g}"
             break
+        if monitor is not None:
+            lost = monitor.lost(k, settings.max_slip, settings.max_slip_rot)
+            if lost is not None:
+                status = f"grasp_lost at t = {scene.time:.4f} s: {lost}"
+                break
 
     for obs in observers:
         obs.on_end(status)
+    if monitor is not None:
+        extra.update(monitor.arrays(done))
 
     records = [
         ArmRecord(

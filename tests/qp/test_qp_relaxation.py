@@ -39,12 +39,14 @@ def _within_limits(ctrl: QPController, torques: tuple[np.ndarray, ...]) -> bool:
 
 
 def test_priority_order_is_documented():
-    """Squeeze gives way first, then tracking, internal-wrench bounds, joint limits."""
+    """Squeeze gives way first, then tracking, internal-wrench bounds, joint limits and,
+    last, the friction cones."""
     assert RELAXATION_ORDER == (
         Priority.SQUEEZE,
         Priority.TRACKING,
         Priority.INTERNAL_WRENCH,
         Priority.JOINT_LIMITS,
+        Priority.FRICTION_CONE,
     )
     assert max(RELAXATION_ORDER) < Priority.HARD
 

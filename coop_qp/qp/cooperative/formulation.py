@@ -15,9 +15,15 @@ from enum import Enum
 
 import numpy as np
 
+from coop_qp.models.contact import ContactPad
 from coop_qp.qp.builder import ProblemBuilder
 from coop_qp.qp.cooperative import constraints as con
 from coop_qp.qp.cooperative import costs
+from coop_qp.qp.cooperative.contact_constraints import (
+    ConeSettings,
+    add_friction_cones,
+    add_pad_centring,
+)
 from coop_qp.qp.cooperative.layout import Layout, TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel
 from coop_qp.qp.problem import QPProblem
@@ -42,6 +48,10 @@ class FormulationSettings:
         internal_moment: bound on each internal moment component [N m].
         squeeze: desired squeeze [N] towards the grasp centroid (None: no equality).
         joint_limit_horizon: horizon of the joint-limit acceleration bounds [s] (None: off).
+        pads: per arm, the friction pad of a contact grasp or None (a weld); empty: all welds.
+        cones: how the pads' wrenches are kept in their cones (used when a pad is given).
+        pad_centring: weight of the pads' moments in the cost [-]
+            (:func:`~coop_qp.qp.cooperative.contact_constraints.add_pad_centring`).
     """
 
     variant: Variant
@@ -51,6 +61,13 @@ class FormulationSettings:
     internal_moment: float | None = 5.0
     squeeze: float | None = None
     joint_limit_horizon: float | None = 0.1
+    pads: tuple[ContactPad | None, ...] = ()
+    cones: ConeSettings = ConeSettings()
+    pad_centring: float = 1.0
+
+    @property
+    def has_contacts(self) -> bool:
+        return any(p is not None for p in self.pads)
 
 
 def make_layout(dofs: list[int], settings: FormulationSettings) -> Layout:
@@ -83,6 +100,14 @@ def build_problem(layout: Layout, tick: TickModel, settings: FormulationSettings
         con.add_internal_wrench_bounds(b, layout, tick, s.internal_force, s.internal_moment)
     if s.joint_limit_horizon is not None:
         con.add_joint_limits(b, layout, tick, s.joint_limit_horizon)
+    if s.has_contacts:
+        select = np.zeros((6 * tick.n_arms, layout.n))
+        select[:, layout.wrenches] = np.eye(6 * tick.n_arms)
+        zero = np.zeros(6 * tick.n_arms)
+        axes = [a.terms.pose.rotation for a in tick.arms]
+        weight = tick.object.mass * con.G0
+        add_friction_cones(b, select, zero, s.pads, axes, s.cones, weight)
+        add_pad_centring(b, select, zero, s.pads, axes, s.pad_centring, weight)
     # Cost.
     if minimax:
         costs.add_peak(b, layout, w.peak)

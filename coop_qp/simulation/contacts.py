@@ -1,0 +1,243 @@
+"""Friction pads in the MuJoCo scene: the pad geoms, their contact pairs with the object,
+and the read-out of the wrench each pad applies to the object.
+
+Choices, and why:
+
+* A pad is a thin box geom on the hand's body, its front face centred on the hand frame
+  origin (the grasp point, on the object's face) and normal to the hand's z axis. MuJoCo's
+  box-box collider returns contact points over the overlap of the faces (the pad's
+  corners when it lies flat inside the face), so the pad transmits exactly the wrenches of
+  point contacts spread over its area: the four-corner model of
+  :mod:`coop_qp.models.contact`.
+* Only pad-object pairs collide: they are explicit contact pairs, and every other geom has
+  ``contype = conaffinity = 0`` (the arms' meshes would otherwise touch the object at the
+  grasp and each other).
+* Cones are elliptic (``mjCONE_ELLIPTIC``): each point contact is Coulomb's circular cone
+  of radius ``mu``; the controllers use the inscribed square pyramid ``mu / sqrt(2)``.
+* Stiff contacts, as the welds: ``solref = (2 dt, 1)`` and
+  ``solimp = (0.99, 0.999, 0.001)``. MuJoCo's steady penetration under a push is
+  ``r = (1 - d) a0 / (d k)`` with ``k = 1 / (d_max^2 tc^2)``; at 1 kHz it is micrometres
+  (measured: :func:`tests.simulation.test_contacts`, README "Friction grasps").
+* The settled start: a temporary weld (the "fixture") holds the object in place while the
+  controller presses the pads to their squeeze; it is released and the grasp settles on
+  friction alone before the task's clock starts (:func:`coop_qp.simulation.runner.settle`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.models.contact import ContactPad, cone_margin
+
+if TYPE_CHECKING:
+    from coop_qp.simulation.mujoco_scene import Scene
+
+FIXTURE = "fixture"
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """MuJoCo parameters of the pad-object contacts (module docstring).
+
+    ``timeconst = None`` means two simulation steps.
+    """
+
+    timeconst: float | None = None  # [s]
+    dampratio: float = 1.0
+    solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+
+
+def pad_geom_name(prefix: str) -> str:
+    return f"{prefix}pad"
+
+
+def add_pad(
+    spec: mujoco.MjSpec,
+    body: mujoco.MjsBody,
+    hand_in_body: pin.SE3,
+    pad: ContactPad,
+    prefix: str,
+    object_geom: str,
+    timestep: float,
+    settings: ContactSettings,
+) -> None:
+    """Add a pad geom on ``body`` (front face on the hand frame origin) and its contact pair
+    with the object."""
+    centre = hand_in_body * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * pad.thickness]))
+    q = pin.Quaternion(centre.rotation)
+    body.add_geom(
+        name=pad_geom_name(prefix),
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[pad.half_x, pad.half_y, 0.5 * pad.thickness],
+        pos=centre.translation,
+        quat=[q.w, q.x, q.y, q.z],
+        rgba=[0.15, 0.15, 0.15, 1.0],
+        contype=0,
+        conaffinity=0,
+        mass=0,
+        density=0,
+    )
+    tc = settings.timeconst if settings.timeconst is not None else 2 * timestep
+    spec.add_pair(
+        name=f"{prefix}contact",
+        geomname1=pad_geom_name(prefix),
+        geomname2=object_geom,
+        condim=4 if pad.torsional > 0 else 3,
+        friction=[pad.friction, pad.friction, pad.torsional, 0.0, 0.0],
+        solref=[tc, settings.dampratio],
+        solimp=[*settings.solimp, 0.5, 2.0],
+    )
+
+
+@dataclass(frozen=True)
+class PadContacts:
+    """What MuJoCo reports at one pad after a step.
+
+    Attributes:
+        wrench: (6,) the wrench the pad applies to the object [N; N m], world axes, about
+            the pad centre (the grasp point).
+        points: (K, 3) contact positions [m], world.
+        forces: (K, 3) force of each contact on the object [N], world axes.
+        penetration: deepest penetration [m] (0 if no contact).
+    """
+
+    wrench: np.ndarray
+    points: np.ndarray
+    forces: np.ndarray
+    penetration: float
+
+
+def read_pad_contacts(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    pad_geom: int,
+    object_geom: int,
+    centre: np.ndarray,
+) -> PadContacts:
+    """The contacts between one pad and the object, from the last ``mj_step``/``mj_forward``.
+
+    ``mj_contactForce`` gives each contact's force in its frame (normal first), the force
+    geom1 applies to geom2; the frame's first row is the normal from geom1 to geom2.
+    """
+    points, forces, torques = [], [], []
+    depth = 0.0
+    f6 = np.zeros(6)
+    for k in range(data.ncon):
+        c = data.contact[k]
+        pair = (int(c.geom1), int(c.geom2))
+        if pair not in ((pad_geom, object_geom), (object_geom, pad_geom)):
+            continue
+        mujoco.mj_contactForce(model, data, k, f6)
+        frame = np.asarray(c.frame).reshape(3, 3)
+        sign = 1.0 if pair[1] == object_geom else -1.0
+        f = sign * (frame.T @ f6[:3])
+        points.append(np.array(c.pos))
+        forces.append(f)
+        torques.append(sign * f6[3] * frame[0])  # torsional friction (condim 4), about n
+        depth = max(depth, -float(c.dist))
+    wrench = np.zeros(6)
+    for p, f, t in zip(points, forces, torques, strict=True):
+        wrench[:3] += f
+        wrench[3:] += np.cross(p - centre, f) + t
+    shape = (len(points), 3)
+    return PadContacts(
+        wrench,
+        np.array(points).reshape(shape),
+        np.array(forces).reshape(shape),
+        depth,
+    )
+
+
+MAX_POINTS = 8  # contact points kept per pad and tick (box-box returns up to 8)
+
+
+class ContactMonitor:
+    """Per tick, what the pads do on the object: slip, margin to the cone, normal force,
+    contact points; and whether the grasp is lost.
+
+    Slip is the pad's displacement on the object since the start (after settling): the
+    pad geom's placement in the object frame against the initial one, translation [m] and
+    rotation angle [rad]. The margin is :func:`coop_qp.models.contact.cone_margin` of the
+    measured pad wrench against the cone the controllers use (corner pyramids with
+    ``mu / sqrt(2)``, inscribed in MuJoCo's circular cones): negative means outside that
+    cone, not necessarily sliding (the slip says whether it slid).
+
+    Args:
+        scene: the scene (:class:`coop_qp.simulation.mujoco_scene.Scene`) with pads.
+        ticks: how many ticks to record.
+    """
+
+    def __init__(self, scene: Scene, ticks: int) -> None:
+        self.scene = scene
+        self.arms = [i for i, p in enumerate(scene.pads) if p is not None]
+        n = len(scene.pads)
+        self.cones = {i: scene.pads[i].cone() for i in self.arms}  # type: ignore[union-attr]
+        self.initial = {i: self._pad_in_object(i) for i in self.arms}
+        nan = np.nan
+        self.slip_m = np.full((ticks, n), nan)
+        self.slip_rad = np.full((ticks, n), nan)
+        self.margin = np.full((ticks, n), nan)
+        self.normal_force = np.full((ticks, n), nan)
+        self.penetration = np.full((ticks, n), nan)
+        self.frame = np.full((ticks, n, 4, 4), nan)
+        self.points = np.full((ticks, n, MAX_POINTS, 6), nan)
+
+    def _pad_placement(self, i: int) -> pin.SE3:
+        """The pad's contact frame in the world: its front face centre, the hand's axes."""
+        d = self.scene.data
+        g = self.scene.pad_geoms[i]
+        R = d.geom_xmat[g].reshape(3, 3).copy()
+        pad = self.scene.pads[i]
+        assert pad is not None
+        return pin.SE3(R, d.geom_xpos[g] + R[:, 2] * (0.5 * pad.thickness))
+
+    def _pad_in_object(self, i: int) -> pin.SE3:
+        return self.scene.object_pose().actInv(self._pad_placement(i))
+
+    def record(self, k: int, wrenches: np.ndarray) -> None:
+        """Tick ``k``'s read-out; ``wrenches`` (N, 6) the measured grasp wrenches (world
+        axes, about the grasp points)."""
+        for i in self.arms:
+            contacts = self.scene.pad_contacts(i)
+            placement = self._pad_placement(i)
+            R = placement.rotation
+            move = self.initial[i].actInv(self._pad_in_object(i))
+            self.slip_m[k, i] = float(np.linalg.norm(move.translation))
+            self.slip_rad[k, i] = float(np.linalg.norm(pin.log3(move.rotation)))
+            w_c = np.concatenate([R.T @ wrenches[i, :3], R.T @ wrenches[i, 3:]])
+            self.margin[k, i] = float(cone_margin(self.cones[i], w_c))
+            self.normal_force[k, i] = w_c[2]
+            self.penetration[k, i] = contacts.penetration
+            self.frame[k, i] = placement.homogeneous
+            m = min(len(contacts.points), MAX_POINTS)
+            self.points[k, i, :m, :3] = contacts.points[:m]
+            self.points[k, i, :m, 3:] = contacts.forces[:m]
+
+    def lost(self, k: int, max_slip: float, max_slip_rot: float) -> str | None:
+        """Why the grasp is lost at tick ``k`` (a pad slid beyond the thresholds [m], [rad]),
+        or None."""
+        for i in self.arms:
+            if self.slip_m[k, i] > max_slip or self.slip_rad[k, i] > max_slip_rot:
+                return (
+                    f"pad {i} ({self.scene.arms[i].name}) slid {self.slip_m[k, i] * 1e3:.1f} mm "
+                    f"/ {self.slip_rad[k, i]:.3f} rad on the object (limits "
+                    f"{max_slip * 1e3:.0f} mm / {max_slip_rot:.2f} rad)"
+                )
+        return None
+
+    def arrays(self, done: int) -> dict[str, np.ndarray]:
+        """The recorded series, first ``done`` ticks, as ``RunLog.extra`` entries."""
+        return {
+            "contact_slip_m": self.slip_m[:done],
+            "contact_slip_rad": self.slip_rad[:done],
+            "contact_margin": self.margin[:done],
+            "contact_normal_force": self.normal_force[:done],
+            "contact_penetration": self.penetration[:done],
+            "contact_frame": self.frame[:done],
+            "contact_points": self.points[:done],
+        }
