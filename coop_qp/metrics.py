@@ -5,6 +5,12 @@ one. Internal wrenches are the null-space part of the weld wrenches measured in 
 (non-squeezing decomposition, :mod:`coop_qp.models.grasp`); per tick their size is the RMS over
 grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded torques
 (before MuJoCo clamps them at the actuator limits).
+
+Friction grasps (:func:`contact_metrics`, from the runner's ``contact_*`` series): per pad the
+largest slip on the object (translation [m], rotation [rad]), the smallest margin to the
+friction cone the controllers use (1: pure push, 0: on the boundary, < 0: outside) and the
+ticks with the contact lost (normal force below :data:`CONTACT_LOST_FORCE`); the worst pad
+at the top level of ``--json``, every pad under ``contacts``.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import pinocchio as pin
 from coop_qp.simulation.log import RunLog
 
 WINDOW = 2.0  # [s] for the first/last error windows
+CONTACT_LOST_FORCE = 0.1  # [N] a pad pressing less than this has lost its contact
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,35 @@ def _max(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else float("nan")
 
 
+def contact_metrics(log: RunLog) -> dict[str, Any]:
+    """Slip, cone margin and lost contact of the pads (module docstring); empty without pads."""
+    if "contact_slip_m" not in log.extra:
+        return {}
+    slip_m = log.extra["contact_slip_m"]
+    slip_rad = log.extra["contact_slip_rad"]
+    margin = log.extra["contact_margin"]
+    force = log.extra["contact_normal_force"]
+    per_arm: dict[str, dict[str, float | int]] = {}
+    for i, rec in enumerate(log.arms):
+        if slip_m.shape[0] == 0 or np.all(np.isnan(slip_m[:, i])):
+            continue
+        per_arm[rec.name] = {
+            "slip_max_m": float(np.nanmax(slip_m[:, i])),
+            "slip_max_rad": float(np.nanmax(slip_rad[:, i])),
+            "friction_margin_min": float(np.nanmin(margin[:, i])),
+            "contact_lost_ticks": int(np.sum(force[:, i] < CONTACT_LOST_FORCE)),
+        }
+    if not per_arm:
+        return {}
+    worst = {
+        "slip_max_m": max(a["slip_max_m"] for a in per_arm.values()),
+        "slip_max_rad": max(a["slip_max_rad"] for a in per_arm.values()),
+        "friction_margin_min": min(a["friction_margin_min"] for a in per_arm.values()),
+        "contact_lost_ticks": max(int(a["contact_lost_ticks"]) for a in per_arm.values()),
+    }
+    return {**worst, "contacts": per_arm}
+
+
 def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics:
     """Metrics of a run (see the module docstring for definitions)."""
     pos, rot = tracking_errors(log)
@@ -118,7 +154,7 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
         tick_time_median_us=float(np.median(us)) if us.size else float("nan"),
         tick_time_p99_us=float(np.percentile(us, 99)) if us.size else float("nan"),
         arms=arms,
-        extra=extra or {},
+        extra={**contact_metrics(log), **(extra or {})},
     )
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coop_qp.models.contact import ContactPad
+
 
 @dataclass(frozen=True)
 class AllocationProblem:
@@ -30,6 +32,10 @@ class AllocationProblem:
             ``J_i^T F_oi`` (own gravity, null-space and passive terms) [N m]: arm i's
             torque is ``J_i^T F_oi + base_torques[i]``. Allocators that respect torque limits
             need it; alpha, as printed, ignores it.
+        pads: per arm, the friction pad of a contact grasp or None (a weld); empty: all
+            welds.
+        grasp_rotations: per arm (3, 3), the hand frame's axes in the world (a pad's
+            contact axes); empty when no grasp is a pad.
     """
 
     F_o: np.ndarray
@@ -40,10 +46,16 @@ class AllocationProblem:
     grasp_points: np.ndarray
     point: np.ndarray
     base_torques: tuple[np.ndarray, ...] = ()
+    pads: tuple[ContactPad | None, ...] = ()
+    grasp_rotations: tuple[np.ndarray, ...] = ()
 
     @property
     def n_arms(self) -> int:
         return len(self.jacobians)
+
+    @property
+    def has_contacts(self) -> bool:
+        return any(p is not None for p in self.pads)
 
 
 @dataclass(frozen=True)
@@ -63,9 +75,18 @@ class Allocation:
 
 
 class Allocator(ABC):
-    """Strategy that distributes ``F_o`` among the arms."""
+    """Strategy that distributes ``F_o`` among the arms.
+
+    Attributes:
+        name: the registry name.
+        contact_squeeze: on friction grasps, whether the controller adds a squeeze in
+            ``null(W)`` to this allocator's split (closed-form splits know no friction).
+            False for a split that must stay free of internal force (``non_squeezing``) or
+            that keeps the pads in their cones itself (``qp``).
+    """
 
     name: str = "allocator"
+    contact_squeeze: bool = True
 
     @abstractmethod
     def allocate(self, problem: AllocationProblem) -> Allocation:

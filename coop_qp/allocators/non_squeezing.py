@@ -19,6 +19,7 @@ class NonSqueezingAllocator(Allocator):
     """Own dynamics plus the non-squeezing share of the load."""
 
     name = "non_squeezing"
+    contact_squeeze = False  # by definition: no internal force, also on friction grasps
 
     def allocate(self, problem: AllocationProblem) -> Allocation:
         pts = problem.grasp_points

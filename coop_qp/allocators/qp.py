@@ -9,11 +9,15 @@ own-gravity, null-space and passive terms, :class:`~coop_qp.allocators.Allocatio
     subject to  sum_i F_oi = F_o                                  (TRACKING: gives way first)
                 |tau_ij| <= taubar_ij                             (hard)
                 |(P F_c)_k| <= bound_k                            (INTERNAL_WRENCH)
+                F_c,i in pad i's friction cone (friction grasps)   (FRICTION_CONE)
 
 with ``F_c,i = W(O - p_i) (F_oi - own_i)`` the grasp wrench arm i then applies to the
 object about its grasp point (its share minus what its own effector dynamics take) and
 ``P`` the internal-wrench projector shared with the package (:mod:`coop_qp.models.grasp`). The
 torques include each arm's gravity and inertia, which alpha's effort ratios leave out.
+On friction grasps the cones (with a minimum normal force and a margin,
+:mod:`coop_qp.qp.cooperative.contact_constraints`) replace the per-axis internal bounds, and
+the pads' moments are penalized as in the whole-body QP; the squeeze is what the cones need.
 If no relaxation solves, the alpha allocation is returned and the failure counted.
 """
 
@@ -28,6 +32,11 @@ from coop_qp.allocators.alpha import AlphaAllocator
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
 from coop_qp.qp.cooperative.constraints import internal_scales
+from coop_qp.qp.cooperative.contact_constraints import (
+    ConeSettings,
+    add_friction_cones,
+    add_pad_centring,
+)
 from coop_qp.qp.cooperative.model import independent_rows
 from coop_qp.qp.problem import Block, Priority, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
@@ -48,6 +57,8 @@ class QPAllocatorSettings:
         regularization: weight of ``|F / f_ref|^2`` [-], ``f_ref = max(|F_o|, 1 N)``.
         internal_force: bound on each internal force component [N] (None: off).
         internal_moment: bound on each internal moment component [N m].
+        cones: friction grasps: minimum/maximum normal force and margin.
+        pad_centring: friction grasps: weight of the pads' moments [-].
         solver: backend.
         tolerances: solver tolerances.
     """
@@ -56,6 +67,8 @@ class QPAllocatorSettings:
     regularization: float = 1e-8
     internal_force: float | None = 20.0
     internal_moment: float | None = 5.0
+    cones: ConeSettings = field(default_factory=ConeSettings)
+    pad_centring: float = 1.0
     solver: Backend = Backend.PROXQP
     tolerances: Tolerances = field(default_factory=Tolerances)
 
@@ -90,16 +103,21 @@ def allocation_problem(
         t_rows.append(M)
         t0.append(s * base)
     b.add_inequality("torque_limits", np.vstack(rows), np.concatenate(lo), np.concatenate(hi))
-    if settings.internal_force is not None and settings.internal_moment is not None:
-        pts = np.asarray(problem.grasp_points, dtype=float)
+    pts = np.asarray(problem.grasp_points, dtype=float)
+    shift = np.zeros((n, n))  # F_c = shift (F_o,stack - own): grasp wrenches about p_i
+    own = np.zeros(n)
+    for i in range(n_arms):
+        shift[F[i], F[i]] = wrench_shift(problem.point - pts[i])
+        own[F[i]] = problem.own_wrenches[i]
+    if problem.has_contacts:
+        weight = max(float(np.linalg.norm(problem.load_wrench[:3])), 1.0)
+        args = (shift, -shift @ own, problem.pads, problem.grasp_rotations)
+        add_friction_cones(b, *args, settings.cones, weight)
+        add_pad_centring(b, *args, settings.pad_centring, weight)
+    elif settings.internal_force is not None and settings.internal_moment is not None:
         P = non_squeezing_projector(pts)
         R = P / internal_scales(n_arms, settings.internal_force, settings.internal_moment)[:, None]
         keep = independent_rows(P) if internal_rows is None else internal_rows
-        shift = np.zeros((n, n))
-        own = np.zeros(n)
-        for i in range(n_arms):
-            shift[F[i], F[i]] = wrench_shift(problem.point - pts[i])
-            own[F[i]] = problem.own_wrenches[i]
         M = R[keep] @ shift
         c = M @ own
         ones = np.ones(keep.size)
@@ -117,6 +135,7 @@ class QPAllocator(Allocator):
     """
 
     name = "qp"
+    contact_squeeze = False  # the cones set the squeeze
 
     def __init__(self, settings: QPAllocatorSettings | None = None) -> None:
         self.settings = settings or QPAllocatorSettings()

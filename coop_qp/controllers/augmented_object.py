@@ -20,6 +20,16 @@ limit. ``pool_arm_gravity = true`` reproduces the paper as printed.
 the initial posture; ``D_i qd_i`` cancels the joint damping and dry friction the URDF
 declares. With an exact model the object's error dynamics are ``e'' + K_d e' + K_p e = 0``.
 The object's state comes from arm 0's kinematics and its grasp.
+
+Friction grasps: an allocator that knows no friction (``alpha``, ``equal``, ...;
+``Allocator.contact_squeeze``) gets a squeeze added in ``null(W)``: every pad pushes along
+its inward normal ``n_i`` with ``f_i``, projected by the non-squeezing projector ``P``,
+``F_c += P [f_1 n_1; ...]`` (the adaptive paper's ``f_d`` along the grasp line for two
+arms). ``f_i = f_d + k_I int (f_d - n_i . (P F_c,meas)_i) dt``: a PI outer loop on the
+measured grasp wrenches keeps the squeeze where it was asked (the integral clamped to
+``+-f_d``, anti-windup). Default ``f_d = 2 m g / (N mu_c)``
+(:func:`coop_qp.models.contact.default_squeeze`). ``non_squeezing`` keeps its definition
+(no internal force) and ``qp`` sets the squeeze by the cones.
 """
 
 from __future__ import annotations
@@ -36,11 +46,13 @@ from coop_qp.models.augmented_object import (
     augmented_object,
     null_space_projector,
 )
+from coop_qp.models.contact import default_squeeze
+from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.rigid_object import object_terms
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Reference, Trajectory, operational_reference
 from coop_qp.params import param
-from coop_qp.spatial import cross, pose_error
+from coop_qp.spatial import cross, pose_error, wrench_shift
 
 
 @dataclass(frozen=True)
@@ -51,6 +63,19 @@ class AugmentedObjectParams(NullSpacePosture, ObjectTracking):
         False,
         help="as printed in the paper: the arms' gravity p_i enters p_s and is shared by the "
         "allocator; default false: each arm cancels its own gravity g_i in joint space",
+    )
+    squeeze: float | None = param(
+        None,
+        unit="N",
+        nonnegative=True,
+        help="friction grasps: normal force of each pad added in null(W) to a closed-form "
+        "split; unset: 2 m g / (N mu / sqrt 2)",
+    )
+    squeeze_ki: float = param(
+        20.0,
+        unit="1/s",
+        nonnegative=True,
+        help="friction grasps: integral gain on the measured squeeze (0: feed-forward only)",
     )
 
 
@@ -96,9 +121,19 @@ class AugmentedObjectController(Controller):
         self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
         self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
         self.q_posture = [a.home for a in team.arms]
+        pads = [pad for pad in team.pads if pad is not None]
+        self.squeeze = 0.0
+        if pads:
+            self.squeeze = (
+                default_squeeze(team.object.mass, pads) if p.squeeze is None else p.squeeze
+            )
+        self.squeeze_integral = np.zeros(team.n_arms)  # [N]
+        self._t_prev: float | None = None
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
+        self.squeeze_integral = np.zeros(self.team.n_arms)
+        self._t_prev = None
 
     def object_command(self, t: float, state: TeamState) -> tuple[ObjectCommand, Reference, list]:
         """The object-level law: F*, F_o and the allocation problem (no allocation yet)."""
@@ -131,6 +166,8 @@ class AugmentedObjectController(Controller):
             grasp_points=team.grasp_points(hands),
             point=p,
             base_torques=self.base_torques(effectors, state, nu_d),
+            pads=team.pads if team.has_contacts else (),
+            grasp_rotations=tuple(h.pose.rotation for h in hands) if team.has_contacts else (),
         )
         cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
         return cmd, ref, hands
@@ -165,11 +202,47 @@ class AugmentedObjectController(Controller):
             for e, w, base in zip(cmd.effectors, wrenches, cmd.problem.base_torques, strict=True)
         )
 
+    def contact_squeeze(
+        self, t: float, problem: AllocationProblem, measured: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The squeeze added to a closed-form split on friction grasps (module docstring).
+
+        Returns:
+            (N, 6) the per-arm wrenches at the operational point to add [N; N m] (their sum
+            is zero) and (N,) each pad's commanded normal force [N] (0 for welds).
+        """
+        n = problem.n_arms
+        dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
+        self._t_prev = t
+        pts = problem.grasp_points
+        P = non_squeezing_projector(pts)
+        normals = np.zeros((n, 3))
+        pad = np.array([p is not None for p in problem.pads])
+        for i in np.flatnonzero(pad):
+            normals[i] = problem.grasp_rotations[i][:, 2]
+        f_d = self.squeeze
+        if measured is not None and self.params.squeeze_ki > 0 and dt > 0:
+            internal = (P @ np.asarray(measured, dtype=float).reshape(-1)).reshape(n, 6)
+            error = f_d - np.einsum("ij,ij->i", internal[:, :3], normals)
+            self.squeeze_integral += self.params.squeeze_ki * error * dt
+            np.clip(self.squeeze_integral, -f_d, f_d, out=self.squeeze_integral)
+        force = np.where(pad, f_d + self.squeeze_integral, 0.0)
+        raw = np.zeros((n, 6))
+        raw[:, :3] = force[:, None] * normals
+        F_c = (P @ raw.reshape(-1)).reshape(n, 6)
+        out = np.array([wrench_shift(pts[i] - problem.point) @ F_c[i] for i in range(n)])
+        return out, force
+
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         cmd, ref, _ = self.object_command(t, state)
         allocation = self.allocator.allocate(cmd.problem)
-        torques = self.joint_torques(cmd, allocation.wrenches)
+        wrenches = allocation.wrenches
         info: dict[str, float | np.ndarray] = {"F_o": cmd.F_o}
+        if self.team.has_contacts and self.allocator.contact_squeeze:
+            extra, force = self.contact_squeeze(t, cmd.problem, state.grasp_wrenches)
+            wrenches = wrenches + extra
+            info["squeeze_force"] = force
+        torques = self.joint_torques(cmd, wrenches)
         if allocation.alpha is not None:
             info["alpha"] = allocation.alpha
         info.update(allocation.info)

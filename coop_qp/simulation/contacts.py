@@ -14,10 +14,14 @@ Choices, and why:
   grasp and each other).
 * Cones are elliptic (``mjCONE_ELLIPTIC``): each point contact is Coulomb's circular cone
   of radius ``mu``; the controllers use the inscribed square pyramid ``mu / sqrt(2)``.
-* Stiff contacts, as the welds: ``solref = (2 dt, 1)`` and
-  ``solimp = (0.99, 0.999, 0.001)``. MuJoCo's steady penetration under a push is
-  ``r = (1 - d) a0 / (d k)`` with ``k = 1 / (d_max^2 tc^2)``; at 1 kHz it is micrometres
-  (measured: :func:`tests.simulation.test_contacts`, README "Friction grasps").
+* Stiff contacts: ``solref = (2 dt, 1)`` (MuJoCo's stiffest stable time constant, critically
+  damped) and ``solimp = (0.95, 0.99, 0.0005)``: about a micrometre of penetration at the
+  pads' 20-55 N (MuJoCo's steady penetration is ``r = (1 - d) a0 / (d k)``,
+  ``k = 1 / (d_max^2 tc^2)``). Stiffer is worse: with the welds' ``(0.99, 0.999, 0.001)``
+  the 0.2 um penetration is smaller than the pad's micro-tilts, corners come and go, and on
+  ``heavy_two_panda_pads`` the normal force chattered by up to 65 N from the QP's plan, with
+  two ticks of lost contact; with these values it follows the plan to 1.3e-3 N (README,
+  "Friction grasps"; ``benchmarks/contact_rest.py``).
 * The settled start: a temporary weld (the "fixture") holds the object in place while the
   controller presses the pads to their squeeze; it is released and the grasp settles on
   friction alone before the task's clock starts (:func:`coop_qp.simulation.runner.settle`).
@@ -49,7 +53,7 @@ class ContactSettings:
 
     timeconst: float | None = None  # [s]
     dampratio: float = 1.0
-    solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    solimp: tuple[float, float, float] = (0.95, 0.99, 0.0005)
 
 
 def pad_geom_name(prefix: str) -> str:

@@ -192,3 +192,31 @@ def test_missing_file():
         match="no such task file. Give a path to a .toml file or one of: .*two_panda_box",
     ):
         load_scenario("no_such_task")
+
+
+CONTACT = GOOD.replace(
+    "rpy = [-1.5708, 0.0, 0.0] }", 'rpy = [-1.5708, 0.0, 0.0], type = "contact", friction = 0.5 }'
+).replace("rpy = [1.5708, 0.0, 0.0] }", 'rpy = [1.5708, 0.0, 0.0], type = "contact" }')
+
+
+def test_contact_grasps_parse_with_pad_defaults(tmp_path):
+    """grasp.type = "contact" gives a pad: the friction given, a 6 x 6 cm rubber pad else."""
+    scenario = load_scenario(_write(tmp_path, CONTACT))
+    left, right = (a.pad for a in scenario.arms)
+    assert left is not None and left.friction == 0.5 and left.size == (0.06, 0.06)
+    assert right is not None and right.friction == 0.8
+    assert load_scenario(_write(tmp_path, GOOD)).arms[0].pad is None  # weld by default
+
+
+def test_contact_grasp_errors(tmp_path):
+    """A pad off the box's faces, a pad field on a weld and a bad grasp type are named."""
+    off = CONTACT.replace("xyz = [0.0, -0.15, 0.0]", "xyz = [0.0, -0.12, 0.0]")
+    msg = _error(tmp_path, off)
+    assert "field 'robots[0].grasp.xyz': a contact grasp puts the pad centre on a face" in msg
+    weld = GOOD.replace("rpy = [1.5708, 0.0, 0.0] }", "rpy = [1.5708, 0.0, 0.0], friction = 0.5 }")
+    msg = _error(tmp_path, weld)
+    assert "field 'robots[1].grasp.friction': is a pad field: set type = \"contact\"" in msg
+    msg = _error(tmp_path, CONTACT.replace('type = "contact" }', 'type = "glue" }'))
+    assert "field 'robots[1].grasp.type': got 'glue'; allowed: weld, contact." in msg
+    msg = _error(tmp_path, CONTACT.replace("friction = 0.5", "friction = -0.5"))
+    assert "robots[0].grasp.friction" in msg
