@@ -118,7 +118,8 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
             qp_failed_ticks=int(np.sum(ex["qp_failed"] > 0.5)),
         )
         mask = ex["qp_relaxed_priorities"]
-        for k, prio in enumerate(RELAXATION_ORDER):
+        # Logs saved before the friction cones have one column fewer.
+        for k, prio in enumerate(RELAXATION_ORDER[: mask.shape[1]]):
             out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))
     internal = log.internal_wrenches
     if internal.size:

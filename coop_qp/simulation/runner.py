@@ -19,7 +19,7 @@ from coop_qp.controllers.controller import Controller
 from coop_qp.exceptions import CoopQPError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
-from coop_qp.simulation.contacts import ContactMonitor
+from coop_qp.simulation.contact_monitor import ContactMonitor
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import Progress, RunObserver

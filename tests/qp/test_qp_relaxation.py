@@ -86,7 +86,7 @@ def test_squeeze_gives_way_before_the_internal_bounds(panda_task):
     assert res.relaxed == ("squeeze",)
     assert res.priorities == (Priority.SQUEEZE,)
     assert out.info["qp_relaxed"] == 1.0 and out.info["qp_failed"] == 0.0
-    assert out.info["qp_relaxed_priorities"].tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert out.info["qp_relaxed_priorities"].tolist() == [1.0, 0.0, 0.0, 0.0, 0.0]
     internal = out.info["qp_internal_wrench"]
     assert np.max(np.abs(internal[:, :3])) <= 10.0 + 1e-5
     assert np.max(np.abs(internal[:, :3])) == pytest.approx(10.0, rel=1e-4)  # as close as allowed
