@@ -22,6 +22,11 @@ Choices, and why:
   ``heavy_two_panda_pads`` the normal force chattered by up to 65 N from the QP's plan, with
   two ticks of lost contact; with these values it follows the plan to 1.3e-3 N (README,
   "Friction grasps"; ``benchmarks/contact_rest.py``).
+* ``noslip_iterations = 10``: MuJoCo's soft friction lets a loaded contact creep; on
+  ``two_panda_pads`` the pads crept 0.35 mm on the box over the run (object error 0.40 mm
+  against the rigid grasp the controllers assume); the no-slip pass makes friction hard:
+  0.15 mm and 0.035 mm. It applies to every friction row of the scene, the joints' dry
+  friction included (scenes with pads only).
 * The settled start: a temporary weld (the "fixture") holds the object in place while the
   controller presses the pads to their squeeze; it is released and the grasp settles on
   friction alone before the task's clock starts (:func:`coop_qp.simulation.runner.settle`).
@@ -50,6 +55,7 @@ class ContactSettings:
     timeconst: float | None = None  # [s]
     dampratio: float = 1.0
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.0005)
+    noslip_iterations: int = 10
 
 
 def pad_geom_name(prefix: str) -> str:

@@ -166,6 +166,7 @@ class Scene:
         spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
         if self.has_contacts:
             spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+            spec.option.noslip_iterations = contacts.noslip_iterations
         else:
             spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
         spec.option.gravity = [0.0, 0.0, -9.81]
