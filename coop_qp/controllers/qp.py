@@ -41,6 +41,9 @@ if TYPE_CHECKING:
     pass
 
 
+DEFAULT_WRENCH_FEEDBACK = 20.0  # [1/s] with friction grasps (README, "Friction grasps")
+
+
 @dataclass(frozen=True)
 class QPParams(ObjectTracking):
     """Parameters of the ``qp`` and ``qp_minimax`` controllers (``[controller]`` table)."""
@@ -85,6 +88,14 @@ class QPParams(ObjectTracking):
     )
     squeeze: float | None = param(
         None, unit="N", help="desired squeeze towards the grasp centroid (equality); off if unset"
+    )
+    wrench_feedback: float | None = param(
+        None,
+        unit="1/s",
+        nonnegative=True,
+        help="bandwidth of the outer loop on the measured grasp wrenches: the internal bounds "
+        "and the friction cones are shifted by the low-passed (measured - planned) wrench, so "
+        "that they hold as measured; 0: off; unset: 20 with friction grasps, off with welds",
     )
     contact_min_force: float = param(
         5.0, unit="N", positive=True, help="friction grasps: smallest normal force of each pad"
@@ -205,11 +216,32 @@ class QPController(Controller):
         self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
         self.last: RelaxedSolution | None = None
         self._last_torques: tuple[np.ndarray, ...] | None = None
+        self._planned: np.ndarray | None = None  # (6N,) last tick's planned grasp wrenches
+        self.wrench_offset = np.zeros(6 * team.n_arms)  # [N; N m] measured - planned
+        self._t_prev: float | None = None
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
         self._last_torques = None
         self.relaxations = []
+        self._planned = None
+        self.wrench_offset = np.zeros(6 * self.team.n_arms)
+        self._t_prev = None
+
+    def _update_offset(self, t: float, state: TeamState) -> np.ndarray | None:
+        """Low-pass ``(measured - planned)`` grasp wrenches (the wrist sensors of this tick
+        read the wrenches of the last tick's plan); None while the loop is off."""
+        gain = self.params.wrench_feedback
+        if gain is None:
+            gain = DEFAULT_WRENCH_FEEDBACK if self.team.has_contacts else 0.0
+        if gain <= 0:
+            return None
+        dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
+        self._t_prev = t
+        if self._planned is not None and state.grasp_wrenches is not None and dt > 0:
+            error = np.asarray(state.grasp_wrenches, dtype=float).reshape(-1) - self._planned
+            self.wrench_offset += min(gain * dt, 1.0) * (error - self.wrench_offset)
+        return self.wrench_offset
 
     def tick(self, t: float, state: TeamState) -> TickModel:
         """The QP's view of the team at ``t``."""
@@ -239,7 +271,8 @@ class QPController(Controller):
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         tick = self.tick(t, state)
-        problem = build_problem(self.layout, tick, self.settings)
+        offset = self._update_offset(t, state)
+        problem = build_problem(self.layout, tick, self.settings, offset)
         if self.recorder is not None:
             self.recorder.append(problem)
         result = self.solver.solve(problem)
@@ -250,6 +283,7 @@ class QPController(Controller):
             decoded = decode(self.layout, tick, result.solution.x)
             internal = (tick.object.internal @ decoded.wrenches.reshape(-1)).reshape(-1, 6)
             planned = decoded.wrenches
+            self._planned = decoded.wrenches.reshape(-1).copy()
             # The solver meets the limits to its tolerance (1e-9 of the limit); clip that away.
             torques = tuple(
                 np.clip(tau, -a.torque_limit, a.torque_limit)
@@ -275,6 +309,8 @@ class QPController(Controller):
             "qp_internal_wrench": internal,
             "qp_grasp_wrenches": planned,
         }
+        if offset is not None:
+            info["qp_wrench_offset"] = offset.reshape(-1, 6)
         return ControlOutput(torques=torques, reference=tick.reference, info=info)
 
 

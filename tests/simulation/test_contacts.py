@@ -66,3 +66,24 @@ def test_non_squeezing_allocation_drops_the_box():
     assert result.metrics.status.startswith("grasp_lost at t = ")
     assert result.log.t[-1] < 0.05
     assert result.metrics.extra["contact_lost_ticks"] >= 1
+
+
+@pytest.mark.slow
+def test_outer_loop_keeps_the_pads_in_their_cones_under_a_wrong_mass():
+    """With the box 25 % heavier than believed, the cone holds on the model only (measured
+    margin < 0) without the wrench feedback, and as measured (margin near 0.2) with it."""
+    import dataclasses
+
+    base = load_scenario(TASK)
+    belief = dataclasses.replace(base.belief, mass=1.5)
+    margins = {}
+    for gain in (0.0, None):
+        params = dataclasses.replace(base.controller.params, wrench_feedback=gain)
+        scenario = dataclasses.replace(
+            base, belief=belief, controller=dataclasses.replace(base.controller, params=params)
+        )
+        result = coop_qp.run(scenario, duration=0.2)
+        assert result.metrics.status == "ok"
+        margins[gain] = result.metrics.extra["friction_margin_min"]
+    assert margins[0.0] < 0.0
+    assert margins[None] > 0.15

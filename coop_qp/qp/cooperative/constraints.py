@@ -154,16 +154,25 @@ def internal_scales(n_arms: int, force: float, moment: float) -> np.ndarray:
 
 
 def add_internal_wrench_bounds(
-    b: ProblemBuilder, layout: Layout, tick: TickModel, force: float, moment: float
+    b: ProblemBuilder,
+    layout: Layout,
+    tick: TickModel,
+    force: float,
+    moment: float,
+    offset: np.ndarray | None = None,
 ) -> None:
-    """``|(P F)_k| <= bound_k`` per grasp and world axis: internal force within ``force`` [N],
-    internal moment within ``moment`` [N m] (priority ``INTERNAL_WRENCH``)."""
+    """``|(P (F + d))_k| <= bound_k`` per grasp and world axis: internal force within ``force``
+    [N], internal moment within ``moment`` [N m] (priority ``INTERNAL_WRENCH``).
+
+    ``d`` (6N,) is the measured offset of the grasp wrenches from the plan (the QP
+    controller's outer loop), so that the bound holds on what is measured; None: 0."""
     R = tick.object.internal / internal_scales(tick.n_arms, force, moment)[:, None]
     keep = tick.object.internal_rows
     M = np.zeros((keep.size, layout.n))
     M[:, layout.wrenches] = R[keep]
     ones = np.ones(keep.size)
-    b.add_inequality("internal_wrench", M, -ones, ones, Priority.INTERNAL_WRENCH)
+    c = np.zeros(keep.size) if offset is None else R[keep] @ offset
+    b.add_inequality("internal_wrench", M, -ones - c, ones - c, Priority.INTERNAL_WRENCH)
 
 
 def squeeze_wrenches(grasp_points: np.ndarray, squeeze: float) -> np.ndarray:

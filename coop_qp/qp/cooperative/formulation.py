@@ -74,8 +74,17 @@ def make_layout(dofs: list[int], settings: FormulationSettings) -> Layout:
     return Layout(dofs, settings.torques, minimax=settings.variant is Variant.MINIMAX)
 
 
-def build_problem(layout: Layout, tick: TickModel, settings: FormulationSettings) -> QPProblem:
-    """The QP of one tick (module docstring)."""
+def build_problem(
+    layout: Layout,
+    tick: TickModel,
+    settings: FormulationSettings,
+    wrench_offset: np.ndarray | None = None,
+) -> QPProblem:
+    """The QP of one tick (module docstring).
+
+    ``wrench_offset`` (6N,) [N; N m]: the measured grasp wrenches minus the planned ones
+    (an estimate of what the model misses); the internal-wrench bounds and the friction
+    cones then bound ``F + offset``, what will be measured. None: 0."""
     s = settings
     w = s.weights
     b = ProblemBuilder(layout.n, layout.blocks)
@@ -97,16 +106,19 @@ def build_problem(layout: Layout, tick: TickModel, settings: FormulationSettings
     else:
         con.add_torque_limits(b, layout, torques)
     if s.internal_force is not None and s.internal_moment is not None:
-        con.add_internal_wrench_bounds(b, layout, tick, s.internal_force, s.internal_moment)
+        con.add_internal_wrench_bounds(
+            b, layout, tick, s.internal_force, s.internal_moment, wrench_offset
+        )
     if s.joint_limit_horizon is not None:
         con.add_joint_limits(b, layout, tick, s.joint_limit_horizon)
     if s.has_contacts:
         select = np.zeros((6 * tick.n_arms, layout.n))
         select[:, layout.wrenches] = np.eye(6 * tick.n_arms)
         zero = np.zeros(6 * tick.n_arms)
+        offset = zero if wrench_offset is None else wrench_offset
         axes = [a.terms.pose.rotation for a in tick.arms]
         weight = tick.object.mass * con.G0
-        add_friction_cones(b, select, zero, s.pads, axes, s.cones, weight)
+        add_friction_cones(b, select, offset, s.pads, axes, s.cones, weight)
         add_pad_centring(b, select, zero, s.pads, axes, s.pad_centring, weight)
     # Cost.
     if minimax:
