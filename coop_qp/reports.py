@@ -127,7 +127,8 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
         m_peak = float(np.max(np.abs(internal[:, :, 3:])))
         out["internal_force_peak_N"] = f_peak
         out["internal_moment_peak_Nm"] = m_peak
-        if params.internal_wrench_bounds:
+        # With friction pads the cones replace the per-axis bounds (contact metrics).
+        if params.internal_wrench_bounds and "contact_margin" not in ex:
             out["internal_force_bound_N"] = params.internal_force_max
             out["internal_moment_bound_Nm"] = params.internal_moment_max
             over = np.any(np.abs(internal[:, :, :3]) > params.internal_force_max, axis=(1, 2)) | (

@@ -96,4 +96,14 @@ class ContactMonitor:
             "contact_penetration": self.penetration[:done],
             "contact_frame": self.frame[:done],
             "contact_points": self.points[:done],
+            "contact_pyramid_friction": np.tile(self.pyramid_friction, (done, 1)),
         }
+
+    @property
+    def pyramid_friction(self) -> np.ndarray:
+        """(N,) the controllers' pyramid coefficient ``mu / sqrt 2`` per pad (NaN: a weld)."""
+        return np.array([np.nan if p is None else p.pyramid_friction for p in self.scene.pads])
+
+    def views(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Tick ``k``'s pad frames, normal forces, margins and points (for a viewer)."""
+        return self.frame[k], self.normal_force[k], self.margin[k], self.points[k]

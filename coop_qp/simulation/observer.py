@@ -25,6 +25,12 @@ class RunObserver(Protocol):
 
     ``on_start`` once before the first tick, ``on_tick`` after every control tick,
     ``on_end`` once at the end, also when the run fails.
+
+    Optional: an observer with ``on_contacts(pyramid_friction, frames, normal_forces,
+    margins, points)`` gets, before each ``on_tick`` of a run with friction pads, the pads'
+    read-out (per arm: the pyramid's ``mu / sqrt 2`` or NaN, the contact frame (4, 4), the
+    normal force [N], the cone margin, up to 8 contact points and forces (8, 6); see
+    :class:`coop_qp.simulation.contact_monitor.ContactMonitor`).
     """
 
     def on_start(

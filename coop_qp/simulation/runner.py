@@ -190,6 +190,8 @@ def run_closed_loop(
                 extra[key][k] = arr
         done = k + 1
         for obs in observers:
+            if monitor is not None and hasattr(obs, "on_contacts"):
+                obs.on_contacts(monitor.pyramid_friction, *monitor.views(k))
             obs.on_tick(t, [s[0] for s in states], pose, wrenches, split.internal, torques, limits)
         if progress is not None:
             progress.update(1)

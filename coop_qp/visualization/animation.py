@@ -26,6 +26,7 @@ from coop_qp.arms.robot import Robot
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arrows import nice_force_scale
+from coop_qp.visualization.contact_view import views_from_arrays
 from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 
 DEFAULT_FPS = 30.0
@@ -91,6 +92,11 @@ def log_frames(log: RunLog, fps: float = DEFAULT_FPS) -> LogFrames:
         raise ValueError(f"log.object_pose must be ({T}, 4, 4), got {log.object_pose.shape}.")
     has_desired = log.desired_pose is not None and log.desired_pose.shape == (T, 4, 4)
     ratios = [np.abs(tau) / arm.torque_limit for tau, arm in zip(log.tau, log.arms, strict=True)]
+    ex = log.extra
+    pads = all(
+        k in ex
+        for k in ("contact_frame", "contact_normal_force", "contact_margin", "contact_points")
+    )
     states = []
     previous = -1
     for tick in ticks:
@@ -104,6 +110,15 @@ def log_frames(log: RunLog, fps: float = DEFAULT_FPS) -> LogFrames:
                 torque_ratio=tuple(r[window].max(axis=0) for r in ratios),
                 desired_pose=np.asarray(log.desired_pose[tick], dtype=float)
                 if has_desired
+                else None,
+                contacts=views_from_arrays(
+                    ex["contact_frame"][tick],
+                    ex["contact_normal_force"][tick],
+                    # the worst margin since the last frame: a brief red is not skipped
+                    np.nanmin(ex["contact_margin"][window], axis=0),
+                    ex["contact_points"][tick],
+                )
+                if pads
                 else None,
             )
         )
@@ -125,7 +140,11 @@ def scene_for_log(log: RunLog, style: SceneStyle | None = None) -> TeamScene:
         Robot(a.model, base=pin.SE3(np.asarray(a.base, dtype=float)), name=a.name) for a in log.arms
     ]
     grasps = [np.asarray(a.grasp, dtype=float) for a in log.arms]
-    return TeamScene(arms, log.object_size, grasps, style)
+    mu = log.extra.get("contact_pyramid_friction")
+    pyramids = None
+    if mu is not None and mu.shape[0] and "contact_frame" in log.extra:
+        pyramids = [float(v) if np.isfinite(v) else None for v in mu[0]]
+    return TeamScene(arms, log.object_size, grasps, style, pyramids)
 
 
 def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

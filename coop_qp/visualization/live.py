@@ -28,6 +28,7 @@ from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import require_meshcat
 from coop_qp.visualization.animation import DEFAULT_FPS, log_commands
+from coop_qp.visualization.contact_view import ContactView, views_from_arrays
 from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 
 
@@ -110,6 +111,7 @@ class LiveViewer:
 
     def _reset(self) -> None:
         self._previous: SceneFrame | None = None
+        self._contacts: tuple[ContactView | None, ...] | None = None
         self._pending: tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray] | None = None
         self._peak: list[np.ndarray] = []
         self._start: tuple[float, float] | None = None  # (t0 [s], wall0 [s])
@@ -181,6 +183,21 @@ class LiveViewer:
                 np.array(internal_wrenches, dtype=float),
             )
 
+    def on_contacts(
+        self,
+        pyramid_friction: np.ndarray,
+        frames: np.ndarray,
+        normal_forces: np.ndarray,
+        margins: np.ndarray,
+        points: np.ndarray,
+    ) -> None:
+        """The pads' contacts of the coming tick (friction grasps; see RunObserver)."""
+        if self.scene is not None and self._start is None:
+            self.scene.pyramid_friction = [
+                float(v) if np.isfinite(v) else None for v in pyramid_friction
+            ]
+        self._contacts = views_from_arrays(frames, normal_forces, margins, points)
+
     def on_end(self, status: str) -> None:
         """Show the last tick (if not shown yet) and remember the run's status."""
         self.status = status
@@ -205,6 +222,7 @@ class LiveViewer:
             forces=np.array(np.asarray(grasp_wrenches)[:, :3], dtype=float),
             internal_forces=np.array(np.asarray(internal_wrenches)[:, :3], dtype=float),
             torque_ratio=tuple(p.copy() for p in self._peak),
+            contacts=self._contacts,
         )
         for p in self._peak:
             p[:] = 0.0

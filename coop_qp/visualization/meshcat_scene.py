@@ -16,7 +16,9 @@ What is drawn (world frame, z up):
   long with ``k = newtons_per_metre``; they are drawn over everything (no depth test),
   since the internal forces point into the box;
 * a legend above the object's start: a black reference arrow of 0.1 m labelled with its
-  force.
+  force;
+* friction grasps: each pad's friction pyramid, contact points and their forces, coloured
+  by the pad's margin to its cone (:mod:`coop_qp.visualization.contact_view`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import pinocchio as pin
 
 from coop_qp.arms.robot import Robot
 from coop_qp.visualization import colors
+from coop_qp.visualization import contact_view as cv
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arm_visual import ArmVisual
 from coop_qp.visualization.arrows import ArrowShape, arrow_pose
@@ -84,6 +87,7 @@ class ViewState:
         internal_forces: (N, 3) internal (squeezing) part of ``forces`` [N], world axes.
         torque_ratio: per arm, ``|tau| / tau_limit`` (n_i,) [-].
         desired_pose: (4, 4) desired object frame placement, or None.
+        contacts: per arm, its pad's contacts (None for a weld); None: no pads drawn.
     """
 
     q: tuple[np.ndarray, ...]
@@ -92,6 +96,7 @@ class ViewState:
     internal_forces: np.ndarray
     torque_ratio: tuple[np.ndarray, ...]
     desired_pose: np.ndarray | None = None
+    contacts: tuple[cv.ContactView | None, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,8 @@ class TeamScene:
         object_size: box edge lengths (3,) [m], along the object frame's axes.
         grasps: per arm, the hand frame placement in the object frame.
         style: drawing options.
+        pyramid_friction: per arm, the friction coefficient of its pad's pyramid (``mu_c``)
+            or None for a weld; None: no pads.
     """
 
     def __init__(
@@ -159,6 +166,7 @@ class TeamScene:
         object_size: npt.ArrayLike,
         grasps: Sequence[pin.SE3 | npt.ArrayLike],
         style: SceneStyle | None = None,
+        pyramid_friction: Sequence[float | None] | None = None,
     ) -> None:
         if len(grasps) != len(arms) or not arms:
             raise ValueError(f"need one grasp per arm, got {len(grasps)} for {len(arms)} arms.")
@@ -171,6 +179,11 @@ class TeamScene:
         self.grasps = [
             g.homogeneous if isinstance(g, pin.SE3) else np.asarray(g, float) for g in grasps
         ]
+        self.pyramid_friction = list(pyramid_friction or [None] * len(arms))
+        if len(self.pyramid_friction) != len(arms):
+            raise ValueError(
+                f"need one pyramid_friction (or None) per arm, got {len(self.pyramid_friction)}."
+            )
         names = [_node_name(a.name) for a in self.arms]
         if len(set(names)) != len(names):
             names = [f"{n}_{i}" for i, n in enumerate(names)]
@@ -212,6 +225,10 @@ class TeamScene:
         except KeyError:
             raise ValueError(f"arm {self.arm_names[arm]!r} has no drawn joint {joint}.") from None
 
+    def contact_path(self, arm: int) -> str:
+        """Node under which arm ``arm``'s pad contacts are drawn."""
+        return f"{ROOT}/contacts/{self.arm_names[arm]}"
+
     def arrow_path(self, arm: int, internal: bool = False) -> str:
         """Node of the applied (or internal) force arrow of arm ``arm``'s hand."""
         return f"{ROOT}/forces/{self.arm_names[arm]}/{'internal' if internal else 'applied'}"
@@ -232,6 +249,7 @@ class TeamScene:
         cmds += self._arm_objects()
         cmds += self._object_objects()
         cmds += self._arrow_objects()
+        cmds += self._contact_objects()
         cmds += self._legend_commands(initial.object_pose)
         cmds += self.camera_commands(initial.object_pose[:3, 3])
         cmds += self.frame_commands(self.frame(initial))
@@ -300,6 +318,42 @@ class TeamScene:
             cmds += self._arrow(self.arrow_path(a), colors.FORCE_COLOUR, 1.0, 10)
             cmds += self._arrow(self.arrow_path(a, internal=True), colors.INTERNAL_COLOUR, 0.7, 11)
         return cmds
+
+    def _contact_objects(self) -> list[js.Json]:
+        cmds = []
+        for a, mu in enumerate(self.pyramid_friction):
+            if mu is None:
+                continue
+            base = self.contact_path(a)
+            cmds.append(js.set_object(f"{base}/pyramid", cv.pyramid_object(mu, f"{base}/pyr")))
+            point = js.object_json(
+                "Mesh", js.sphere(cv.POINT_RADIUS, 8), js.phong(0x202020), key=f"{base}/point"
+            )
+            for k in range(cv.MAX_POINTS):
+                cmds.append(js.set_object(f"{base}/point{k}", point))
+                cmds += self._arrow(f"{base}/force{k}", colors.FORCE_COLOUR, 0.35, 12)
+        return cmds
+
+    def _contact_transforms(
+        self, views: Sequence[cv.ContactView | None]
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        transforms: dict[str, np.ndarray] = {}
+        colours: dict[str, np.ndarray] = {}
+        k = self.style.newtons_per_metre
+        for a, view in enumerate(views):
+            if self.pyramid_friction[a] is None or view is None:
+                continue
+            base = self.contact_path(a)
+            transforms[f"{base}/pyramid"] = cv.pyramid_placement(
+                view.placement, view.normal_force, k
+            )
+            colours[f"{base}/pyramid"] = cv.margin_colour(view.margin)
+            for j, (sphere, group, shaft, head) in enumerate(cv.point_placements(view, k)):
+                transforms[f"{base}/point{j}"] = sphere
+                transforms[f"{base}/force{j}"] = group
+                transforms[f"{base}/force{j}/shaft"] = shaft
+                transforms[f"{base}/force{j}/head"] = head
+        return transforms, colours
 
     def _legend_commands(self, object_pose: np.ndarray) -> list[js.Json]:
         """A reference arrow of 0.1 m above the object's start, along +y, labelled in N."""
@@ -386,6 +440,10 @@ class TeamScene:
                 transforms[path] = arrow.group
                 transforms[f"{path}/shaft"] = arrow.shaft
                 transforms[f"{path}/head"] = arrow.head
+        if state.contacts is not None:
+            more, pad_colours = self._contact_transforms(state.contacts)
+            transforms.update(more)
+            colours.update(pad_colours)
         return SceneFrame(transforms=transforms, colours=colours)
 
     def frame_commands(

@@ -28,6 +28,7 @@ from coop_qp.visualization import colors
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization._meshcat import viewer_javascript
 from coop_qp.visualization.animation import DEFAULT_FPS, log_commands
+from coop_qp.visualization.contact_view import SAFE_MARGIN, margin_colour
 from coop_qp.visualization.meshcat_scene import LEGEND_ARROW_LENGTH, SceneStyle
 
 _LOADER = r"""
@@ -116,8 +117,17 @@ def _legend(log: RunLog, newtons_per_metre: float) -> str:
         f'<span class="sw" style="background:linear-gradient(to right,{ratio})"></span>'
         f"joint rings: |&tau;| / &tau;<sub>max</sub> from 0 to &ge; 1 (peak since last frame)",
         "triads: object and grasp frames (x red, y green, z blue); pale: desired object frame",
-        '<span id="coop-qp-clock"></span>',
     ]
+    if "contact_margin" in log.extra:
+        margin = ", ".join(
+            _css(colors.rgb_to_hex(margin_colour(m))) for m in (0.0, 0.25, SAFE_MARGIN)
+        )
+        rows.append(
+            f'<span class="sw" style="background:linear-gradient(to right,{margin})"></span>'
+            f"friction pyramids (height f<sub>n</sub> / k): margin to the cone 0 (slipping) "
+            f"to &ge; {SAFE_MARGIN:g}; dark dots: contact points, thin arrows their forces"
+        )
+    rows.append('<span id="coop-qp-clock"></span>')
     return "<br>".join(rows)
 
 
