@@ -25,7 +25,7 @@ def main() -> None:
     args = parser.parse_args()
     result = coop_qp.run(args.task, controller=args.controller, duration=args.duration)
     log = result.log
-    print(f"{args.task}, {args.controller}: status {log.status}, {log.ticks} ticks at rest")
+    print(f"{args.task}, {args.controller}: status {log.status}, {log.ticks} ticks")
     planned = log.extra.get("qp_grasp_wrenches")
     for i, arm in enumerate(log.arms):
         fn = log.extra["contact_normal_force"][:, i]

@@ -49,21 +49,17 @@ class LoopSettings:
     settle: float | None = None
 
 
-def settle(scene: Scene, controller: Controller, time: float) -> None:
-    """Press the pads before the task starts (:class:`LoopSettings`): the controller runs at
-    the reference of t = 0 for ``time`` [s], the object on the fixture for the first half;
-    the clock then reads 0. The controller sees times from ``-time`` to 0 (every trajectory
-    holds its start pose before 0), so its integrators run."""
+def settle(scene: Scene, controller: Controller, time: float, fixture: bool) -> None:
+    """Run the controller at the reference of t = 0 for ``time`` [s] from the scene's clock
+    (negative: the settling happens before the task starts), the object on the fixture or
+    on its pads alone (:class:`LoopSettings`). The controller sees the clock, capped at 0
+    (every trajectory holds its start pose before 0), so its integrators run."""
     dt = scene.model.opt.timestep
-    steps = int(round(time / dt))
-    scene.data.time = -steps * dt
-    scene.set_fixture(True)
+    scene.set_fixture(fixture)
     scene.forward()
     n = len(scene.arms)
     wrenches = scene.grasp_wrenches()
-    for k in range(steps):
-        if k == steps // 2:
-            scene.set_fixture(False)
+    for _ in range(int(round(time / dt))):
         states = [scene.arm_state(i) for i in range(n)]
         state = TeamState(
             q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
@@ -72,7 +68,6 @@ def settle(scene: Scene, controller: Controller, time: float) -> None:
         scene.set_torques(out.torques)
         scene.step()
         wrenches = scene.grasp_wrenches()
-    scene.data.time = 0.0
 
 
 def _se3_matrix(p: pin.SE3) -> np.ndarray:
@@ -139,14 +134,20 @@ def run_closed_loop(
     monitor = None
     if scene.has_contacts:
         settle_time = SETTLE_TIME if settings.settle is None else settings.settle
-        if settle_time > 0:
-            try:
-                settle(scene, controller, settle_time)
-            except CoopQPError as exc:
-                status = f"controller failed while settling the grasp: {exc}"
-                ticks = 0
+        pressed = 0.5 * settle_time
+        scene.data.time = -settle_time
+        try:
+            settle(scene, controller, pressed, fixture=True)
+            # The pressed pads are the reference of the slip: a box that falls out of its
+            # pads while settling has lost its grasp at t = 0.
+            monitor = ContactMonitor(scene, ticks)
+            settle(scene, controller, settle_time - pressed, fixture=False)
+        except CoopQPError as exc:
+            status = f"controller failed while settling the grasp: {exc}"
+            ticks = 0
+            monitor = ContactMonitor(scene, ticks)
+        scene.data.time = 0.0
         wrenches = scene.grasp_wrenches()
-        monitor = ContactMonitor(scene, ticks)
     done = 0
     for k in range(ticks):
         t = scene.time

@@ -120,7 +120,7 @@ def _legend(log: RunLog, newtons_per_metre: float) -> str:
     ]
     if "contact_margin" in log.extra:
         margin = ", ".join(
-            _css(colors.rgb_to_hex(margin_colour(m))) for m in (0.0, 0.25, SAFE_MARGIN)
+            _css(colors.rgb_to_hex(margin_colour(m))) for m in (0.0, 0.5 * SAFE_MARGIN, SAFE_MARGIN)
         )
         rows.append(
             f'<span class="sw" style="background:linear-gradient(to right,{margin})"></span>'
