@@ -46,7 +46,6 @@ from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.controllers.gains import NullSpacePosture, PassiveCompensation
 from coop_qp.models.augmented_object import null_space_projector
 from coop_qp.models.closed_chain import OperationalInertiaRate, hand_maps
-from coop_qp.models.contact import default_squeeze
 from coop_qp.models.grasp import InternalSplit, min_norm_split, squeeze_wrench, two_arm_projector
 from coop_qp.models.regressor import (
     ConsistentProjection,
@@ -231,12 +230,6 @@ class AdaptiveController(Controller):
         self.lam = np.array([p.lam] * 3 + [p.lam_rot] * 3)
         self.K_D = np.array([p.kd] * 3 + [p.kd_rot] * 3)
         self.f_d = DesiredSqueeze(p.f_d, p.f_d_amplitude, p.f_d_frequency, p.f_d_ramp)
-        if team.has_contacts:
-            # Friction grasps need their squeeze from the first tick (the runner's settling
-            # is the fade-in), and at least what carries the believed weight twice over.
-            pads = [pad for pad in team.pads if pad is not None]
-            f_0 = max(p.f_d, default_squeeze(belief.mass, pads))
-            self.f_d = DesiredSqueeze(f_0, p.f_d_amplitude, p.f_d_frequency, 0.0)
         self.grasp_point_1 = team.grasps[0].translation.copy()  # hand 1 in the object frame
         self.rates = [OperationalInertiaRate(a.model, a.ee_frame) for a in team.arms]
         self.q_posture = [a.home for a in team.arms]

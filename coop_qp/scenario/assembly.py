@@ -107,6 +107,15 @@ def assemble(
     spec = scenario.controller
     ctype = controller or spec.type
     entry = controller_entry(ctype)
+    if ctype == "adaptive" and any(a.pad is not None for a in scenario.arms):
+        # Its internal-force law and its closed-chain model assume rigid grasps; on pads it
+        # was measured to diverge within the settling (README, "Friction grasps").
+        raise ScenarioError(
+            scenario.path or "<task>",
+            "controller.type",
+            "the adaptive controller assumes rigid (weld) grasps; this task holds the object "
+            "by friction pads. Use qp, qp_minimax or augmented_object.",
+        )
     params = spec.params if ctype == spec.type else entry.params()
     alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]

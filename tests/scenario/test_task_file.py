@@ -220,3 +220,9 @@ def test_contact_grasp_errors(tmp_path):
     assert "field 'robots[1].grasp.type': got 'glue'; allowed: weld, contact." in msg
     msg = _error(tmp_path, CONTACT.replace("friction = 0.5", "friction = -0.5"))
     assert "robots[0].grasp.friction" in msg
+
+
+def test_adaptive_controller_refuses_friction_grasps(tmp_path):
+    """The adaptive controller assumes welds: on pads the error names it and the choices."""
+    msg = _error(tmp_path, CONTACT.replace('type = "augmented_object"', 'type = "adaptive"'))
+    assert "field 'controller.type': the adaptive controller assumes rigid (weld) grasps" in msg
