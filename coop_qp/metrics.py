@@ -7,6 +7,12 @@ grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded t
 (before MuJoCo clamps them at the actuator limits). A joint-limit tick is one where some
 joint is more than :data:`JOINT_LIMIT_TOLERANCE` past its position limit (MuJoCo's limits
 are stiff constraints, so only a run that fights them gets there).
+
+Friction grasps (:func:`contact_metrics`, from the runner's ``contact_*`` series): per pad the
+largest slip on the object (translation [m], rotation [rad]), the smallest margin to the
+friction cone the controllers use (1: pure push, 0: on the boundary, < 0: outside) and the
+ticks with the contact lost (normal force below :data:`CONTACT_LOST_FORCE`); the worst pad
+at the top level of ``--json``, every pad under ``contacts``.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from coop_qp.simulation.log import RunLog
 
 WINDOW = 2.0  # [s] for the first/last error windows
 JOINT_LIMIT_TOLERANCE = 1e-3  # [rad or m] past a position limit counts as a violation
+CONTACT_LOST_FORCE = 0.1  # [N] a pad pressing less than this has lost its contact
 
 
 @dataclass(frozen=True)
@@ -86,6 +93,35 @@ def _max(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else float("nan")
 
 
+def contact_metrics(log: RunLog) -> dict[str, Any]:
+    """Slip, cone margin and lost contact of the pads (module docstring); empty without pads."""
+    if "contact_slip_m" not in log.extra:
+        return {}
+    slip_m = log.extra["contact_slip_m"]
+    slip_rad = log.extra["contact_slip_rad"]
+    margin = log.extra["contact_margin"]
+    force = log.extra["contact_normal_force"]
+    per_arm: dict[str, dict[str, float | int]] = {}
+    for i, rec in enumerate(log.arms):
+        if slip_m.shape[0] == 0 or np.all(np.isnan(slip_m[:, i])):
+            continue
+        per_arm[rec.name] = {
+            "slip_max_m": float(np.nanmax(slip_m[:, i])),
+            "slip_max_rad": float(np.nanmax(slip_rad[:, i])),
+            "friction_margin_min": float(np.nanmin(margin[:, i])),
+            "contact_lost_ticks": int(np.sum(force[:, i] < CONTACT_LOST_FORCE)),
+        }
+    if not per_arm:
+        return {}
+    worst = {
+        "slip_max_m": max(a["slip_max_m"] for a in per_arm.values()),
+        "slip_max_rad": max(a["slip_max_rad"] for a in per_arm.values()),
+        "friction_margin_min": min(a["friction_margin_min"] for a in per_arm.values()),
+        "contact_lost_ticks": max(int(a["contact_lost_ticks"]) for a in per_arm.values()),
+    }
+    return {**worst, "contacts": per_arm}
+
+
 def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics:
     """Metrics of a run (see the module docstring for definitions)."""
     pos, rot = tracking_errors(log)
@@ -134,7 +170,7 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
         tick_time_median_us=float(np.median(us)) if us.size else float("nan"),
         tick_time_p99_us=float(np.percentile(us, 99)) if us.size else float("nan"),
         arms=arms,
-        extra=extra or {},
+        extra={**contact_metrics(log), **(extra or {})},
         joint_limit_ticks=int(beyond.sum()),
         joint_limit_excess_max=max(excess_max, 0.0),
     )

@@ -122,7 +122,8 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
             qp_failed_ticks=int(np.sum(ex["qp_failed"] > 0.5)),
         )
         mask = ex["qp_relaxed_priorities"]
-        for k, prio in enumerate(RELAXATION_ORDER):
+        # Logs saved before the friction cones have one column fewer.
+        for k, prio in enumerate(RELAXATION_ORDER[: mask.shape[1]]):
             out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))
     internal = log.internal_wrenches
     if internal.size:
@@ -130,7 +131,8 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
         m_peak = float(np.max(np.abs(internal[:, :, 3:])))
         out["internal_force_peak_N"] = f_peak
         out["internal_moment_peak_Nm"] = m_peak
-        if params.internal_wrench_bounds:
+        # With friction pads the cones replace the per-axis bounds (contact metrics).
+        if params.internal_wrench_bounds and "contact_margin" not in ex:
             out["internal_force_bound_N"] = params.internal_force_max
             out["internal_moment_bound_Nm"] = params.internal_moment_max
             over = np.any(np.abs(internal[:, :, :3]) > params.internal_force_max, axis=(1, 2)) | (

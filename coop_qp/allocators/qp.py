@@ -9,17 +9,22 @@ own-gravity, null-space and passive terms, :class:`~coop_qp.allocators.Allocatio
     subject to  sum_i F_oi = F_o                                  (TRACKING: gives way first)
                 |tau_ij| <= taubar_ij                             (hard)
                 |(P F_c)_k| <= bound_k                            (INTERNAL_WRENCH)
+                F_c,i in pad i's friction cone (friction grasps)   (FRICTION_CONE)
 
 with ``F_c,i = W(O - p_i) (F_oi - own_i)`` the grasp wrench arm i then applies to the
 object about its grasp point (its share minus what its own effector dynamics take) and
 ``P`` the internal-wrench projector shared with the package (:mod:`coop_qp.models.grasp`). The
 torques include each arm's gravity and inertia, which alpha's effort ratios leave out.
+On friction grasps the cones (with a minimum normal force and a margin,
+:mod:`coop_qp.qp.cooperative.contact_constraints`) replace the per-axis internal bounds, and
+the pads' moments are penalized as in the whole-body QP; the squeeze is what the cones need.
 If no relaxation solves, the alpha allocation is returned and the failure counted.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -28,6 +33,11 @@ from coop_qp.allocators.alpha import AlphaAllocator
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
 from coop_qp.qp.cooperative.constraints import internal_scales
+from coop_qp.qp.cooperative.contact_constraints import (
+    ConeSettings,
+    add_friction_cones,
+    add_pad_centring,
+)
 from coop_qp.qp.cooperative.model import independent_rows
 from coop_qp.qp.problem import Block, Priority, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
@@ -39,6 +49,20 @@ from coop_qp.spatial import wrench_shift
 TORQUE_MARGIN = 1e-7
 
 
+class GraspLimits(Protocol):
+    """The grasp settings a QP allocator shares: per-axis internal-wrench bounds for welds,
+    friction cones and pad centring for friction grasps."""
+
+    @property
+    def internal_force(self) -> float | None: ...
+    @property
+    def internal_moment(self) -> float | None: ...
+    @property
+    def cones(self) -> ConeSettings: ...
+    @property
+    def pad_centring(self) -> float: ...
+
+
 @dataclass(frozen=True)
 class QPAllocatorSettings:
     """Settings of :class:`QPAllocator` (the registry builds it with these defaults).
@@ -48,6 +72,8 @@ class QPAllocatorSettings:
         regularization: weight of ``|F / f_ref|^2`` [-], ``f_ref = max(|F_o|, 1 N)``.
         internal_force: bound on each internal force component [N] (None: off).
         internal_moment: bound on each internal moment component [N m].
+        cones: friction grasps: minimum/maximum normal force and margin.
+        pad_centring: friction grasps: weight of the pads' moments [-].
         solver: backend.
         tolerances: solver tolerances.
     """
@@ -56,6 +82,8 @@ class QPAllocatorSettings:
     regularization: float = 1e-8
     internal_force: float | None = 20.0
     internal_moment: float | None = 5.0
+    cones: ConeSettings = field(default_factory=ConeSettings)
+    pad_centring: float = 1.0
     solver: Backend = Backend.PROXQP
     tolerances: Tolerances = field(default_factory=Tolerances)
 
@@ -92,20 +120,49 @@ def add_internal_wrench_bounds(
     first ``6N`` variables of ``b``): internal force within ``force`` [N], moment within
     ``moment`` [N m], with ``F_c,i = W(O - p_i) (F_oi - own_i)`` (module docstring)."""
     n_arms = problem.n_arms
-    pts = np.asarray(problem.grasp_points, dtype=float)
-    P = non_squeezing_projector(pts)
+    P = non_squeezing_projector(np.asarray(problem.grasp_points, dtype=float))
     R = P / internal_scales(n_arms, force, moment)[:, None]
     keep = independent_rows(P) if internal_rows is None else internal_rows
-    shift = np.zeros((6 * n_arms, b.n))
-    own = np.zeros(6 * n_arms)
+    shift, offset = grasp_wrench_map(problem, b.n)
+    M = R[keep] @ shift
+    c = -R[keep] @ offset
+    ones = np.ones(keep.size)
+    b.add_inequality("internal_wrench", M, c - ones, c + ones, Priority.INTERNAL_WRENCH)
+
+
+def grasp_wrench_map(problem: AllocationProblem, n_vars: int) -> tuple[np.ndarray, np.ndarray]:
+    """``F_c = S x + s0``: the stacked grasp wrenches (about each grasp point, world axes)
+    as an affine function of the first ``6N`` of ``n_vars`` variables, the shares ``F_oi``:
+    ``F_c,i = W(O - p_i) (F_oi - own_i)``; returns ``(S, s0)``, (6N, n_vars) and (6N,)."""
+    n_arms = problem.n_arms
+    pts = np.asarray(problem.grasp_points, dtype=float)
+    shift = np.zeros((6 * n_arms, n_vars))
+    offset = np.zeros(6 * n_arms)
     for i in range(n_arms):
         sl = slice(6 * i, 6 * i + 6)
         shift[sl, sl] = wrench_shift(problem.point - pts[i])
-        own[sl] = problem.own_wrenches[i]
-    M = R[keep] @ shift
-    c = M[:, : 6 * n_arms] @ own
-    ones = np.ones(keep.size)
-    b.add_inequality("internal_wrench", M, c - ones, c + ones, Priority.INTERNAL_WRENCH)
+        offset[sl] = -shift[sl, sl] @ problem.own_wrenches[i]
+    return shift, offset
+
+
+def add_grasp_constraints(
+    b: ProblemBuilder,
+    problem: AllocationProblem,
+    settings: GraspLimits,
+    internal_rows: np.ndarray | None = None,
+) -> None:
+    """What the grasps allow: each pad's friction cone (and the pads' centring cost) on a
+    friction grasp, else the per-axis internal-wrench bounds of ``settings`` (if any)."""
+    if problem.has_contacts:
+        weight = max(float(np.linalg.norm(problem.load_wrench[:3])), 1.0)
+        shift, offset = grasp_wrench_map(problem, b.n)
+        args = (shift, offset, problem.pads, problem.grasp_rotations)
+        add_friction_cones(b, *args, settings.cones, weight)
+        add_pad_centring(b, *args, settings.pad_centring, weight)
+    elif settings.internal_force is not None and settings.internal_moment is not None:
+        add_internal_wrench_bounds(
+            b, problem, settings.internal_force, settings.internal_moment, internal_rows
+        )
 
 
 def add_sum_equality(b: ProblemBuilder, problem: AllocationProblem) -> float:
@@ -137,10 +194,7 @@ def allocation_problem(
     M, r0 = torque_ratio_rows(problem, n)
     limit = 1.0 - TORQUE_MARGIN
     b.add_inequality("torque_limits", M, -limit - r0, limit - r0)
-    if settings.internal_force is not None and settings.internal_moment is not None:
-        add_internal_wrench_bounds(
-            b, problem, settings.internal_force, settings.internal_moment, internal_rows
-        )
+    add_grasp_constraints(b, problem, settings, internal_rows)
     b.add_least_squares_full(M, -r0, settings.effort_weight)
     b.add_diagonal(slice(0, n), settings.regularization / f_ref**2)
     return b.build()
@@ -154,6 +208,7 @@ class QPAllocator(Allocator):
     """
 
     name = "qp"
+    contact_squeeze = False  # the cones set the squeeze
 
     def __init__(self, settings: QPAllocatorSettings | None = None) -> None:
         self.settings = settings or QPAllocatorSettings()

@@ -29,13 +29,14 @@ from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocato
 from coop_qp.allocators.alpha import AlphaAllocator
 from coop_qp.allocators.qp import (
     TORQUE_MARGIN,
-    add_internal_wrench_bounds,
+    add_grasp_constraints,
     add_sum_equality,
     share_blocks,
     torque_ratio_rows,
 )
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
+from coop_qp.qp.cooperative.contact_constraints import ConeSettings
 from coop_qp.qp.cooperative.model import independent_rows
 from coop_qp.qp.problem import INF, Block, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
@@ -53,6 +54,8 @@ class QPMinimaxAllocatorSettings:
         regularization: ``eps`` [-], ``f_ref = max(|f_o|, 1 N)``.
         internal_force: bound on each internal force component [N] (None: off).
         internal_moment: bound on each internal moment component [N m].
+        cones: friction grasps: minimum/maximum normal force and margin.
+        pad_centring: friction grasps: weight of the pads' moments [-].
         solver: backend.
         tolerances: solver tolerances.
     """
@@ -62,6 +65,8 @@ class QPMinimaxAllocatorSettings:
     regularization: float = 1e-8
     internal_force: float | None = 20.0
     internal_moment: float | None = 5.0
+    cones: ConeSettings = field(default_factory=ConeSettings)
+    pad_centring: float = 1.0
     solver: Backend = Backend.PROXQP
     tolerances: Tolerances = field(default_factory=Tolerances)
 
@@ -93,10 +98,7 @@ def minimax_problem(
     b.add_inequality("peak_upper", M - peak, -free, -r0)
     b.add_inequality("peak_lower", M + peak, -r0, free)
     b.set_bounds(t, 0.0, 1.0 - TORQUE_MARGIN)
-    if settings.internal_force is not None and settings.internal_moment is not None:
-        add_internal_wrench_bounds(
-            b, problem, settings.internal_force, settings.internal_moment, internal_rows
-        )
+    add_grasp_constraints(b, problem, settings, internal_rows)
     b.add_linear(t, settings.peak_weight)
     b.add_least_squares_full(M, -r0, settings.effort_weight)
     b.add_diagonal(slice(0, n_shares), settings.regularization / f_ref**2)
@@ -111,6 +113,8 @@ class QPMinimaxAllocator(Allocator):
         settings: weights, bounds and solver; defaults are what ``allocator = "qp_minimax"``
             uses.
     """
+
+    contact_squeeze = False  # the cones set the squeeze
 
     name = "qp_minimax"
 

@@ -112,11 +112,22 @@ def assemble(
     ctype = controller or spec.type
     entry = controller_entry(ctype)
     check_allocator_use(ctype, allocator)
+    if ctype == "adaptive" and any(a.pad is not None for a in scenario.arms):
+        # Its internal-force law and its closed-chain model assume rigid grasps; on pads it
+        # was measured to diverge within the settling (README, "Friction grasps").
+        raise ScenarioError(
+            scenario.path or "<task>",
+            "controller.type",
+            "the adaptive controller assumes rigid (weld) grasps; this task holds the object "
+            "by friction pads. Use qp, qp_minimax or augmented_object.",
+        )
     params = spec.params if ctype == spec.type else entry.params()
     alloc = make_allocator(allocator or spec.allocator) if entry.uses_allocator else None
     arms = [Robot(a.model, a.base.se3(), a.name) for a in scenario.arms]
     believed = RigidObject(size=scenario.object.size, inertial=scenario.belief)
-    team = Team(arms, believed, [a.grasp.se3() for a in scenario.arms])
+    team = Team(
+        arms, believed, [a.grasp.se3() for a in scenario.arms], [a.pad for a in scenario.arms]
+    )
     q0 = initial_configuration(scenario, arms)
     trajectory = build_trajectory(scenario)
     ctrl = entry.build(team, trajectory, alloc, params)

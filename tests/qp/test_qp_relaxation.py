@@ -39,12 +39,14 @@ def _within_limits(ctrl: QPController, torques: tuple[np.ndarray, ...]) -> bool:
 
 
 def test_priority_order_is_documented():
-    """Squeeze gives way first, then tracking, internal-wrench bounds, joint limits."""
+    """Squeeze gives way first, then tracking, internal-wrench bounds, joint limits and,
+    last, the friction cones."""
     assert RELAXATION_ORDER == (
         Priority.SQUEEZE,
         Priority.TRACKING,
         Priority.INTERNAL_WRENCH,
         Priority.JOINT_LIMITS,
+        Priority.FRICTION_CONE,
     )
     assert max(RELAXATION_ORDER) < Priority.HARD
 
@@ -84,7 +86,7 @@ def test_squeeze_gives_way_before_the_internal_bounds(panda_task):
     assert res.relaxed == ("squeeze",)
     assert res.priorities == (Priority.SQUEEZE,)
     assert out.info["qp_relaxed"] == 1.0 and out.info["qp_failed"] == 0.0
-    assert out.info["qp_relaxed_priorities"].tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert out.info["qp_relaxed_priorities"].tolist() == [1.0, 0.0, 0.0, 0.0, 0.0]
     internal = out.info["qp_internal_wrench"]
     assert np.max(np.abs(internal[:, :3])) <= 10.0 + 1e-5
     assert np.max(np.abs(internal[:, :3])) == pytest.approx(10.0, rel=1e-4)  # as close as allowed
