@@ -163,6 +163,24 @@ class Scene:
         contacts = contacts or ContactSettings()
         self.arms = list(arms)
         self.object = obj
+        self.prefixes = [f"arm{i}/" for i in range(len(arms))]
+        timeconst = welds.timeconst if welds.timeconst is not None else 2 * timestep
+        spec = self._options(timestep, contacts)
+        self._add_arms(spec)
+        self._add_object(spec, object_pose)
+        self._add_grasps(spec, grasps, timestep, timeconst, welds, contacts)
+        self.spec = spec
+        self.model = spec.compile()
+        self._index()
+        self._stiffen(timeconst, welds)
+        self.data = mujoco.MjData(self.model)
+        self.set_object_pose(object_pose)
+
+    # -- building the model --------------------------------------------------------------
+
+    def _options(self, timestep: float, contacts: ContactSettings) -> mujoco.MjSpec:
+        """A spec with the solver options: implicitfast at ``timestep``, inertias as the URDF
+        gives them (no fusing, none from geoms); contacts off unless pads hold the object."""
         spec = mujoco.MjSpec()
         spec.modelname = "coop_qp_team"
         spec.option.timestep = timestep
@@ -176,14 +194,32 @@ class Scene:
         spec.option.gravity = [0.0, 0.0, -9.81]
         spec.compiler.fusestatic = False
         spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+        return spec
 
-        self.prefixes = [f"arm{i}/" for i in range(len(arms))]
+    def _add_arms(self, spec: mujoco.MjSpec) -> None:
+        """Every arm's URDF at its base pose, with a torque motor per joint limited to the
+        robot's (possibly overridden) torque limits."""
         for robot, prefix in zip(self.arms, self.prefixes, strict=True):
             frame = spec.worldbody.add_frame(
                 pos=robot.base.translation, quat=_quat_wxyz(robot.base.rotation)
             )
             spec.attach(arm_spec(robot), frame=frame, prefix=prefix)
+            for name, limit in zip(robot.joint_names, robot.limits.torque, strict=True):
+                spec.add_actuator(
+                    name=f"{prefix}{name}_motor",
+                    target=prefix + name,
+                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                    gainprm=[1.0] + [0.0] * 9,
+                    ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                    ctrlrange=[-limit, limit],
+                )
+                # The URDF importer sets the joint's force range from the URDF effort; use
+                # the robot's limits for both.
+                spec.joint(prefix + name).actfrcrange = [-limit, limit]
 
+    def _add_object(self, spec: mujoco.MjSpec, object_pose: pin.SE3) -> None:
+        """The object: a free body with the true inertial parameters and a box geom."""
+        obj = self.object
         body = spec.worldbody.add_body(
             name=OBJECT_BODY,
             pos=object_pose.translation,
@@ -205,12 +241,25 @@ class Scene:
             density=0,
         )
 
-        timeconst = welds.timeconst if welds.timeconst is not None else 2 * timestep
+    def _add_grasps(
+        self,
+        spec: mujoco.MjSpec,
+        grasps: Sequence[pin.SE3],
+        timestep: float,
+        timeconst: float,
+        welds: WeldSettings,
+        contacts: ContactSettings,
+    ) -> None:
+        """One weld per grasp (active for weld grasps; for a pad, the pad geom and an inactive
+        weld), and with pads the fixture that holds the object while they are pressed."""
         if self.has_contacts:
             for geom in spec.geoms:  # only the explicit pad-object pairs collide
                 geom.contype = 0
                 geom.conaffinity = 0
-        for robot, prefix, grasp, pad in zip(self.arms, self.prefixes, grasps, pads, strict=True):
+        weld = {"solref": [timeconst, welds.dampratio], "solimp": [*welds.solimp, 0.5, 2.0]}
+        for robot, prefix, grasp, pad in zip(
+            self.arms, self.prefixes, grasps, self.pads, strict=True
+        ):
             hand = self._hand_body_name(robot)
             # MuJoCo weld relpose: pose of body2 (object) in body1 (hand frame's body).
             hand_in_body = self._hand_offset(robot)
@@ -235,18 +284,9 @@ class Scene:
                 data=np.concatenate(
                     [np.zeros(3), rel.translation, _quat_wxyz(rel.rotation), [1.0, 0.0]]
                 ),
-                solref=[timeconst, welds.dampratio],
-                solimp=[*welds.solimp, 0.5, 2.0],
                 active=pad is None,
+                **weld,
             )
-            for name in robot.joint_names:
-                spec.add_actuator(
-                    name=f"{prefix}{name}_motor",
-                    target=prefix + name,
-                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                    gainprm=[1.0] + [0.0] * 9,
-                    ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                )
         if self.has_contacts:
             # Holds the object in place while the pads are pressed (runner.settle).
             spec.add_equality(
@@ -255,33 +295,24 @@ class Scene:
                 name1=OBJECT_BODY,
                 objtype=mujoco.mjtObj.mjOBJ_BODY,
                 data=np.concatenate([np.zeros(6), [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]]),
-                solref=[timeconst, welds.dampratio],
-                solimp=[*welds.solimp, 0.5, 2.0],
+                **weld,
             )
-        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
-            for name, limit in zip(robot.joint_names, robot.limits.torque, strict=True):
-                spec.actuator(f"{prefix}{name}_motor").ctrlrange = [-limit, limit]
-                # The URDF importer sets the joint's force range from the URDF effort; use
-                # the robot's (possibly overridden) limits for both.
-                spec.joint(prefix + name).actfrcrange = [-limit, limit]
 
-        self.spec = spec
-        self.model = spec.compile()
-        self._index()
-        obj_weight = self.model.body_invweight0[self.object_body].copy()
+    def _stiffen(self, timeconst: float, welds: WeldSettings) -> None:
+        """Make the hands no lighter than the object for the weld solver (a light wrist made
+        its weld soft), and dry friction and joint limits as stiff as the welds (MuJoCo's
+        soft defaults let friction creep and joints pass their limits)."""
+        m = self.model
+        obj_weight = m.body_invweight0[self.object_body].copy()
         for robot, prefix in zip(self.arms, self.prefixes, strict=True):
-            hand = self.model.body(prefix + self._hand_body_name(robot)).id
-            self.model.body_invweight0[hand] = np.minimum(
-                self.model.body_invweight0[hand], obj_weight
-            )
-        friction = self.model.dof_frictionloss > 0
-        self.model.dof_solref[friction] = [timeconst, welds.dampratio]
-        self.model.dof_solimp[friction, :3] = welds.solimp
-        limited = self.model.jnt_limited.astype(bool)
-        self.model.jnt_solref[limited] = [timeconst, welds.dampratio]
-        self.model.jnt_solimp[limited, :3] = welds.solimp
-        self.data = mujoco.MjData(self.model)
-        self.set_object_pose(object_pose)
+            hand = m.body(prefix + self._hand_body_name(robot)).id
+            m.body_invweight0[hand] = np.minimum(m.body_invweight0[hand], obj_weight)
+        friction = m.dof_frictionloss > 0
+        m.dof_solref[friction] = [timeconst, welds.dampratio]
+        m.dof_solimp[friction, :3] = welds.solimp
+        limited = m.jnt_limited.astype(bool)
+        m.jnt_solref[limited] = [timeconst, welds.dampratio]
+        m.jnt_solimp[limited, :3] = welds.solimp
 
     # -- model layout -------------------------------------------------------------------
 
