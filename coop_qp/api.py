@@ -14,6 +14,7 @@ from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import RunObserver
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
+from coop_qp.status import StatusLimits
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ def run(
     duration: float | None = None,
     observers: Sequence[RunObserver] = (),
     progress: bool = False,
+    limits: StatusLimits | None = None,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
 
@@ -54,10 +56,13 @@ def run(
         duration: override the task's duration [s].
         observers: run observers (e.g. a live viewer).
         progress: show a progress bar.
+        limits: thresholds of the run status (default: the task's ``[limits]``).
 
     Returns:
-        The metrics, the log and the assembled objects. A run that diverges or whose
-        controller fails returns normally, with ``metrics.status`` saying what went wrong.
+        The metrics, the log and the assembled objects. A run that saturates, loses
+        tracking, diverges or whose controller fails returns normally, with
+        ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
+        ``metrics.status_detail`` why.
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     assembly = assemble(scenario, controller, allocator)
@@ -88,5 +93,7 @@ def run(
     finally:
         if bar is not None:
             bar.close()
-    metrics = compute_metrics(log, controller_report(log, assembly.params))
+    metrics = compute_metrics(
+        log, controller_report(log, assembly.params), limits or scenario.limits
+    )
     return RunResult(metrics=metrics, log=log, assembly=assembly)

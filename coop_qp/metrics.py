@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.simulation.log import RunLog
+from coop_qp.status import StatusLimits, judge
 
 WINDOW = 2.0  # [s] for the first/last error windows
 
@@ -34,7 +35,7 @@ class Metrics:
     task: str
     controller: str
     allocator: str
-    status: str
+    status: str  # a RunStatus value: ok, saturated, tracking_lost, diverged, ...
     ticks: int
     duration_s: float
     position_error_rms_m: float
@@ -50,6 +51,8 @@ class Metrics:
     tick_time_median_us: float
     tick_time_p99_us: float
     arms: dict[str, ArmMetrics]
+    status_detail: str = ""  # why the status is not ok (every failed criterion)
+    violations: tuple[str, ...] = ()  # every failed criterion, most severe first
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -79,8 +82,18 @@ def _max(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else float("nan")
 
 
-def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics:
-    """Metrics of a run (see the module docstring for definitions)."""
+def compute_metrics(
+    log: RunLog, extra: dict[str, Any] | None = None, limits: StatusLimits | None = None
+) -> Metrics:
+    """Metrics of a run (see the module docstring for definitions).
+
+    Args:
+        log: the run.
+        extra: the controller report (:func:`coop_qp.reports.controller_report`).
+        limits: the thresholds of the status (default :class:`~coop_qp.status.StatusLimits`).
+    """
+    limits = limits or StatusLimits()
+    extra = extra or {}
     pos, rot = tracking_errors(log)
     t = log.t
     first = pos[t < (t[0] + WINDOW)] if t.size else pos
@@ -92,23 +105,27 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
     peak = 0.0
     for rec, tau in zip(log.arms, log.tau, strict=True):
         ratio = np.abs(tau) / rec.torque_limit
-        saturated |= np.any(ratio > 1.0 + 1e-9, axis=1) if ratio.size else saturated
+        saturated |= (
+            np.any(ratio > limits.torque_ratio_max + 1e-9, axis=1) if ratio.size else saturated
+        )
         arm_peak = _max(ratio) if ratio.size else float("nan")
         joint = int(np.unravel_index(np.argmax(ratio), ratio.shape)[1]) if ratio.size else -1
         arms[rec.name] = ArmMetrics(arm_peak, _rms(ratio), f"j{joint + 1}")
         peak = max(peak, arm_peak) if ratio.size else peak
     us = log.tick_time * 1e6
+    pos_max, rot_max = _max(pos), _max(rot)
+    verdict = judge(log.status, pos_max, rot_max, int(saturated.sum()), peak, extra, limits)
     return Metrics(
         task=log.task,
         controller=log.controller,
         allocator=log.allocator,
-        status=log.status,
+        status=verdict.status.value,
         ticks=log.ticks,
         duration_s=float(t[-1] - t[0]) if t.size else 0.0,
         position_error_rms_m=_rms(pos),
-        position_error_max_m=_max(pos),
+        position_error_max_m=pos_max,
         orientation_error_rms_rad=_rms(rot),
-        orientation_error_max_rad=_max(rot),
+        orientation_error_max_rad=rot_max,
         position_error_rms_first_m=_rms(first),
         position_error_rms_last_m=_rms(last),
         internal_force_rms_N=_rms(f_int),
@@ -118,7 +135,9 @@ def compute_metrics(log: RunLog, extra: dict[str, Any] | None = None) -> Metrics
         tick_time_median_us=float(np.median(us)) if us.size else float("nan"),
         tick_time_p99_us=float(np.percentile(us, 99)) if us.size else float("nan"),
         arms=arms,
-        extra=extra or {},
+        status_detail=verdict.detail,
+        violations=tuple(v.value for v in verdict.violations),
+        extra=extra,
     )
 
 
@@ -128,7 +147,8 @@ def format_summary(m: Metrics) -> str:
     lines = [
         f"task {m.task}: controller {m.controller}"
         + (f", allocator {m.allocator}" if m.allocator else "")
-        + f" -- status {m.status}",
+        + f" -- status {m.status}"
+        + (f" ({m.status_detail})" if m.status_detail else ""),
         f"  {m.ticks} ticks ({m.duration_s:.2f} s simulated)",
         f"  object position error   rms {m.position_error_rms_m * mm:8.3f} mm   "
         f"max {m.position_error_max_m * mm:8.3f} mm",

@@ -23,6 +23,7 @@ from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
 from coop_qp.params import convert, from_table, unknown_keys
 from coop_qp.spatial import se3
+from coop_qp.status import StatusLimits
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 DEFAULT_TASK = "two_panda_box"
@@ -128,6 +129,7 @@ class Scenario:
     controller: ControllerSpec
     belief: InertialParameters  # what the controller assumes (default: the truth)
     path: Path | None = None
+    limits: StatusLimits = StatusLimits()  # what the run status checks ([limits])
 
     @property
     def ticks(self) -> int:
@@ -244,6 +246,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
             "trajectory",
             "controller",
             "belief",
+            "limits",
         }
     )
     name = top.get("name", str, Path(str(path)).stem)
@@ -348,6 +351,11 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
             binertia = truth.inertia * (bmass / truth.mass)
         belief = _inertial(b, bmass, bcom, binertia)
 
+    limits = StatusLimits()
+    if top.has("limits"):
+        lim = top.table_of("limits")  # checks that it is a table
+        limits = from_table(StatusLimits, lim.table, path, "limits.")
+
     scenario = Scenario(
         name=name,
         description=description,
@@ -360,6 +368,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         controller=controller,
         belief=belief,
         path=Path(path) if path != "<task>" else None,
+        limits=limits,
     )
     return scenario
 

@@ -63,8 +63,9 @@ def test_singular_configuration_ends_the_run_with_a_status(tmp_path: Path):
     path = tmp_path / "singular.toml"
     path.write_text(text)
     result = run(path)
-    assert result.metrics.status.startswith("controller failed at t = ")
-    assert "is singular (condition number" in result.metrics.status
+    assert result.metrics.status == "controller_failed"
+    assert result.metrics.status_detail.startswith("controller failed at t = ")
+    assert "is singular (condition number" in result.metrics.status_detail
     assert all(np.all(np.isfinite(t)) for t in result.log.tau)
     assert 0 < result.log.ticks < 3000
 
