@@ -136,3 +136,13 @@ class InfeasibleProblemError(SolverError):
 
 class OptionalDependencyError(CoopQPError):
     """An optional dependency (e.g. meshcat) is missing."""
+
+
+class SweepSpecError(CoopQPError):
+    """A sweep or stress specification (field, values, range, strategies) is malformed; the
+    message names what was given, what is expected and an example."""
+
+    def __init__(self, what: str, given: str, problem: str) -> None:
+        self.what = what
+        self.given = given
+        super().__init__(f"{what} {given!r}: {problem}")

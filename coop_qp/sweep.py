@@ -1,137 +1,417 @@
-"""Stress sweeps: one task, one field varied over values, several controllers or allocators.
+"""Sweeps: one task, one numeric field varied, several strategies; every run in a store.
 
-Each finished run is appended to a JSON-lines file at once (one line per run, flushed), so
-a crash or Ctrl-C loses nothing already computed; running the same sweep again with the
-same output file skips the runs it holds (resume).
+The pieces that ``coop-qp sweep``, ``coop-qp stress`` and ``coop-qp compare`` share: the
+strategies of a task (an allocator under an allocating controller, or a controller that
+does not allocate), the parsing of values and ranges given on the command line, the
+override of one dotted field of a task, and :func:`execute`, which runs one point from
+plain data (task content, field, value, controller, allocator) so that it can be sent to a
+worker process or a cluster: MuJoCo and Pinocchio objects are built where the run happens.
+Finished runs go to a :class:`~coop_qp.store.RunStore` (append, lock, resume).
 """
 
 from __future__ import annotations
 
 import copy
-import json
+import math
 import tomllib
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from coop_qp.exceptions import ScenarioError
-from coop_qp.metrics import json_default
+import numpy as np
+
+from coop_qp.allocators.registry import allocator_entry, allocator_registry
+from coop_qp.controllers.registry import controller_entry
+from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
+from coop_qp.status import RunStatus, StatusLimits
+from coop_qp.store import RunStore, content_hash, run_key
+from coop_qp.workers import Dispatcher, open_executor
+
+VALUES_HELP = "give a:b:n (n values from a to b, e.g. 1:6:6) or v1,v2,... (e.g. 1,2.5,4)"
+
+
+# --- strategies -----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class SweepPoint:
-    """One run of a sweep."""
+class Strategy:
+    """One way of sharing the load: an allocator under a controller, or a controller alone.
 
-    value: float
-    controller: str | None
+    Attributes:
+        controller: the controller type.
+        allocator: the allocator (None for a controller that does not allocate).
+        name: how tables and files call it: the allocator, or the controller.
+    """
+
+    controller: str
     allocator: str | None
-
-    @property
-    def key(self) -> str:
-        return json.dumps([self.value, self.controller, self.allocator])
+    name: str
 
 
-def override(data: dict[str, Any], field: str, value: Any, path: Path) -> dict[str, Any]:
-    """A copy of a parsed task with ``field`` (dotted, e.g. ``object.mass`` or
-    ``robots.0.base.xyz.2``) set to ``value``."""
-    out = copy.deepcopy(data)
-    node: Any = out
-    parts = field.split(".")
-    for k, part in enumerate(parts[:-1]):
-        key: Any = int(part) if isinstance(node, list) else part
-        try:
-            node = node[key]
-        except (KeyError, IndexError, TypeError) as exc:
-            raise ScenarioError(
-                path, ".".join(parts[: k + 1]), "no such field to sweep in this task."
-            ) from exc
-    last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
-    if isinstance(node, dict) and last not in node and not isinstance(value, int | float):
-        raise ScenarioError(path, field, "no such field to sweep in this task.")
-    node[last] = value
+def split_names(text: str | None) -> list[str] | None:
+    """``"a,b"`` -> ``["a", "b"]``; None or empty -> None (the default)."""
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",")]
+    if not any(names):
+        return None
+    if not all(names):
+        raise SweepSpecError("name list", text, "has an empty name; give names separated by ','.")
+    return names
+
+
+def resolve_strategies(
+    scenario: Scenario,
+    controllers: Sequence[str] | None = None,
+    allocators: Sequence[str] | None = None,
+    every_allocator: bool = True,
+) -> list[Strategy]:
+    """The strategies to run, every name checked before anything runs.
+
+    Args:
+        scenario: the task (its controller is the default).
+        controllers: controller types (default: the task's).
+        allocators: allocators for the controllers that allocate (default: every registered
+            allocator if ``every_allocator``, else the task's).
+        every_allocator: what ``allocators=None`` means.
+
+    Raises:
+        UnknownNameError: a controller or allocator name is not registered.
+        SweepSpecError: allocators were given but no controller allocates.
+    """
+    ctrl_names = list(controllers) if controllers else [scenario.controller.type]
+    entries = [controller_entry(c) for c in ctrl_names]
+    if allocators:
+        for a in allocators:
+            allocator_entry(a)
+        if not any(e.uses_allocator for e in entries):
+            raise SweepSpecError(
+                "--allocators",
+                ",".join(allocators),
+                f"none of the controllers ({', '.join(ctrl_names)}) shares the load through an "
+                f"allocator; add --controllers augmented_object.",
+            )
+    if allocators:
+        alloc_names = list(allocators)
+    elif every_allocator:
+        alloc_names = list(allocator_registry())
+    else:
+        alloc_names = [scenario.controller.allocator]
+    out: list[Strategy] = []
+    allocating = [e for e in entries if e.uses_allocator]
+    controller_names = {e.name for e in entries if not e.uses_allocator}
+    for e in entries:
+        if e.uses_allocator:
+            for a in alloc_names:
+                # "qp" is both an allocator and a controller: the allocator is then named
+                # with its controller, as when several controllers allocate.
+                plain = len(allocating) == 1 and a not in controller_names
+                out.append(Strategy(e.name, a, a if plain else f"{e.name}/{a}"))
+        else:
+            out.append(Strategy(e.name, None, e.name))
+    names = [s.name for s in out]
+    if len(set(names)) != len(names):
+        raise SweepSpecError("strategies", ",".join(names), "a strategy is named twice.")
     return out
 
 
-def scenarios(
-    task: str | Path, field: str, values: Sequence[float]
-) -> Iterator[tuple[float, Scenario]]:
-    """The task with ``field`` set to each value, validated."""
+# --- values and fields ------------------------------------------------------------------
+
+
+def _number(what: str, given: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise SweepSpecError(what, given, f"{text.strip()!r} is not a number.") from None
+    if not math.isfinite(value):
+        raise SweepSpecError(what, given, f"{text.strip()!r} is not a finite number.")
+    return value
+
+
+def parse_values(text: str) -> list[float]:
+    """``a:b:n`` (n values from a to b, ends included) or ``v1,v2,...``.
+
+    Raises:
+        SweepSpecError: empty, not numbers, a count that is not a whole number >= 2.
+    """
+    if not text.strip():
+        raise SweepSpecError("values", text, f"is empty; {VALUES_HELP}.")
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise SweepSpecError(
+                "values", text, "a:b:n needs three parts (from:to:count), e.g. 1:6:6."
+            )
+        a, b = _number("values", text, parts[0]), _number("values", text, parts[1])
+        n = _number("values", text, parts[2])
+        if n != int(n) or n < 2:
+            raise SweepSpecError(
+                "values", text, f"the count {parts[2].strip()} must be a whole number >= 2."
+            )
+        return [float(x) for x in np.linspace(a, b, int(n))]
+    return [_number("values", text, v) for v in text.split(",")]
+
+
+def parse_vary(text: str) -> tuple[str, float, float]:
+    """``FIELD=LO:HI`` -> (field, lo, hi), with lo < hi.
+
+    Raises:
+        SweepSpecError: no ``=``, not two numbers, or ``LO >= HI``.
+    """
+    example = "give FIELD=LO:HI, e.g. object.mass=1:12"
+    field, sep, rng = text.partition("=")
+    if not sep or not field.strip():
+        raise SweepSpecError("--vary", text, f"{example}.")
+    parts = rng.split(":")
+    if len(parts) != 2:
+        raise SweepSpecError("--vary", text, f"the range must be LO:HI; {example}.")
+    lo, hi = (_number("--vary", text, p) for p in parts)
+    if not lo < hi:
+        raise SweepSpecError("--vary", text, f"LO ({lo:g}) must be below HI ({hi:g}).")
+    return field.strip(), lo, hi
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
+    """Raise unless ``field`` (dotted) names one number of the task.
+
+    Raises:
+        ScenarioError: the field does not exist, an index is out of range, or it names a
+            table, a list or a string; the message names the field and what is there.
+    """
+    node: Any = data
+    parts = field.split(".")
+    if not field or not all(parts):
+        raise ScenarioError(path, field, "no such field to sweep in this task.")
+    for k, part in enumerate(parts):
+        here = ".".join(parts[: k + 1])
+        if isinstance(node, list):
+            if not part.isdigit():
+                raise ScenarioError(
+                    path, here, f"is a list position: give an index from 0 to {len(node) - 1}."
+                )
+            index = int(part)
+            if index >= len(node):
+                raise ScenarioError(
+                    path,
+                    here,
+                    f"index {index} is out of range: {'.'.join(parts[:k]) or 'the list'} has "
+                    f"{len(node)} entries (0 to {len(node) - 1}).",
+                )
+            node = node[index]
+        elif isinstance(node, dict):
+            if part not in node:
+                raise ScenarioError(
+                    path,
+                    ".".join(parts[: k + 1]),
+                    "no such field to sweep in this task."
+                    + (f" Here: {', '.join(sorted(node))}." if node else ""),
+                )
+            node = node[part]
+        else:
+            raise ScenarioError(path, here, "no such field to sweep in this task.")
+    if not _is_number(node):
+        shown = (
+            "a table"
+            if isinstance(node, dict)
+            else "a list"
+            if isinstance(node, list)
+            else repr(node)
+        )
+        raise ScenarioError(
+            path, field, f"is {shown}, not a number; only a numeric field can be varied."
+        )
+
+
+def override(data: dict[str, Any], field: str, value: float, path: str | Path) -> dict[str, Any]:
+    """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass`` or
+    ``robots.0.base.xyz.2``) set to ``value``; an integer field stays an integer when the
+    value is whole."""
+    check_field(data, field, path)
+    out = copy.deepcopy(data)
+    node: Any = out
+    parts = field.split(".")
+    for part in parts[:-1]:
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
+    old = node[last]
+    node[last] = int(value) if isinstance(old, int) and float(value).is_integer() else value
+    return out
+
+
+def load_task_data(task: str | Path) -> tuple[Path, dict[str, Any]]:
+    """The path and parsed TOML of a task given by name or path."""
     path = find_task(task)
-    data = tomllib.loads(path.read_text())
-    for value in values:
-        yield value, parse_scenario(override(data, field, float(value), path), path)
+    try:
+        return path, tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, "", f"cannot read the task: {exc}.") from exc
 
 
-def done_keys(out: Path) -> set[str]:
-    """Keys of the runs already in a sweep's output file."""
-    if not out.is_file():
-        return set()
-    keys = set()
-    for line in out.read_text().splitlines():
-        if line.strip():
-            try:
-                keys.add(json.loads(line)["sweep_key"])
-            except (json.JSONDecodeError, KeyError):
-                continue  # a line cut by a crash: that run is redone
-    return keys
+# --- one run from plain data ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run as plain, picklable data: what a worker needs to build and run it.
+
+    Attributes:
+        task_data: the parsed task file.
+        task_path: where it came from (for messages).
+        field: the dotted field varied ("" for none).
+        value: its value (ignored when ``field`` is "").
+        controller, allocator: the strategy (None: the task's).
+        duration: override of the task's duration [s] (None: the task's).
+        limits: thresholds of the status (None: the task's ``[limits]``).
+        strategy: the strategy's name, recorded with the run.
+    """
+
+    task_data: dict[str, Any]
+    task_path: str
+    field: str
+    value: float
+    controller: str | None
+    allocator: str | None
+    duration: float | None = None
+    limits: StatusLimits | None = None
+    strategy: str = ""
+
+    @property
+    def task_hash(self) -> str:
+        return content_hash(self.task_data)
+
+    @property
+    def key(self) -> str:
+        settings = {
+            "duration": self.duration,
+            "limits": self.limits.to_dict() if self.limits else None,
+        }
+        return run_key(
+            self.task_hash, self.field, self.value, self.controller, self.allocator, settings
+        )
+
+    def scenario(self) -> Scenario:
+        data = (
+            override(self.task_data, self.field, self.value, self.task_path)
+            if self.field
+            else self.task_data
+        )
+        return parse_scenario(data, self.task_path)
+
+
+def execute(spec: RunSpec) -> dict[str, Any]:
+    """Run one point; a point that cannot be built (a bad value, an unreachable grasp) gives
+    a record with status ``invalid`` and the error, so a sweep goes on."""
+    from coop_qp.api import run
+
+    record: dict[str, Any] = {
+        "store_key": spec.key,
+        "task_hash": spec.task_hash,
+        "sweep_field": spec.field,
+        "sweep_value": spec.value,
+        "strategy": spec.strategy,
+        "requested_controller": spec.controller,
+        "requested_allocator": spec.allocator,
+    }
+    try:
+        result = run(
+            spec.scenario(),
+            controller=spec.controller,
+            allocator=spec.allocator,
+            duration=spec.duration,
+            limits=spec.limits,
+        )
+    except CoopQPError as exc:
+        return {
+            **record,
+            "controller": spec.controller or "",
+            "allocator": spec.allocator or "",
+            "status": RunStatus.INVALID.value,
+            "status_detail": str(exc),
+        }
+    return {**record, **result.metrics.to_dict()}
+
+
+# --- sweep ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The records of one sweep (in the order of its points) and how many ran now."""
+
+    field: str
+    records: list[dict[str, Any]]
+    new: int
+    cached: int
 
 
 def run_sweep(
     task: str | Path,
     field: str,
     values: Sequence[float],
-    out: Path,
-    controllers: Sequence[str | None] = (None,),
-    allocators: Sequence[str | None] = (None,),
-    runner: Callable[..., Any] | None = None,
+    store: str | Path,
+    controllers: Sequence[str] | None = None,
+    allocators: Sequence[str] | None = None,
+    duration: float | None = None,
+    limits: StatusLimits | None = None,
+    workers: int | None = 1,
+    cluster: str | None = None,
     progress: bool = True,
-) -> tuple[int, int]:
-    """Run the sweep, appending to ``out``; returns (runs done now, runs skipped as done)."""
-    from coop_qp.api import run
+    run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+) -> SweepResult:
+    """Run every (value, strategy) point not yet in ``store``; return this sweep's records.
 
-    runner = runner or run
-    points = [SweepPoint(float(v), c, a) for v in values for c in controllers for a in allocators]
-    done = done_keys(out)
-    todo = [p for p in points if p.key not in done]
-    by_value = dict(scenarios(task, field, sorted({p.value for p in todo})))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=len(points), initial=len(points) - len(todo), unit="run", desc=f"sweep {field}"
+    Args:
+        task: a task name or path.
+        field: the dotted field to vary, e.g. ``object.mass`` [its unit].
+        values: the values of the field.
+        store: the JSON-lines store (created; rerun the same sweep to resume).
+        controllers, allocators: the strategies (default: the task's controller and allocator).
+        duration: override of the task's duration [s].
+        limits: thresholds of the status (default: the task's).
+        workers: worker processes (1: in this process; None: every core).
+        cluster: a Dask scheduler address to send the runs to instead.
+        progress: show a progress bar.
+        run_fn: what runs a point (in this process only; for tests).
+    """
+    path, data = load_task_data(task)
+    check_field(data, field, path)
+    scenario = parse_scenario(data, path)
+    strategies = resolve_strategies(scenario, controllers, allocators, every_allocator=False)
+    specs = [
+        RunSpec(
+            data, str(path), field, float(v), s.controller, s.allocator, duration, limits, s.name
         )
-    count = 0
+        for v in values
+        for s in strategies
+    ]
+    bar = _bar(len(specs), f"sweep {field}") if progress else None
+    results: dict[str, dict[str, Any]] = {}
     try:
-        with out.open("a") as f:
-            for p in todo:
-                result = runner(by_value[p.value], controller=p.controller, allocator=p.allocator)
-                row = {
-                    "sweep_key": p.key,
-                    "sweep_field": field,
-                    "sweep_value": p.value,
-                    **result.metrics.to_dict(),
-                }
-                f.write(json.dumps(row, default=json_default) + "\n")
-                f.flush()
-                count += 1
-                if bar is not None:
-                    bar.update(1)
+        with open_executor(workers, cluster) as (executor, _):
+            dispatcher = Dispatcher(RunStore(store), executor, run_fn, bar)
+            for spec in specs:
+                dispatcher.submit(spec)
+            while batch := dispatcher.next_done():
+                for spec, record in batch:
+                    results[spec.key] = record
     finally:
         if bar is not None:
             bar.close()
-    return count, len(points) - len(todo)
+    return SweepResult(field, [results[s.key] for s in specs], dispatcher.new, dispatcher.cached)
 
 
-def read_sweep(out: Path) -> list[dict[str, Any]]:
-    """Every complete row of a sweep's output file."""
-    rows = []
-    for line in out.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
+def _bar(total: int, desc: str) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", desc=desc, dynamic_ncols=True)
+
+
+def read_sweep(store: str | Path) -> list[dict[str, Any]]:
+    """Every complete record of a store, in the order written."""
+    return list(RunStore(store).records().values())

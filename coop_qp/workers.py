@@ -1,0 +1,150 @@
+"""Where runs execute: this process, a pool of worker processes, or a Dask cluster.
+
+All three are a :class:`concurrent.futures.Executor` (Dask's through
+``Client.get_executor``), so sweeps and stress searches have one code path and no scheduler
+of their own: :class:`Dispatcher` submits plain :class:`~coop_qp.sweep.RunSpec` data, serves
+the runs a store already holds without running them, and appends every finished run to the
+store as soon as it arrives. Why Dask rather than Ray: ``docs/stress.md``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from coop_qp.exceptions import OptionalDependencyError
+from coop_qp.store import RunStore
+
+CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
+
+
+class SerialExecutor(cf.Executor):
+    """Runs each call at submission, in this process (``--workers 1``: easy to debug)."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
+        future: cf.Future[Any] = cf.Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # a KeyboardInterrupt stops the sweep instead
+            future.set_exception(exc)
+        return future
+
+
+def default_workers() -> int:
+    """Every core this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def open_executor(
+    workers: int | None = None, cluster: str | None = None
+) -> Iterator[tuple[cf.Executor, int]]:
+    """An executor and how many runs it executes at once.
+
+    Args:
+        workers: worker processes (1: this process; None: every core). Ignored with ``cluster``.
+        cluster: the address of a running Dask scheduler (``tcp://host:8786``); its workers
+            must have coop_qp installed.
+
+    Raises:
+        OptionalDependencyError: ``cluster`` is given but Dask distributed is not installed.
+    """
+    if cluster:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise OptionalDependencyError(
+                f"--cluster needs Dask distributed: {CLUSTER_EXTRA}"
+            ) from exc
+        client = Client(cluster)
+        try:
+            capacity = max(1, sum(client.nthreads().values()))
+            yield client.get_executor(pure=False), capacity
+        finally:
+            client.close()
+        return
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise ValueError(f"workers must be >= 1, got {n}")
+    if n == 1:
+        yield SerialExecutor(), 1
+        return
+    # spawn, not fork: a forked MuJoCo/OpenMP state is not safe, and the workers build
+    # everything from plain data anyway.
+    pool = cf.ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        yield pool, n
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+class Dispatcher:
+    """Submits runs, serves the ones already stored, records the ones that finish.
+
+    Attributes:
+        new: runs executed and stored by this dispatcher.
+        cached: runs served from the store.
+    """
+
+    def __init__(
+        self,
+        store: RunStore,
+        executor: cf.Executor,
+        fn: Callable[[Any], dict[str, Any]],
+        progress: Any = None,
+    ) -> None:
+        self.store = store
+        self.executor = executor
+        self.fn = fn
+        self.progress = progress
+        self.new = 0
+        self.cached = 0
+        self._known = store.records()
+        self._pending: dict[cf.Future[dict[str, Any]], Any] = {}
+        self._ready: list[tuple[Any, dict[str, Any]]] = []
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def submit(self, spec: Any) -> None:
+        """Queue one run (a :class:`~coop_qp.sweep.RunSpec`)."""
+        record = self._known.get(spec.key)
+        if record is not None:
+            self.cached += 1
+            self._ready.append((spec, record))
+            self._tick()
+            return
+        future = self.executor.submit(self.fn, spec)
+        self._pending[future] = spec
+        if future.done():  # run at submission (SerialExecutor): store it now
+            self._ready.append(self._finish(future))
+
+    def next_done(self) -> list[tuple[Any, dict[str, Any]]]:
+        """The runs that finished (waiting for at least one); [] when nothing is queued."""
+        if not self._ready and self._pending:
+            done, _ = cf.wait(self._pending, return_when=cf.FIRST_COMPLETED)
+            self._ready += [self._finish(f) for f in done]
+        out, self._ready = self._ready, []
+        return out
+
+    def _finish(self, future: cf.Future[dict[str, Any]]) -> tuple[Any, dict[str, Any]]:
+        """Store a finished run as soon as it is known."""
+        spec = self._pending.pop(future)
+        record = future.result()
+        self.store.append(record)
+        self._known[spec.key] = record
+        self.new += 1
+        self._tick()
+        return spec, record
+
+    def _tick(self) -> None:
+        if self.progress is not None:
+            self.progress.update(1)
