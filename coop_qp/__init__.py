@@ -5,9 +5,14 @@ Quick start::
     import coop_qp
     result = coop_qp.run("two_panda_box")        # MuJoCo closed loop, Khatib + alpha
     print(result.metrics.position_error_max_m)
+    table = coop_qp.compare("two_panda_box").to_frame()      # every allocator, side by side
+    found = coop_qp.stress("stress_panda_ur5", "object.mass", 1.0, 30.0, "runs.jsonl")
+    print(found.limits, found.bound_by)                   # heaviest ok box per strategy
 """
 
 from coop_qp.api import RunResult, run
+from coop_qp.comparison import CompareResult, compare
+from coop_qp.limit_search import Direction, StressResult, stress
 from coop_qp.arms.robot import Robot
 from coop_qp.exceptions import CoopQPError
 from coop_qp.models.rigid_object import InertialParameters, RigidObject
@@ -17,15 +22,20 @@ from coop_qp.scenario.task_file import Scenario, load_scenario
 __version__ = "0.1.0"
 
 __all__ = [
+    "CompareResult",
     "CoopQPError",
+    "Direction",
     "InertialParameters",
     "RigidObject",
     "Robot",
     "RunResult",
     "Scenario",
+    "StressResult",
     "Team",
     "TeamState",
     "__version__",
+    "compare",
     "load_scenario",
     "run",
+    "stress",
 ]

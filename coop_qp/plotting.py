@@ -94,7 +94,7 @@ def _windows(ax: Any, t: np.ndarray) -> None:
         ax.axvspan(t[-1] - WINDOW, t[-1], color="0.9", zorder=0)
 
 
-def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
+def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> list[Path]:
     """Write a PNG summary of a run into ``directory`` and return its path(s).
 
     Panels: the object's tracking error (position [mm], orientation [mrad], log scale,
@@ -107,6 +107,7 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
         result_or_log: a :class:`~coop_qp.api.RunResult` or a
             :class:`~coop_qp.simulation.log.RunLog`.
         directory: where to write (created if needed).
+        name: the file's name without ``.png`` (default: task, controller and allocator).
     """
     import matplotlib
 
@@ -243,8 +244,195 @@ def plot_run(result_or_log: Any, directory: Path) -> list[Path]:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    name = f"{log.task or 'run'}_{log.controller}".replace("/", "_")
-    path = directory / f"{name}.png"
-    fig.savefig(path, dpi=110)
+    if name is None:
+        name = f"{log.task or 'run'}_{log.controller}" + (
+            f"_{log.allocator}" if log.allocator else ""
+        )
+    path = directory / f"{_file_name(name)}.png"
+    _save(fig, path)
+    plt.close(fig)
+    return [path]
+
+
+def _file_name(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text)
+
+
+def _save(fig: Any, path: Path) -> None:
+    """Save through a temporary file beside ``path`` (:func:`coop_qp.outputs.atomic_path`)."""
+    from coop_qp.outputs import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+
+
+def internal_force_series(log: RunLog) -> np.ndarray:
+    """(T,) internal force [N] per tick: RMS over the grasps of the force part of the
+    null-space (non-squeezing) split of MuJoCo's weld wrenches, as in the metrics."""
+    return np.sqrt(np.mean(np.sum(log.internal_wrenches[:, :, :3] ** 2, axis=2), axis=1))
+
+
+def plot_compare(result: Any, directory: Path) -> list[Path]:
+    """The figures of ``coop-qp compare --plot``: one line per strategy, one file each.
+
+    ``<task>_compare_torque.png``: per arm, the commanded ``|tau_j| / limit_j`` of its most
+    loaded joint at each tick (1 = the limit); ``<task>_compare_internal_force.png``: the
+    internal force measured in MuJoCo's welds; ``<task>_compare_tracking.png``: position and
+    orientation error of the object; ``<task>_compare_shares.png``: the load share
+    ``alpha_i(t)`` of each arm, for the strategies that have shares; and one
+    :func:`plot_run` figure per strategy, ``<task>_<strategy>.png``.
+
+    Args:
+        result: a :class:`~coop_qp.comparison.CompareResult`.
+        directory: where to write (created if needed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    logs = {name: r.log for name, r in result.results.items() if r.log.ticks}
+    if not logs:
+        return []
+    task = _file_name(result.task)
+    colours = {name: f"C{k % 10}" for k, name in enumerate(logs)}
+    arm_names = [a.name for a in next(iter(logs.values())).arms]
+    paths = []
+
+    def finish(fig: Any, axes: Any, title: str, file: str) -> None:
+        fig.suptitle(f"{result.task}: {title}", fontsize=12)
+        for ax in np.atleast_1d(axes):
+            ax.grid(True, alpha=0.3)
+        np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+        fig.tight_layout()
+        path = directory / f"{task}_compare_{file}.png"
+        _save(fig, path)
+        plt.close(fig)
+        paths.append(path)
+
+    fig, axes = plt.subplots(
+        len(arm_names), 1, figsize=(10, 2.4 * len(arm_names) + 0.8), sharex=True
+    )
+    for ax, (i, arm) in zip(np.atleast_1d(axes), enumerate(arm_names), strict=True):
+        for name, log in logs.items():
+            ratio = np.abs(log.tau[i]) / log.arms[i].torque_limit
+            ax.plot(log.t, np.max(ratio, axis=1), lw=1, color=colours[name], label=name)
+        ax.axhline(1.0, color="k", ls="--", lw=1, label="torque limit")
+        ax.set_ylabel("|tau| / limit")
+        ax.set_title(
+            f"arm {arm}: its most loaded joint at each tick (commanded)", fontsize=10, loc="left"
+        )
+        ax.legend(loc="upper left", fontsize=8, ncol=3)
+    finish(fig, axes, "torque ratio of the most loaded joint, per arm", "torque")
+
+    fig, ax = plt.subplots(1, 1, figsize=(10, 3.4))
+    for name, log in logs.items():
+        ax.plot(log.t, internal_force_series(log), lw=1, color=colours[name], label=name)
+    ax.set_ylabel("internal force [N]")
+    ax.set_title(
+        "measured in MuJoCo's welds (null-space part of the grasp forces, RMS over arms)",
+        fontsize=10,
+        loc="left",
+    )
+    ax.legend(loc="upper left", fontsize=8, ncol=3)
+    finish(fig, ax, "internal (squeezing) force", "internal_force")
+
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True)
+    for name, log in logs.items():
+        pos, rot = tracking_errors(log)
+        axes[0].plot(log.t, pos * 1e3, lw=1, color=colours[name], label=name)
+        axes[1].plot(log.t, rot * 1e3, lw=1, color=colours[name], label=name)
+    axes[0].set_ylabel("position [mm]")
+    axes[1].set_ylabel("orientation [mrad]")
+    axes[0].set_title("object position error |p_desired - p| (MuJoCo)", fontsize=10, loc="left")
+    axes[1].set_title("object orientation error |log(R_desired R^T)|", fontsize=10, loc="left")
+    axes[0].legend(loc="upper left", fontsize=8, ncol=3)
+    finish(fig, axes, "tracking error of the object", "tracking")
+
+    shared = {n: log for n, log in logs.items() if "alpha" in log.extra}
+    if shared:
+        fig, axes = plt.subplots(
+            len(arm_names), 1, figsize=(10, 2.2 * len(arm_names) + 0.8), sharex=True
+        )
+        for ax, (i, arm) in zip(np.atleast_1d(axes), enumerate(arm_names), strict=True):
+            for name, log in shared.items():
+                ax.plot(log.t, log.extra["alpha"][:, i], lw=1, color=colours[name], label=name)
+            ax.set_ylabel(f"alpha ({arm})")
+            ax.set_title(
+                f"share of the object wrench carried by arm {arm}", fontsize=10, loc="left"
+            )
+            ax.legend(loc="upper left", fontsize=8, ncol=3)
+        finish(fig, axes, "load shares alpha_i(t)", "shares")
+
+    for name, r in result.results.items():
+        paths += plot_run(r.log, directory, name=f"{result.task}_{name}")
+    return paths
+
+
+def plot_stress(result: Any, directory: Path) -> list[Path]:
+    """The figure of ``coop-qp stress --plot``: ``<task>_stress_<field>.png``.
+
+    Against the varied value, one line per strategy: the run's peak commanded ``|tau|/limit``
+    and its largest object position and orientation errors, with the thresholds of the run
+    status (dashed) and each strategy's limit (a dotted vertical line in its colour).
+
+    Args:
+        result: a :class:`~coop_qp.limit_search.StressResult`.
+        directory: where to write (created if needed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8.4), sharex=True)
+    limits = result.status_limits
+    for k, name in enumerate(result.limits):
+        colour = f"C{k % 10}"
+        rows = sorted(
+            (r for r in result.runs if r.get("strategy") == name and "peak_torque_ratio" in r),
+            key=lambda r: r["sweep_value"],
+        )
+        v = np.array([r["sweep_value"] for r in rows])
+        axes[0].plot(
+            v, [r["peak_torque_ratio"] for r in rows], "o-", ms=3, lw=1, color=colour, label=name
+        )
+        axes[1].plot(
+            v, [r["position_error_max_m"] * 1e3 for r in rows], "o-", ms=3, lw=1, color=colour
+        )
+        axes[2].plot(
+            v, [r["orientation_error_max_rad"] for r in rows], "o-", ms=3, lw=1, color=colour
+        )
+        if result.limits[name] is not None:
+            for ax in axes:
+                ax.axvline(result.limits[name], color=colour, ls=":", lw=1.5)
+    axes[0].axhline(limits.torque_ratio_max, color="k", ls="--", lw=1, label="saturation")
+    axes[1].axhline(
+        limits.position_error_max * 1e3, color="k", ls="--", lw=1, label="tracking lost"
+    )
+    axes[2].axhline(limits.orientation_error_max, color="k", ls="--", lw=1)
+    axes[0].set_ylabel("peak |tau| / limit")
+    axes[1].set_ylabel("max position\nerror [mm]")
+    axes[2].set_ylabel("max orientation\nerror [rad]")
+    for ax in axes:
+        ax.set_yscale("log")
+    axes[0].set_title(
+        "largest commanded torque ratio of the run (any arm, any joint)", fontsize=10, loc="left"
+    )
+    axes[1].set_title("largest object position error of the run", fontsize=10, loc="left")
+    axes[2].set_title("largest object orientation error of the run", fontsize=10, loc="left")
+    axes[0].legend(loc="upper left", fontsize=8, ncol=3)
+    axes[1].legend(loc="upper left", fontsize=8)
+    axes[-1].set_xlabel(f"{result.field} (dotted: each strategy's limit)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{result.task}: stress along {result.field}", fontsize=12)
+    fig.tight_layout()
+    path = directory / f"{_file_name(result.task)}_stress_{_file_name(result.field)}.png"
+    _save(fig, path)
     plt.close(fig)
     return [path]
