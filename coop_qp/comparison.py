@@ -37,9 +37,9 @@ class CompareResult:
 
     def to_frame(self) -> Any:
         """The rows as a pandas DataFrame, one per strategy (nested metrics flattened)."""
-        import pandas as pd
+        from coop_qp.workers import import_pandas
 
-        return pd.json_normalize(self.rows)
+        return import_pandas().json_normalize(self.rows)
 
     @property
     def all_ok(self) -> bool:

@@ -108,9 +108,9 @@ class StressResult:
 
     def to_frame(self) -> Any:
         """The runs as a pandas DataFrame (nested metrics flattened with dots)."""
-        import pandas as pd
+        from coop_qp.workers import import_pandas
 
-        return pd.json_normalize(self.runs)
+        return import_pandas().json_normalize(self.runs)
 
     def table(self) -> str:
         """The summary table: the limit and what bound it, per strategy."""

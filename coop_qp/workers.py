@@ -34,6 +34,17 @@ class SerialExecutor(cf.Executor):
         return future
 
 
+def import_pandas() -> Any:
+    """pandas, for ``to_frame()`` (imported only when asked for)."""
+    try:
+        import pandas
+    except ImportError as exc:
+        raise OptionalDependencyError(
+            'to_frame() needs pandas: pip install "coop_qp[frames]"'
+        ) from exc
+    return pandas
+
+
 def default_workers() -> int:
     """Every core this process may use."""
     try:

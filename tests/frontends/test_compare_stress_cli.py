@@ -1,0 +1,133 @@
+"""coop-qp compare, sweep and stress on the command line: names and paths checked first."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from coop_qp.cli import main
+
+
+def test_compare_checks_every_name_before_running(capsys):
+    """A bogus allocator at the end of the list: exit 2, nothing ran."""
+    assert main(["compare", "two_panda_box", "--allocators", "alpha,equal,bogus"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.startswith("coop-qp: error: unknown allocator 'bogus'. Known: alpha, equal")
+
+
+def test_compare_checks_output_paths_before_running(tmp_path, capsys):
+    """--json naming a folder is refused before any simulation."""
+    assert main(["compare", "--json", str(tmp_path), "--duration", "0.01"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err == f"coop-qp: error: --json {tmp_path}: is a folder; give a file name inside it.\n"
+
+
+def test_compare_writes_json_to_stdout_and_plots(tmp_path, capsys):
+    """--json - writes the list of run metrics on stdout (table on stderr); --plot writes
+    the comparison figures, named with the strategy."""
+    code = main(
+        [
+            "compare",
+            "two_panda_box",
+            "--allocators",
+            "alpha,equal",
+            "--duration",
+            "0.05",
+            "-q",
+            "--json",
+            "-",
+            "--plot",
+            str(tmp_path / "p"),
+        ]
+    )
+    out, err = capsys.readouterr()
+    assert code == 0
+    rows = json.loads(out)
+    assert [r["strategy"] for r in rows] == ["alpha", "equal"]
+    assert all(r["status"] == "ok" and r["ticks"] == 50 for r in rows)
+    assert "strategy" in err and "peak tau" in err
+    names = sorted(p.name for p in (tmp_path / "p").iterdir())
+    assert "two_panda_box_compare_shares.png" in names
+    assert {"two_panda_box_alpha.png", "two_panda_box_equal.png"} <= set(names)
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ("1:6", "values '1:6': a:b:n needs three parts (from:to:count), e.g. 1:6:6."),
+        ("1:6:2.5", "values '1:6:2.5': the count 2.5 must be a whole number >= 2."),
+    ],
+)
+def test_sweep_bad_values_exit_2(tmp_path, capsys, values, message):
+    """Malformed values: one-line error, exit 2."""
+    code = main(["sweep", "two_panda_box", "object.mass", values, "--out", str(tmp_path / "s")])
+    assert code == 2
+    assert capsys.readouterr().err == f"coop-qp: error: {message}\n"
+
+
+def test_sweep_bad_field_exits_2(tmp_path, capsys):
+    """An index out of range names the field and the length."""
+    code = main(
+        ["sweep", "two_panda_box", "robots.0.base.xyz.7", "1,2", "--out", str(tmp_path / "s")]
+    )
+    assert code == 2
+    assert "field 'robots.0.base.xyz.7': index 7 is out of range" in capsys.readouterr().err
+
+
+def test_stress_grid_writes_json_and_plot(tmp_path, capsys):
+    """A two-value grid in this process: the JSON has field, limits, bound_by and runs, and
+    the figure is written."""
+    out = tmp_path / "stress.json"
+    code = main(
+        [
+            "stress",
+            "two_panda_box",
+            "--vary",
+            "object.mass=1:3",
+            "--grid",
+            "2",
+            "--allocators",
+            "alpha",
+            "--duration",
+            "0.05",
+            "--workers",
+            "1",
+            "-q",
+            "--out",
+            str(tmp_path / "runs.jsonl"),
+            "--json",
+            str(out),
+            "--plot",
+            str(tmp_path / "p"),
+        ]
+    )
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert data["field"] == "object.mass" and data["limits"] == {"alpha": 3.0}
+    assert data["bound_by"] == {"alpha": "none"} and len(data["runs"]) == 2
+    assert (tmp_path / "p" / "two_panda_box_stress_object.mass.png").is_file()
+    assert "largest ok object.mass" in capsys.readouterr().out
+
+
+def test_stress_bad_range_exits_2(capsys):
+    """--vary without a range is refused with an example."""
+    assert main(["stress", "two_panda_box", "--vary", "object.mass"]) == 2
+    assert capsys.readouterr().err == (
+        "coop-qp: error: --vary 'object.mass': give FIELD=LO:HI, e.g. object.mass=1:12.\n"
+    )
+
+
+def test_python_compare_returns_rows_and_a_frame():
+    """coop_qp.compare: one row per strategy; the non-squeezing split leaves less internal
+    force in MuJoCo's welds than alpha; to_frame() has a row each."""
+    import coop_qp
+
+    result = coop_qp.compare("two_panda_box", allocators=["alpha", "non_squeezing"], duration=0.3)
+    rows = {r["strategy"]: r for r in result.to_dicts()}
+    assert rows["non_squeezing"]["internal_force_rms_N"] < rows["alpha"]["internal_force_rms_N"]
+    frame = result.to_frame()
+    assert list(frame["strategy"]) == ["alpha", "non_squeezing"]
+    assert result.all_ok
