@@ -22,8 +22,13 @@ def work(k: int) -> dict[str, float]:
     return {f"metric_{i}": float(k * i) for i in range(40)}
 
 
-def _time(name: str, start: Callable[[], Any], submit_all: Callable[[Any, int], None], n: int,
-          stop: Callable[[Any], None]) -> None:
+def _time(
+    name: str,
+    start: Callable[[], Any],
+    submit_all: Callable[[Any, int], None],
+    n: int,
+    stop: Callable[[Any], None],
+) -> None:
     t0 = time.perf_counter()
     engine = start()
     submit_all(engine, 8)  # warm the workers up
@@ -53,15 +58,21 @@ def main(n: int) -> None:
     else:
 
         def start_dask() -> Any:
-            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            cluster = LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            )
             return cluster, Client(cluster)
 
         def dask_all(engine: Any, m: int) -> None:
             _pool_all(engine[1].get_executor(pure=False), m)
 
-        _time("dask distributed (2 procs)", start_dask, dask_all, n,
-              lambda e: (e[1].close(), e[0].close()))
+        _time(
+            "dask distributed (2 procs)",
+            start_dask,
+            dask_all,
+            n,
+            lambda e: (e[1].close(), e[0].close()),
+        )
     try:
         import ray
     except ImportError:
@@ -72,8 +83,13 @@ def main(n: int) -> None:
         def ray_all(_: Any, m: int) -> None:
             ray.get([remote.remote(k) for k in range(m)])
 
-        _time("ray (num_cpus=2)", lambda: ray.init(num_cpus=2, include_dashboard=False),
-              ray_all, n, lambda _: ray.shutdown())
+        _time(
+            "ray (num_cpus=2)",
+            lambda: ray.init(num_cpus=2, include_dashboard=False),
+            ray_all,
+            n,
+            lambda _: ray.shutdown(),
+        )
 
 
 if __name__ == "__main__":
