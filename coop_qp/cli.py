@@ -232,8 +232,9 @@ def _cmd_stress(args: argparse.Namespace) -> int:
     from coop_qp.sweep import parse_vary, split_names
 
     field, lo, hi = parse_vary(args.vary)
+    args.out = args.out or str(Path("stress") / f"{Path(args.task).stem}.jsonl")
     _check_outputs(args)
-    store = args.out or str(Path("stress") / f"{Path(args.task).stem}.jsonl")
+    store = args.out
     try:
         result = stress(
             args.task,

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from coop_qp.exceptions import SweepSpecError
+from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.store import RunStore
 from coop_qp.sweep import (
@@ -174,9 +176,6 @@ def stress(
         UnknownNameError: a strategy name is unknown.
         SweepSpecError: a bad range, tolerance or grid.
     """
-    from coop_qp.exceptions import SweepSpecError
-    from coop_qp.scenario.task_file import parse_scenario
-
     direction = Direction(direction)
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise SweepSpecError("range", f"{lo}:{hi}", "LO must be a finite number below HI.")
@@ -279,7 +278,7 @@ def _next_round(
     width: float,
     tol: float,
     is_grid: bool,
-    submit: Any,
+    submit: Callable[[_Search, list[float]], None],
 ) -> None:
     """After a round: stop, or submit ``m`` points evenly inside the bracket."""
     search.update()

@@ -56,10 +56,10 @@ def heavy_qp():
 
 def test_heavy_task_alpha_exceeds_the_limits():
     """With alpha, the augmented-object controller commands more than a joint's limit
-    during the move (not at rest)."""
+    during the move (not at rest): status saturated."""
     r = api.run("heavy_two_panda", controller="augmented_object")
     m = r.metrics
-    assert m.status == "ok" and m.allocator == "alpha"
+    assert m.status == "saturated" and m.allocator == "alpha"  # commanded beyond the limits
     assert m.peak_torque_ratio > 1.2 and m.saturated_ticks > 100
     tau_ratio = np.max(
         [np.max(np.abs(t) / a.torque_limit, axis=1) for t, a in zip(r.log.tau, r.log.arms)], axis=0

@@ -122,10 +122,10 @@ def test_stress_bad_range_exits_2(capsys):
 
 def test_python_compare_returns_rows_and_a_frame():
     """coop_qp.compare: one row per strategy; the non-squeezing split leaves less internal
-    force in MuJoCo's welds than alpha; to_frame() has a row each."""
+    force in MuJoCo's welds than alpha once the box moves; to_frame() has a row each."""
     import coop_qp
 
-    result = coop_qp.compare("two_panda_box", allocators=["alpha", "non_squeezing"], duration=0.3)
+    result = coop_qp.compare("two_panda_box", allocators=["alpha", "non_squeezing"], duration=1.0)
     rows = {r["strategy"]: r for r in result.to_dicts()}
     assert rows["non_squeezing"]["internal_force_rms_N"] < rows["alpha"]["internal_force_rms_N"]
     frame = result.to_frame()
