@@ -23,6 +23,7 @@ from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import RunObserver
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
+from coop_qp.status import StatusLimits
 
 
 @dataclass(frozen=True)
@@ -161,6 +162,7 @@ def run(
     duration: float | None = None,
     observers: Sequence[RunObserver] = (),
     progress: bool = False,
+    limits: StatusLimits | None = None,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
 
@@ -171,6 +173,7 @@ def run(
         duration: override the task's duration [s].
         observers: run observers (e.g. a live viewer).
         progress: show a progress bar.
+        limits: thresholds of the run status (default: the task's ``[limits]``).
 
     Raises:
         OptionError: a bad ``controller``, ``allocator`` or ``duration`` (see
@@ -178,8 +181,10 @@ def run(
         ScenarioError: the task file is invalid or cannot be assembled.
 
     Returns:
-        The metrics, the log and the assembled objects. A run that diverges or whose
-        controller fails returns normally, with ``metrics.status`` saying what went wrong.
+        The metrics, the log and the assembled objects. A run that saturates, loses
+        tracking, diverges or whose controller fails returns normally, with
+        ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
+        ``metrics.status_detail`` why.
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     check_overrides(scenario, controller, allocator, duration)
@@ -212,5 +217,7 @@ def run(
         if bar is not None:
             bar.close()
     log.provenance = provenance(assembly, settings.duration)
-    metrics = compute_metrics(log, controller_report(log, assembly.params))
+    metrics = compute_metrics(
+        log, controller_report(log, assembly.params), limits or scenario.limits
+    )
     return RunResult(metrics=metrics, log=log, assembly=assembly)

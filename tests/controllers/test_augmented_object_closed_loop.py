@@ -64,12 +64,14 @@ def test_singular_configuration_ends_the_run_with_a_status(tmp_path: Path):
     path = tmp_path / "singular.toml"
     path.write_text(text)
     result = run(path)
-    status = result.metrics.status
+    m = result.metrics
     # Since the MuJoCo joint limits are stiff, the left UR5 reaches a limit at 2.4 s, before
     # the singularity (with MuJoCo's soft limits it went past it and failed singular at 2.1 s).
     assert (
-        status.startswith("controller failed at t = ") and "is singular (condition number" in status
-    ) or (status.startswith("diverged at t = ") and result.metrics.joint_limit_ticks > 0)
+        m.status == "controller_failed"
+        and m.status_detail.startswith("controller failed at t = ")
+        and "is singular (condition number" in m.status_detail
+    ) or (m.status == "diverged" and m.joint_limit_ticks > 0)
     assert all(np.all(np.isfinite(t)) for t in result.log.tau)
     assert 0 < result.log.ticks < 3000
 
