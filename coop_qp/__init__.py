@@ -12,14 +12,13 @@ Quick start::
 
 from coop_qp.api import RunResult, run
 from coop_qp.arms.robot import Robot
-from coop_qp.comparison import CompareResult, compare
 from coop_qp.exceptions import CoopQPError
-from coop_qp.limit_search import Direction, StressResult, stress
 from coop_qp.models.rigid_object import InertialParameters, RigidObject
 from coop_qp.models.team import Team, TeamState
 from coop_qp.scenario.task_file import Scenario, load_scenario
-
-__version__ = "0.1.0"
+from coop_qp.studies.compare import CompareResult, compare
+from coop_qp.studies.stress import Direction, StressResult, stress
+from coop_qp.version import __version__
 
 __all__ = [
     "CompareResult",

@@ -111,7 +111,7 @@ def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
     import mujoco
     import pinocchio
 
-    from coop_qp import __version__
+    from coop_qp.version import __version__
 
     sc = assembly.scenario
     allocator = getattr(assembly.controller, "allocator", None)

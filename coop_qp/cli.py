@@ -223,8 +223,8 @@ def _write_json(path: str, data: Any, out: Any) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from coop_qp.comparison import compare
-    from coop_qp.sweep import split_names
+    from coop_qp.studies.compare import compare
+    from coop_qp.studies.sweep import split_names
 
     _check_outputs(args)
     limits = _limits(args)
@@ -265,7 +265,7 @@ def _interrupted(store: str) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from coop_qp.sweep import parse_values, run_sweep, split_names
+    from coop_qp.studies.sweep import parse_values, run_sweep, split_names
 
     values = parse_values(args.values)
     _check_outputs(args)
@@ -305,8 +305,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_stress(args: argparse.Namespace) -> int:
-    from coop_qp.limit_search import stress
-    from coop_qp.sweep import parse_vary, split_names
+    from coop_qp.studies.stress import stress
+    from coop_qp.studies.sweep import parse_vary, split_names
 
     field, lo, hi = parse_vary(args.vary)
     args.out = args.out or str(Path("stress") / f"{Path(args.task).stem}.jsonl")
@@ -423,8 +423,8 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from coop_qp import __version__
     from coop_qp.scenario.task_file import DEFAULT_TASK
+    from coop_qp.version import __version__
 
     parser = argparse.ArgumentParser(
         prog="coop-qp",

@@ -284,7 +284,7 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
     :func:`plot_run` figure per strategy, ``<task>_<strategy>.png``.
 
     Args:
-        result: a :class:`~coop_qp.comparison.CompareResult`.
+        result: a :class:`~coop_qp.studies.compare.CompareResult`.
         directory: where to write (created if needed).
     """
     import matplotlib
@@ -380,7 +380,7 @@ def plot_stress(result: Any, directory: Path) -> list[Path]:
     status (dashed) and each strategy's limit (a dotted vertical line in its colour).
 
     Args:
-        result: a :class:`~coop_qp.limit_search.StressResult`.
+        result: a :class:`~coop_qp.studies.stress.StressResult`.
         directory: where to write (created if needed).
     """
     import matplotlib

@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "coop_qp"
 
 # Layers from the bottom up; a module may import its own layer and the layers below.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("exceptions", "spatial", "params", "plugins", "outputs"),
+    ("exceptions", "spatial", "params", "plugins", "outputs", "status", "version"),
     ("arms",),
     ("models",),
     ("qp",),
@@ -24,7 +24,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("scenario",),
     ("simulation",),
     ("metrics", "reports", "plotting", "visualization"),
-    ("api", "sweep", "cli", "__init__"),
+    ("api",),
+    ("studies",),
+    ("cli", "__init__"),
 )
 
 # What a strategy may never see: the simulator, the viewer, the run log, task files, fronts.
@@ -36,7 +38,7 @@ FORBIDDEN_FOR_STRATEGIES = (
     "coop_qp.reports",
     "coop_qp.plotting",
     "coop_qp.api",
-    "coop_qp.sweep",
+    "coop_qp.studies",
     "coop_qp.cli",
     "mujoco",
     "meshcat",

@@ -14,7 +14,9 @@ def test_compare_checks_every_name_before_running(capsys):
     assert main(["compare", "two_panda_box", "--allocators", "alpha,equal,bogus"]) == 2
     out, err = capsys.readouterr()
     assert out == ""
-    assert err.startswith("coop-qp: error: unknown allocator 'bogus'. Known: alpha, alpha_load, equal")
+    assert err.startswith(
+        "coop-qp: error: unknown allocator 'bogus'. Known: alpha, alpha_load, equal"
+    )
 
 
 def test_compare_checks_output_paths_before_running(tmp_path, capsys):

@@ -8,7 +8,7 @@ import coop_qp
 from coop_qp.exceptions import ScenarioError
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits, judge
-from coop_qp.sweep import load_task_data
+from coop_qp.studies.sweep import load_task_data
 
 
 def test_judge_orders_the_criteria_and_lists_them_all():

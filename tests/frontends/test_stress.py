@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 import coop_qp
-from coop_qp.limit_search import Direction, stress
-from coop_qp.sweep import RunSpec
+from coop_qp.studies.stress import Direction, stress
+from coop_qp.studies.sweep import RunSpec
 
 # Thresholds of a fake physics: a strategy is ok up to this value (inclusive).
 THRESHOLD = {"alpha": 3.7, "equal": 2.2}

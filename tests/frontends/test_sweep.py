@@ -10,8 +10,8 @@ from typing import Any
 import pytest
 
 from coop_qp.exceptions import ScenarioError, SweepSpecError, UnknownNameError
-from coop_qp.store import RunStore
-from coop_qp.sweep import (
+from coop_qp.studies.store import RunStore
+from coop_qp.studies.sweep import (
     RunSpec,
     execute,
     load_task_data,

@@ -26,8 +26,8 @@ import numpy as np
 from coop_qp.exceptions import SweepSpecError
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
-from coop_qp.store import RunStore
-from coop_qp.sweep import (
+from coop_qp.studies.store import RunStore
+from coop_qp.studies.sweep import (
     RunSpec,
     Strategy,
     check_field,
@@ -35,7 +35,7 @@ from coop_qp.sweep import (
     load_task_data,
     resolve_strategies,
 )
-from coop_qp.workers import Dispatcher, open_executor
+from coop_qp.studies.workers import Dispatcher, open_executor
 
 NOT_BOUND = "none"  # bound_by of a strategy that is ok over the whole range
 OK = RunStatus.OK.value
@@ -110,7 +110,7 @@ class StressResult:
 
     def to_frame(self) -> Any:
         """The runs as a pandas DataFrame (nested metrics flattened with dots)."""
-        from coop_qp.workers import import_pandas
+        from coop_qp.studies.workers import import_pandas
 
         return import_pandas().json_normalize(self.runs)
 

@@ -2,7 +2,7 @@
 
 All three are a :class:`concurrent.futures.Executor` (Dask's through
 ``Client.get_executor``), so sweeps and stress searches have one code path and no scheduler
-of their own: :class:`Dispatcher` submits plain :class:`~coop_qp.sweep.RunSpec` data, serves
+of their own: :class:`Dispatcher` submits plain :class:`~coop_qp.studies.sweep.RunSpec` data, serves
 the runs a store already holds without running them, and appends every finished run to the
 store as soon as it arrives. Why Dask rather than Ray: ``docs/stress.md``.
 """
@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 from coop_qp.exceptions import OptionalDependencyError
-from coop_qp.store import RunStore
+from coop_qp.studies.store import RunStore
 
 CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
 
@@ -126,7 +126,7 @@ class Dispatcher:
         return len(self._pending)
 
     def submit(self, spec: Any) -> None:
-        """Queue one run (a :class:`~coop_qp.sweep.RunSpec`)."""
+        """Queue one run (a :class:`~coop_qp.studies.sweep.RunSpec`)."""
         record = self._known.get(spec.key)
         if record is not None:
             self.cached += 1

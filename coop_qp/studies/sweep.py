@@ -6,7 +6,7 @@ does not allocate), the parsing of values and ranges given on the command line, 
 override of one dotted field of a task, and :func:`execute`, which runs one point from
 plain data (task content, field, value, controller, allocator) so that it can be sent to a
 worker process or a cluster: MuJoCo and Pinocchio objects are built where the run happens.
-Finished runs go to a :class:`~coop_qp.store.RunStore` (append, lock, resume).
+Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, resume).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
-from coop_qp.store import RunStore, content_hash, run_key
-from coop_qp.workers import Dispatcher, open_executor
+from coop_qp.studies.store import RunStore, content_hash, run_key
+from coop_qp.studies.workers import Dispatcher, open_executor
 
 VALUES_HELP = "give a:b:n (n values from a to b, e.g. 1:6:6) or v1,v2,... (e.g. 1,2.5,4)"
 

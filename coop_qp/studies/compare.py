@@ -11,7 +11,7 @@ from coop_qp.api import RunResult, run
 from coop_qp.exceptions import CoopQPError
 from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
 from coop_qp.status import RunStatus, StatusLimits
-from coop_qp.sweep import Strategy, resolve_strategies
+from coop_qp.studies.sweep import Strategy, resolve_strategies
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class CompareResult:
 
     def to_frame(self) -> Any:
         """The rows as a pandas DataFrame, one per strategy (nested metrics flattened)."""
-        from coop_qp.workers import import_pandas
+        from coop_qp.studies.workers import import_pandas
 
         return import_pandas().json_normalize(self.rows)
 
