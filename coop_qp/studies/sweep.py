@@ -177,13 +177,48 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
+def expand_field(data: dict[str, Any], field: str, path: str | Path) -> list[str]:
+    """The concrete fields of ``field``, whose list positions may be ``*`` (every entry):
+    ``robots.*.grasp.friction`` is every arm's pad friction, varied together.
+
+    Raises:
+        ScenarioError: a ``*`` stands where there is no list.
+    """
+    parts = field.split(".")
+    if "*" not in parts:
+        return [field]
+    k = parts.index("*")
+    node: Any = data
+    for part in parts[:k]:
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return [field]  # check_field names what is missing
+    if not isinstance(node, list):
+        raise ScenarioError(
+            path, ".".join(parts[: k + 1]), "'*' stands for every entry of a list; this is not one."
+        )
+    out: list[str] = []
+    for i in range(len(node)):
+        out += expand_field(data, ".".join([*parts[:k], str(i), *parts[k + 1 :]]), path)
+    return out
+
+
 def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
-    """Raise unless ``field`` (dotted) names one number of the task.
+    """Raise unless ``field`` (dotted; ``*`` for every entry of a list) names numbers of the
+    task.
 
     Raises:
         ScenarioError: the field does not exist, an index is out of range, or it names a
             table, a list or a string; the message names the field and what is there.
     """
+    concrete = expand_field(data, field, path)
+    if concrete != [field]:
+        for one in concrete:
+            check_field(data, one, path)
+        return
     node: Any = data
     parts = field.split(".")
     if not field or not all(parts):
@@ -193,7 +228,10 @@ def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
         if isinstance(node, list):
             if not part.isdigit():
                 raise ScenarioError(
-                    path, here, f"is a list position: give an index from 0 to {len(node) - 1}."
+                    path,
+                    here,
+                    f"is a list position: give an index from 0 to {len(node) - 1}, or * for every "
+                    "entry.",
                 )
             index = int(part)
             if index >= len(node):
@@ -229,18 +267,19 @@ def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
 
 
 def override(data: dict[str, Any], field: str, value: float, path: str | Path) -> dict[str, Any]:
-    """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass`` or
-    ``robots.0.base.xyz.2``) set to ``value``; an integer field stays an integer when the
-    value is whole."""
+    """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass``,
+    ``robots.0.base.xyz.2``, or ``robots.*.grasp.friction`` for every arm) set to ``value``;
+    an integer field stays an integer when the value is whole."""
     check_field(data, field, path)
     out = copy.deepcopy(data)
-    node: Any = out
-    parts = field.split(".")
-    for part in parts[:-1]:
-        node = node[int(part)] if isinstance(node, list) else node[part]
-    last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
-    old = node[last]
-    node[last] = int(value) if isinstance(old, int) and float(value).is_integer() else value
+    for one in expand_field(data, field, path):
+        node: Any = out
+        parts = one.split(".")
+        for part in parts[:-1]:
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
+        old = node[last]
+        node[last] = int(value) if isinstance(old, int) and float(value).is_integer() else value
     return out
 
 

@@ -179,7 +179,12 @@ def test_values_and_ranges_parse():
         ),
         ("robots.0.model", "field 'robots.0.model': is 'panda', not a number"),
         ("object", "field 'object': is a table, not a number"),
-        ("robots.left", "field 'robots.left': is a list position: give an index from 0 to 1."),
+        (
+            "robots.left",
+            "field 'robots.left': is a list position: give an index from 0 to 1, or * for every "
+            "entry.",
+        ),
+        ("object.*.x", "field 'object.*': '*' stands for every entry of a list; this is not one."),
     ],
 )
 def test_bad_fields_are_named(field, message):
@@ -188,6 +193,14 @@ def test_bad_fields_are_named(field, message):
     with pytest.raises(ScenarioError) as info:
         override(data, field, 1.0, path)
     assert message in str(info.value)
+
+
+def test_a_star_varies_every_entry_together():
+    """``robots.*.grasp.friction`` sets every pad's friction, e.g. to stress on mu."""
+    path, data = load_task_data("two_panda_pads")
+    new = override(data, "robots.*.grasp.friction", 0.3, path)
+    assert [r["grasp"]["friction"] for r in new["robots"]] == [0.3, 0.3]
+    assert [r["grasp"]["friction"] for r in data["robots"]] == [0.8, 0.8]
 
 
 def test_override_sets_one_number_and_keeps_the_original():
