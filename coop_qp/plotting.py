@@ -119,7 +119,6 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
     log = _as_log(result_or_log)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    t = log.t
     theta = log.extra.get("theta_hat")
     adaptive = theta is not None and theta.ndim == 2 and theta.shape[1] == 10
     n_panels = 5 if adaptive else 3
@@ -130,9 +129,33 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
     if log.status != "ok":
         title += f" -- {log.status}"
     fig.suptitle(title, fontsize=12)
+    _tracking_panel(axes[0], log)
+    _internal_panel(axes[1], log)
+    if adaptive:
+        assert theta is not None
+        _estimate_panels(axes[2:], log, theta)
+    else:
+        _torque_panel(axes[2], log)
+    axes[-1].set_xlabel("time [s]")
+    if log.t.size > 1:
+        axes[-1].set_xlim(log.t[0], log.t[-1])
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    if name is None:
+        name = f"{log.task or 'run'}_{log.controller}" + (
+            f"_{log.allocator}" if log.allocator else ""
+        )
+    path = directory / f"{_file_name(name)}.png"
+    _save(fig, path)
+    plt.close(fig)
+    return [path]
 
-    # 1. Tracking error of the object frame (MuJoCo) against the desired one.
-    ax = axes[0]
+
+def _tracking_panel(ax: Any, log: RunLog) -> None:
+    """The object frame's error (MuJoCo) against the desired one, log scale, with the RMS
+    over the first and last :data:`WINDOW` seconds."""
+    t = log.t
     pos, rot = tracking_errors(log)
     positive = np.concatenate([pos[pos > 0], rot[rot > 0]]) * 1e3
     floor = max(1e-4, 0.3 * float(np.percentile(positive, 5))) if positive.size else 1e-4
@@ -159,8 +182,11 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
     ax.set_title("Object tracking error (grey: the first and last 2 s)", fontsize=10, loc="left")
     ax.legend(loc="upper right", fontsize=8)
 
-    # 2. Internal force from the weld wrenches.
-    ax = axes[1]
+
+def _internal_panel(ax: Any, log: RunLog) -> None:
+    """The internal wrench measured at the welds: squeeze, shear and moment for two arms
+    (against ``f_d`` when the controller logged one), the internal force for more."""
+    t = log.t
     if len(log.arms) == 2 and log.ticks:
         squeeze, shear, moment = squeeze_series(log)
         ax.plot(t, squeeze, color="tab:blue", lw=1, label="squeeze along the grasp line [N]")
@@ -181,79 +207,57 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
     ax.set_ylabel("[N], [N m]")
     ax.legend(loc="center right", fontsize=8)
 
-    if adaptive:
-        assert theta is not None
-        m, c, I_c = estimates_series(theta)
-        truth = log.truth
-        mt = ct = It = None
-        if truth is not None:
-            mt, ct, It = estimates_series(truth.as_vector()[None, :])
-        # 3. Mass.
-        ax = axes[2]
-        ax.plot(t, m, color="tab:blue", lw=1.2, label="estimate")
-        if mt is not None:
-            ax.axhline(mt[0], color="k", ls="--", lw=1, label="truth")
-            ax.axhspan(
-                0.9 * mt[0], 1.1 * mt[0], color="tab:green", alpha=0.12, label="truth +-10 %"
-            )
-        ax.set_ylabel("mass [kg]")
-        ax.set_title("Estimated mass (starts at the belief)", fontsize=10, loc="left")
-        ax.legend(loc="lower right", fontsize=8)
-        # 4. Centre of mass.
-        ax = axes[3]
-        for j, (name, col) in enumerate(zip("xyz", _AXIS_COLOURS, strict=True)):
-            ax.plot(t, c[:, j] * 100, color=col, lw=1.2, label=f"$c_{name}$")
-            if ct is not None:
-                ax.axhline(ct[0, j] * 100, color=col, ls="--", lw=1)
-        ax.set_ylabel("com [cm]")
-        ax.set_title(
-            "Estimated centre of mass, object frame (dashed: truth)", fontsize=10, loc="left"
-        )
-        ax.legend(loc="upper right", fontsize=8, ncol=3)
-        # 5. Inertia about the com.
-        ax = axes[4]
-        for j, (name, col) in enumerate(zip(("xx", "yy", "zz"), _AXIS_COLOURS, strict=True)):
-            ax.plot(t, I_c[:, j, j] * 1e3, color=col, lw=1.2, label=f"$I_{{{name}}}$")
-            if It is not None:
-                ax.axhline(It[0, j, j] * 1e3, color=col, ls="--", lw=1)
-        for (a, b), name in (((0, 1), "xy"), ((0, 2), "xz"), ((1, 2), "yz")):
-            ax.plot(
-                t,
-                I_c[:, a, b] * 1e3,
-                color="0.5",
-                lw=0.7,
-                label=f"$I_{{{name}}}$" if name == "xy" else None,
-            )
-        ax.set_ylabel("[g m$^2$]")
-        ax.set_title(
-            "Estimated inertia about the com, object axes (dashed: truth; grey: products)",
-            fontsize=10,
-            loc="left",
-        )
-        ax.legend(loc="upper right", fontsize=8, ncol=4)
-    else:
-        ax = axes[2]
-        for rec, tau in zip(log.arms, log.tau, strict=True):
-            ax.plot(t, np.max(np.abs(tau) / rec.torque_limit, axis=1), lw=1, label=rec.name)
-        ax.axhline(1.0, color="k", ls="--", lw=1, label="limit")
-        ax.set_ylabel("max |tau|/limit")
-        ax.set_title("Largest joint torque ratio per arm (commanded)", fontsize=10, loc="left")
-        ax.legend(loc="best", fontsize=8)
 
-    axes[-1].set_xlabel("time [s]")
-    if t.size > 1:
-        axes[-1].set_xlim(t[0], t[-1])
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    if name is None:
-        name = f"{log.task or 'run'}_{log.controller}" + (
-            f"_{log.allocator}" if log.allocator else ""
-        )
-    path = directory / f"{_file_name(name)}.png"
-    _save(fig, path)
-    plt.close(fig)
-    return [path]
+def _estimate_panels(axes: Any, log: RunLog, theta: np.ndarray) -> None:
+    """Three panels: the adaptive controller's mass, centre of mass and inertia estimates
+    against the object the simulator moved (dashed)."""
+    t = log.t
+    m, c, I_c = estimates_series(theta)
+    truth = log.truth
+    mt = ct = It = None
+    if truth is not None:
+        mt, ct, It = estimates_series(truth.as_vector()[None, :])
+    ax = axes[0]
+    ax.plot(t, m, color="tab:blue", lw=1.2, label="estimate")
+    if mt is not None:
+        ax.axhline(mt[0], color="k", ls="--", lw=1, label="truth")
+        ax.axhspan(0.9 * mt[0], 1.1 * mt[0], color="tab:green", alpha=0.12, label="truth +-10 %")
+    ax.set_ylabel("mass [kg]")
+    ax.set_title("Estimated mass (starts at the belief)", fontsize=10, loc="left")
+    ax.legend(loc="lower right", fontsize=8)
+    ax = axes[1]
+    for j, (name, col) in enumerate(zip("xyz", _AXIS_COLOURS, strict=True)):
+        ax.plot(t, c[:, j] * 100, color=col, lw=1.2, label=f"$c_{name}$")
+        if ct is not None:
+            ax.axhline(ct[0, j] * 100, color=col, ls="--", lw=1)
+    ax.set_ylabel("com [cm]")
+    ax.set_title("Estimated centre of mass, object frame (dashed: truth)", fontsize=10, loc="left")
+    ax.legend(loc="upper right", fontsize=8, ncol=3)
+    ax = axes[2]
+    for j, (name, col) in enumerate(zip(("xx", "yy", "zz"), _AXIS_COLOURS, strict=True)):
+        ax.plot(t, I_c[:, j, j] * 1e3, color=col, lw=1.2, label=f"$I_{{{name}}}$")
+        if It is not None:
+            ax.axhline(It[0, j, j] * 1e3, color=col, ls="--", lw=1)
+    for (a, b), name in (((0, 1), "xy"), ((0, 2), "xz"), ((1, 2), "yz")):
+        label = f"$I_{{{name}}}$" if name == "xy" else None
+        ax.plot(t, I_c[:, a, b] * 1e3, color="0.5", lw=0.7, label=label)
+    ax.set_ylabel("[g m$^2$]")
+    ax.set_title(
+        "Estimated inertia about the com, object axes (dashed: truth; grey: products)",
+        fontsize=10,
+        loc="left",
+    )
+    ax.legend(loc="upper right", fontsize=8, ncol=4)
+
+
+def _torque_panel(ax: Any, log: RunLog) -> None:
+    """Each arm's largest commanded ``|tau_j| / limit_j`` per tick."""
+    for rec, tau in zip(log.arms, log.tau, strict=True):
+        ax.plot(log.t, np.max(np.abs(tau) / rec.torque_limit, axis=1), lw=1, label=rec.name)
+    ax.axhline(1.0, color="k", ls="--", lw=1, label="limit")
+    ax.set_ylabel("max |tau|/limit")
+    ax.set_title("Largest joint torque ratio per arm (commanded)", fontsize=10, loc="left")
+    ax.legend(loc="best", fontsize=8)
 
 
 def _file_name(text: str) -> str:
