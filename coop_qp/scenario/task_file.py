@@ -330,49 +330,34 @@ def _pad(r: _Reader, box: np.ndarray) -> ContactPad | None:
     return pad
 
 
-def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
-    """Validate a parsed TOML document into a :class:`Scenario`."""
-    top = _Reader(path, data, "")
-    top.done(
-        {
-            "name",
-            "description",
-            "duration",
-            "dt",
-            "object",
-            "robots",
-            "trajectory",
-            "controller",
-            "belief",
-            "limits",
-        }
-    )
-    name = top.get("name", str, Path(str(path)).stem)
-    description = top.get("description", str, "")
+def _timing(top: _Reader) -> tuple[float, float]:
+    """``duration`` and ``dt`` [s]: positive, at least one step, a log that fits in memory."""
     duration = top.get("duration", float, positive=True, unit="s")
     dt = top.get("dt", float, 1e-3, positive=True, unit="s")
     if dt > duration:
         raise ScenarioError(
-            path, "dt", f"the step {dt} s is longer than the duration {duration} s."
+            top.path, "dt", f"the step {dt} s is longer than the duration {duration} s."
         )
     try:
         tick_count(duration, dt)
     except ValueError as exc:
-        raise ScenarioError(path, "duration", str(exc)) from exc
+        raise ScenarioError(top.path, "duration", str(exc)) from exc
+    return duration, dt
 
-    o = top.table_of("object")
-    if not top.has("object"):
-        raise ScenarioError(path, "object", "required table is missing.")
+
+def _object(o: _Reader) -> tuple[RigidObject, Pose]:
+    """``[object]``: the true box (mass, size, centre of mass, inertia) and its pose."""
     o.done({"mass", "size", "com", "inertia", "pose"})
     mass = o.get("mass", float, positive=True, unit="kg")
     size = o.get("size", np.ndarray, length=3, positive=True, unit="m")
     com = o.get("com", np.ndarray, np.zeros(3), length=3, unit="m")
     inertia = _inertia(o, "inertia", mass, size)
     truth = _inertial(o, mass, com, inertia)  # type: ignore[arg-type]
-    obj = RigidObject(size=size, inertial=truth)
-    object_pose = o.pose("pose")
+    return RigidObject(size=size, inertial=truth), o.pose("pose")
 
-    robots = data.get("robots")
+
+def _arms(path: str | Path, robots: Any, size: np.ndarray) -> list[ArmSpec]:
+    """``[[robots]]``: at least two, known models, unique names, a grasp (weld or pad) each."""
     if not isinstance(robots, list) or len(robots) < 2:
         raise ScenarioError(path, "robots", "needs at least two [[robots]] entries.")
     models = known_robots()
@@ -398,8 +383,12 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
     names = [a.name for a in arms]
     if len(set(names)) != len(names):
         raise ScenarioError(path, "robots", f"arm names must be unique, got {names}.")
+    return arms
 
-    t = top.table_of("trajectory")
+
+def _trajectory(t: _Reader) -> TrajectorySpec:
+    """``[trajectory]``: ``hold``, ``min_jerk`` (a displacement) or ``sines`` (entries)."""
+    path = t.path
     t.done({"type", "displacement", "start", "time", "sines", "ramp"})
     ttype = t.get("type", str, "hold")
     if ttype not in TRAJECTORY_TYPES:
@@ -440,7 +429,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
             "trajectory.displacement",
             "a 'min_jerk' trajectory needs a displacement = {xyz, rpy}.",
         )
-    trajectory = TrajectorySpec(
+    return TrajectorySpec(
         type=ttype,
         displacement=t.pose("displacement", None),
         start=t.get("start", float, 0.0, nonnegative=True, unit="s"),
@@ -449,24 +438,50 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         ramp=t.get("ramp", float, 1.0, nonnegative=True, unit="s"),
     )
 
+
+def _belief(b: _Reader, truth: InertialParameters) -> InertialParameters:
+    """``[belief]``: what the controllers assume; unset fields default to the truth (an
+    unset inertia scales the true one with the believed mass)."""
+    b.done({"mass", "com", "inertia"})
+    bmass = b.get("mass", float, truth.mass, positive=True, unit="kg")
+    bcom = b.get("com", np.ndarray, truth.com, length=3, unit="m")
+    binertia = _inertia(b, "inertia", bmass, None)
+    if binertia is None:
+        binertia = truth.inertia * (bmass / truth.mass)
+    return _inertial(b, bmass, bcom, binertia)
+
+
+def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
+    """Validate a parsed TOML document into a :class:`Scenario` (one reader per table)."""
+    top = _Reader(path, data, "")
+    top.done(
+        {
+            "name",
+            "description",
+            "duration",
+            "dt",
+            "object",
+            "robots",
+            "trajectory",
+            "controller",
+            "belief",
+            "limits",
+        }
+    )
+    name = top.get("name", str, Path(str(path)).stem)
+    description = top.get("description", str, "")
+    duration, dt = _timing(top)
+    if not top.has("object"):
+        raise ScenarioError(path, "object", "required table is missing.")
+    obj, object_pose = _object(top.table_of("object"))
+    arms = _arms(path, data.get("robots"), obj.size)
+    trajectory = _trajectory(top.table_of("trajectory"))
     controller = _controller(top.table_of("controller"), len(arms))
-
-    belief = truth
-    if top.has("belief"):
-        b = top.table_of("belief")
-        b.done({"mass", "com", "inertia"})
-        bmass = b.get("mass", float, truth.mass, positive=True, unit="kg")
-        bcom = b.get("com", np.ndarray, truth.com, length=3, unit="m")
-        binertia = _inertia(b, "inertia", bmass, None)
-        if binertia is None:
-            binertia = truth.inertia * (bmass / truth.mass)
-        belief = _inertial(b, bmass, bcom, binertia)
-
+    belief = _belief(top.table_of("belief"), obj.inertial) if top.has("belief") else obj.inertial
     limits = StatusLimits()
     if top.has("limits"):
         lim = top.table_of("limits")  # checks that it is a table
         limits = from_table(StatusLimits, lim.table, path, "limits.")
-
     scenario = Scenario(
         name=name,
         description=description,
