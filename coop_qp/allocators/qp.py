@@ -24,7 +24,6 @@ If no relaxation solves, the alpha allocation is returned and the failure counte
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
@@ -49,27 +48,12 @@ from coop_qp.spatial import wrench_shift
 TORQUE_MARGIN = 1e-7
 
 
-class GraspLimits(Protocol):
-    """The grasp settings a QP allocator shares: per-axis internal-wrench bounds for welds,
-    friction cones and pad centring for friction grasps."""
-
-    @property
-    def internal_force(self) -> float | None: ...
-    @property
-    def internal_moment(self) -> float | None: ...
-    @property
-    def cones(self) -> ConeSettings: ...
-    @property
-    def pad_centring(self) -> float: ...
-
-
 @dataclass(frozen=True)
-class QPAllocatorSettings:
-    """Settings of :class:`QPAllocator` (the registry builds it with these defaults).
+class GraspLimits:
+    """What the grasps allow, shared by the QP allocators: per-axis internal-wrench bounds
+    on welds, friction cones and pad centring on friction grasps, and the solver.
 
     Attributes:
-        effort_weight: weight of ``sum (tau/taubar)^2`` [-].
-        regularization: weight of ``|F / f_ref|^2`` [-], ``f_ref = max(|F_o|, 1 N)``.
         internal_force: bound on each internal force component [N] (None: off).
         internal_moment: bound on each internal moment component [N m].
         cones: friction grasps: minimum/maximum normal force and margin.
@@ -78,14 +62,26 @@ class QPAllocatorSettings:
         tolerances: solver tolerances.
     """
 
-    effort_weight: float = 1.0
-    regularization: float = 1e-8
     internal_force: float | None = 20.0
     internal_moment: float | None = 5.0
     cones: ConeSettings = field(default_factory=ConeSettings)
     pad_centring: float = 1.0
     solver: Backend = Backend.PROXQP
     tolerances: Tolerances = field(default_factory=Tolerances)
+
+
+@dataclass(frozen=True)
+class QPAllocatorSettings(GraspLimits):
+    """Settings of :class:`QPAllocator` (the registry builds it with these defaults), beside
+    the :class:`GraspLimits`.
+
+    Attributes:
+        effort_weight: weight of ``sum (tau/taubar)^2`` [-].
+        regularization: weight of ``|F / f_ref|^2`` [-], ``f_ref = max(|F_o|, 1 N)``.
+    """
+
+    effort_weight: float = 1.0
+    regularization: float = 1e-8
 
 
 def torque_ratio_rows(problem: AllocationProblem, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ If no relaxation solves, the alpha allocation is returned and the failure counte
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocato
 from coop_qp.allocators.alpha import AlphaAllocator
 from coop_qp.allocators.qp import (
     TORQUE_MARGIN,
+    GraspLimits,
     add_grasp_constraints,
     add_sum_equality,
     share_blocks,
@@ -36,39 +37,27 @@ from coop_qp.allocators.qp import (
 )
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
-from coop_qp.qp.cooperative.contact_constraints import ConeSettings
 from coop_qp.qp.cooperative.model import independent_rows
 from coop_qp.qp.problem import INF, Block, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances, make_solver
+from coop_qp.qp.solver import make_solver
 
 
 @dataclass(frozen=True)
-class QPMinimaxAllocatorSettings:
-    """Settings of :class:`QPMinimaxAllocator` (the registry builds it with these defaults).
+class QPMinimaxAllocatorSettings(GraspLimits):
+    """Settings of :class:`QPMinimaxAllocator` (the registry builds it with these defaults),
+    beside the :class:`~coop_qp.allocators.qp.GraspLimits`.
 
     Attributes:
         peak_weight: ``w_t``, weight of the peak ratio ``t`` [-].
         effort_weight: ``w_e``, weight of ``sum (tau/taubar)^2`` [-]; ``<< w_t``: it only
             breaks ties between minimax optima.
         regularization: ``eps`` [-], ``f_ref = max(|f_o|, 1 N)``.
-        internal_force: bound on each internal force component [N] (None: off).
-        internal_moment: bound on each internal moment component [N m].
-        cones: friction grasps: minimum/maximum normal force and margin.
-        pad_centring: friction grasps: weight of the pads' moments [-].
-        solver: backend.
-        tolerances: solver tolerances.
     """
 
     peak_weight: float = 1.0
     effort_weight: float = 1e-2
     regularization: float = 1e-8
-    internal_force: float | None = 20.0
-    internal_moment: float | None = 5.0
-    cones: ConeSettings = field(default_factory=ConeSettings)
-    pad_centring: float = 1.0
-    solver: Backend = Backend.PROXQP
-    tolerances: Tolerances = field(default_factory=Tolerances)
 
     def __post_init__(self) -> None:
         for name in ("peak_weight", "effort_weight", "regularization"):
