@@ -117,11 +117,17 @@ class StressResult:
     def table(self) -> str:
         """The summary table: the limit and what bound it, per strategy."""
         hard = "largest" if self.direction is Direction.UP else "smallest"
-        header = f"{'strategy':<20} {hard + ' ok ' + self.field:>28}  bound by"
+        title = f"{hard} ok {self.field}"
+        shown = {
+            name: f"{value:.4g}" if value is not None else f"not ok at {self._easy():g}"
+            for name, value in self.limits.items()
+        }
+        w_name = max([len("strategy"), *map(len, shown)])
+        w_value = max([len(title), *map(len, shown.values())])
+        header = f"{'strategy':<{w_name}}  {title:>{w_value}}  bound by"
         lines = [header, "-" * len(header)]
-        for name, value in self.limits.items():
-            shown = f"{value:.4g}" if value is not None else f"not ok at {self._easy():g}"
-            lines.append(f"{name:<20} {shown:>28}  {self.bound_by[name]}")
+        for name, value in shown.items():
+            lines.append(f"{name:<{w_name}}  {value:>{w_value}}  {self.bound_by[name]}")
         return "\n".join(lines)
 
     def _easy(self) -> float:

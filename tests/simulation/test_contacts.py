@@ -63,7 +63,8 @@ def test_mujoco_pad_wrenches_match_the_qp_at_rest():
 def test_non_squeezing_allocation_drops_the_box():
     """Without internal force, nothing presses the pads: the box slides out, grasp_lost."""
     result = coop_qp.run(TASK, controller="augmented_object", allocator="non_squeezing")
-    assert result.metrics.status.startswith("grasp_lost at t = ")
+    assert result.metrics.status == "grasp_lost"
+    assert result.metrics.status_detail.startswith("grasp_lost at t = ")
     assert result.log.t[-1] < 0.05
     assert result.metrics.extra["contact_lost_ticks"] >= 1
 
