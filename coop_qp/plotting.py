@@ -423,12 +423,12 @@ def plot_stress(result: Any, directory: Path) -> list[Path]:
     axes[0].set_ylabel("peak |tau| / limit")
     axes[1].set_ylabel("max position\nerror [mm]")
     axes[2].set_ylabel("max orientation\nerror [rad]")
-    from matplotlib.ticker import ScalarFormatter
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
 
     for ax in axes:
         ax.set_yscale("log")
     axes[0].yaxis.set_major_formatter(ScalarFormatter())
-    axes[0].yaxis.set_minor_formatter(ScalarFormatter())
+    axes[0].yaxis.set_minor_formatter(NullFormatter())  # labelled minor ticks overlap
     axes[0].set_title(
         "largest commanded torque ratio of the run (any arm, any joint)", fontsize=10, loc="left"
     )
