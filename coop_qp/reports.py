@@ -121,6 +121,9 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
             qp_relaxed_ticks=int(np.sum(ex["qp_relaxed"] > 0.5)),
             qp_failed_ticks=int(np.sum(ex["qp_failed"] > 0.5)),
         )
+        if "qp_budget_exceeded" in ex:
+            out["budget_exceeded_ticks"] = int(np.sum(ex["qp_budget_exceeded"] > 0.5))
+            out["tick_time_max_us"] = float(np.max(log.tick_time) * 1e6)
         mask = ex["qp_relaxed_priorities"]
         for k, prio in enumerate(RELAXATION_ORDER):
             out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))

@@ -16,6 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "coop_qp"
 # Layers from the bottom up; a module may import its own layer and the layers below.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("exceptions", "spatial", "params", "plugins", "outputs"),
+    ("kernels",),
     ("arms",),
     ("models",),
     ("qp",),
@@ -154,7 +155,10 @@ def test_generic_qp_toolkit_knows_no_robot():
     """coop_qp.qp (outside qp/cooperative) imports nothing of the package but its errors."""
     for module, deps in GRAPH.items():
         if module.startswith("coop_qp.qp") and not module.startswith("coop_qp.qp.cooperative"):
-            others = {d for d in deps if not d.startswith("coop_qp.qp")} - {"coop_qp.exceptions"}
+            # kernels/ are array loops that know no robot either
+            others = {
+                d for d in deps if not d.startswith(("coop_qp.qp", "coop_qp.kernels"))
+            } - {"coop_qp.exceptions"}
             assert not others, f"{module} imports {sorted(others)}"
 
 

@@ -10,16 +10,18 @@ again and the tick counts as failed. See ``docs/qp.md``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_qp import FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.team import Team, TeamState
-from coop_qp.models.trajectory import Trajectory
+from coop_qp.models.trajectory import Reference, Trajectory
 from coop_qp.params import param
 from coop_qp.qp.cooperative.costs import CostWeights
 from coop_qp.qp.cooperative.formulation import (
@@ -96,6 +98,13 @@ class QPParams(ObjectTracking):
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
+    time_budget: float = param(
+        1e-3,
+        unit="s",
+        positive=True,
+        help="wall time the QP and its relaxation may spend per tick: they stop there and "
+        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
+    )
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.internal_margin < 1.0:
@@ -166,6 +175,14 @@ class QPController(Controller):
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
         self.internal_rows = independent_rows(self.internal_body)
+        # The compiled path where it covers the configuration (fast_qp.py), else None.
+        self.fast_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
+        self.fast: FastQP | None = None
+        if self.fast_refusal is None:
+            self.fast = FastQP(
+                team, trajectory, self.settings, self.layout, self.point, self.Kp, self.Kd,
+                self.internal_body, self.internal_rows,
+            )  # fmt: skip
         self.recorder: list[QPProblem] | None = None
         self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
         self.last: RelaxedSolution | None = None
@@ -203,11 +220,13 @@ class QPController(Controller):
         )
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
+        if self.fast is not None:
+            return self._compute_fast(t, state)
         tick = self.tick(t, state)
         problem = build_problem(self.layout, tick, self.settings)
         if self.recorder is not None:
             self.recorder.append(problem)
-        result = self.solver.solve(problem)
+        result = self.solver.solve(problem, time.perf_counter() + self.params.time_budget)
         self.last = result
         internal = np.full((tick.n_arms, 6), np.nan)
         if result.found:
@@ -221,13 +240,48 @@ class QPController(Controller):
             self._last_torques = torques
         else:
             torques = self._fallback(tick)
-        if result.level != 0:
-            self.relaxations.append((t, result.level, result.relaxed))
-        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
         ratio = max(
             float(np.max(np.abs(tau) / a.torque_limit))
             for tau, a in zip(torques, tick.arms, strict=True)
         )
+        return self._output(t, result, torques, internal, ratio, tick.reference)
+
+    def _compute_fast(self, t: float, state: TeamState) -> ControlOutput:
+        """:meth:`compute` by the compiled path (same QP, same solver, same outputs)."""
+        fast = self.fast
+        assert fast is not None
+        reference = fast.problem(t, state, self.q_posture)
+        problem = fast.qp()
+        if self.recorder is not None:
+            self.recorder.append(problem)
+        result = self.solver.solve(problem, time.perf_counter() + self.params.time_budget)
+        self.last = result
+        if result.found:
+            torques, internal, ratio = fast.decode(result.solution.x)
+            self._last_torques = torques
+        else:
+            internal = np.full((self.team.n_arms, 6), np.nan)
+            base = self._last_torques if self._last_torques is not None else fast.fallback_base()
+            limits = [a.limits.torque for a in self.team.arms]
+            torques = tuple(np.clip(tau, -lim, lim) for tau, lim in zip(base, limits, strict=True))
+            ratio = max(
+                float(np.max(np.abs(tau) / lim)) for tau, lim in zip(torques, limits, strict=True)
+            )
+        return self._output(t, result, torques, internal, ratio, reference)
+
+    def _output(
+        self,
+        t: float,
+        result: RelaxedSolution,
+        torques: tuple[np.ndarray, ...],
+        internal: np.ndarray,
+        ratio: float,
+        reference: Reference,
+    ) -> ControlOutput:
+        """The command and the tick's diagnostics (both paths)."""
+        if result.level != 0:
+            self.relaxations.append((t, result.level, result.relaxed))
+        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
         info: dict[str, float | np.ndarray] = {
             "qp_iterations": float(result.iterations),
             "qp_solve_time_us": result.solve_time_us,
@@ -236,8 +290,9 @@ class QPController(Controller):
             "qp_relaxed_priorities": relaxed_mask,
             "qp_peak_ratio": ratio,
             "qp_internal_wrench": internal,
+            "qp_budget_exceeded": float(result.budget_exceeded),
         }
-        return ControlOutput(torques=torques, reference=tick.reference, info=info)
+        return ControlOutput(torques=torques, reference=reference, info=info)
 
 
 class MinimaxQPController(QPController):

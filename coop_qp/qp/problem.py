@@ -20,6 +20,9 @@ from enum import IntEnum
 
 import numpy as np
 
+from coop_qp.kernels import JIT
+from coop_qp.kernels.kkt import kkt
+
 INF = np.inf
 
 
@@ -174,9 +177,13 @@ def kkt_residuals(
 
     Row scales matter: the builder writes every block in units where 1 is a meaningful
     amount (torques divided by their limits, internal wrenches by their bounds). Non-finite
-    inputs give NaN residuals, which no tolerance accepts.
+    inputs give NaN residuals, which no tolerance accepts. Compiled
+    (:func:`coop_qp.kernels.kkt.kkt`) when the kernels are; the numpy code below is the
+    reference the tests compare it with.
     """
     p = problem
+    if JIT:
+        return Residuals(*kkt(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub, x, y, z, z_box))
     Cx = p.C @ x
     values = np.concatenate([Cx, x])
     hi, lo, gap_hi, gap_lo = p._bounds

@@ -32,10 +32,17 @@ instead (exact in principle) leaves a feasible set so thin that ProxQP declares 
 infeasible, and a single penalty with weights 1e13 leaves no solver converging. If the
 last stage fails, the last least-violation point is used: it meets every hard row,
 torque limits included. Each stage keeps its own persistent solver.
+
+Time budget: given a deadline, every stage's solver bounds its iterations to the time left
+(:attr:`~coop_qp.qp.solver.QPSolver.deadline`) and no stage starts after it; the answer is
+then the best one accepted so far (the last least-violation point, level 2) or none
+(level -1: the controller's documented fallback), and ``budget_exceeded`` is set. Without
+a deadline, or when a tick fits in it, nothing changes.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -124,6 +131,7 @@ class RelaxedSolution:
         violation: the largest violation of each relaxable block (scaled units).
         attempts: every solve of this tick, in order.
         priorities: the priorities of the blocks in ``relaxed``.
+        budget_exceeded: a stage was cut short or skipped by the time budget.
     """
 
     solution: QPSolution
@@ -132,6 +140,7 @@ class RelaxedSolution:
     violation: dict[str, float]
     attempts: tuple[QPSolution, ...]
     priorities: tuple[Priority, ...] = ()
+    budget_exceeded: bool = False
 
     @property
     def found(self) -> bool:
@@ -156,6 +165,8 @@ class RelaxingSolver:
     def __init__(self, factory: Callable[[], QPSolver]) -> None:
         self.factory = factory
         self._solvers: dict[str, QPSolver] = {}
+        self._deadline: float | None = None
+        self._cut = False
 
     def _solver(self, key: str) -> QPSolver:
         if key not in self._solvers:
@@ -167,13 +178,40 @@ class RelaxingSolver:
             self._solvers[key] = solver
         return self._solvers[key]
 
-    def solve(self, problem: QPProblem) -> RelaxedSolution:
-        first = self._solver("hard").solve(problem)
+    def _stage(self, key: str, problem: QPProblem) -> QPSolution:
+        solver = self._solver(key)
+        solver.deadline = self._deadline
+        sol = solver.solve(problem)
+        self._deadline = solver.deadline  # a solver's one-off build extends it
+        self._cut = self._cut or solver.cut
+        return sol
+
+    def solve(self, problem: QPProblem, deadline: float | None = None) -> RelaxedSolution:
+        """The hard problem's solution, else the relaxed one (module docstring).
+
+        Args:
+            problem: the QP of this tick.
+            deadline: ``time.perf_counter()`` value by which to return (None: no budget).
+        """
+        self._deadline = deadline
+        self._cut = False
+        result = self._solve(problem)
+        if self._cut:
+            result = replace(result, budget_exceeded=True)
+        return result
+
+    def _out_of_time(self) -> bool:
+        if self._deadline is not None and time.perf_counter() >= self._deadline:
+            self._cut = True
+        return self._cut
+
+    def _solve(self, problem: QPProblem) -> RelaxedSolution:
+        first = self._stage("hard", problem)
         if first.found:
             return RelaxedSolution(first, 0, (), {}, (first,))
         attempts = [first]
         rows = relaxable_rows(problem)
-        if not rows:
+        if not rows or self._out_of_time():
             return RelaxedSolution(first, -1, (), {}, (first,))
         n = problem.n
         mu_H = 2.0 * REGULARIZATION * np.eye(n)
@@ -189,11 +227,13 @@ class RelaxingSolver:
                 + [(e, i, REGULARIZATION, None) for e, i in lower]
                 + [(e, i, ANCHOR_WEIGHT, s) for e, i, s in given]
             )
-            sol = self._solver(f"least:{priority.name}").solve(
-                with_slacks(problem, slacks, mu_H, np.zeros(n))
+            sol = self._stage(
+                f"least:{priority.name}", with_slacks(problem, slacks, mu_H, np.zeros(n))
             )
             attempts.append(sol)
-            if not sol.found:
+            if not sol.found or self._out_of_time():
+                if sol.found:
+                    point = (sol, slacks)
                 break
             point = (sol, slacks)
             # Part 0 of the stack: its eq slacks lead the eq ones, its ineq ones the ineq ones.
@@ -204,7 +244,7 @@ class RelaxingSolver:
                 given.append((eq_r[hit[: eq_r.size]], in_r[hit[eq_r.size :]], s[hit]))
         else:
             slacks = _stack([(e, i, ANCHOR_WEIGHT, s) for e, i, s in given])
-            best = self._solver("best").solve(with_slacks(problem, slacks, problem.H, problem.g))
+            best = self._stage("best", with_slacks(problem, slacks, problem.H, problem.g))
             attempts.append(best)
             if best.found:
                 return self._result(problem, best, slacks, 1, attempts)

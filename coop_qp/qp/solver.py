@@ -16,6 +16,7 @@ is evaluated on its answer and a solution is accepted only if the residuals pass
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -101,12 +102,21 @@ def _checked(
 
 
 class QPSolver(ABC):
-    """Solves :class:`~coop_qp.qp.problem.QPProblem` instances; never raises on failure."""
+    """Solves :class:`~coop_qp.qp.problem.QPProblem` instances; never raises on failure.
+
+    Attributes:
+        deadline: ``time.perf_counter()`` value by which the next solve must return, or
+            None (no time budget). A solver that can bound its iterations does so from its
+            measured time per iteration; past the deadline it returns at once, not found
+            (:attr:`cut` says whether the last solve was cut short or skipped).
+    """
 
     backend: Backend
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         self.tolerances = tolerances or Tolerances()
+        self.deadline: float | None = None
+        self.cut = False  # the last solve was shortened or skipped by the deadline
 
     @abstractmethod
     def solve(self, problem: QPProblem) -> QPSolution:
@@ -142,6 +152,44 @@ class ProxQPSolver(QPSolver):
         self._dims: tuple[int, int, int, bool] | None = None
         self._warm = False
         self.builds = 0
+        self._sec_per_iter = 2e-5  # running estimate [s] (budgeted iteration caps)
+
+    def _iteration_caps(self) -> tuple[int, int]:
+        """(outer, inner) iteration caps that fit before :attr:`deadline`: ProxQP's own
+        ``max_iter`` and ``max_iter_in`` without one; (0, 0): no time left. A solve costs
+        up to outer x inner (inner) iterations: with ``k`` iterations left, the inner cap is
+        ``k / 4`` and the outer ``k / inner`` (a warm-started tick needs 2-6 in all, 1-2
+        per outer iteration, and is unchanged)."""
+        tol = self.tolerances
+        if self.deadline is None:
+            return tol.max_iter, tol.max_iter_in
+        fits = int((self.deadline - time.perf_counter()) / self._sec_per_iter)
+        if fits <= 0:
+            return 0, 0
+        inner = min(tol.max_iter_in, max(1, fits // 4))
+        return min(tol.max_iter, max(1, fits // inner)), inner
+
+    def _budgeted_run(self) -> tuple[bool, str, int]:
+        """One solve within the deadline: (candidate, status, iterations)."""
+        outer, inner = self._iteration_caps()
+        if outer == 0:
+            self.cut = True
+            return False, "time budget exhausted", 0
+        s = self._qp.settings
+        s.max_iter, s.max_iter_in = outer, inner
+        start = time.perf_counter()
+        solved, status = self._run()
+        info = self._qp.results.info
+        iterations = int(info.iter)
+        tol = self.tolerances
+        if (outer < tol.max_iter and status == "PROXQP_MAX_ITER_REACHED") or (
+            inner < tol.max_iter_in and iterations >= inner * max(int(info.iter_ext), 1)
+        ):
+            self.cut = True  # a lowered cap was reached
+        if iterations > 0:
+            per = (time.perf_counter() - start) / iterations
+            self._sec_per_iter = max(0.5 * self._sec_per_iter + 0.5 * per, 1e-7)
+        return solved, status, iterations
 
     def _settings(self, qp: Any) -> None:
         from proxsuite import proxqp
@@ -180,6 +228,7 @@ class ProxQPSolver(QPSolver):
         """Build or update the solver with ``p``. The initial-guess mode must be set before
         ``update``: switching it from cold to warm after an update leaves ProxQP 0.8 in a
         state where the next solve runs to ``max_iter`` (1.5 million inner iterations)."""
+        start = time.perf_counter()
         from proxsuite import proxqp
 
         guess = proxqp.InitialGuess
@@ -197,6 +246,8 @@ class ProxQPSolver(QPSolver):
             self._dims = dims
             self._warm = False
             self.builds += 1
+            if self.deadline is not None:  # a (re)build is setup, once: not the tick's budget
+                self.deadline += time.perf_counter() - start
         else:
             self._qp.settings.initial_guess = mode
             self._qp.update(*self._args(p), update_preconditioner=self.update_preconditioner)
@@ -217,16 +268,16 @@ class ProxQPSolver(QPSolver):
     def solve(self, problem: QPProblem) -> QPSolution:
         p = problem
         start = time.perf_counter()
+        self.cut = False
         try:
             warm = self._warm and self._qp is not None
             self._load(p, cold=not warm)
-            solved, status = self._run()
-            iterations = int(self._qp.results.info.iter)
+            solved, status, iterations = self._budgeted_run()
             sol = self._solution(p, solved, status, iterations, time.perf_counter() - start)
-            if not sol.found and warm:
+            if not sol.found and warm and not self.cut:
                 self._load(p, cold=True)
-                solved, status = self._run()
-                iterations += int(self._qp.results.info.iter)
+                solved, status, more = self._budgeted_run()
+                iterations += more
                 sol = self._solution(p, solved, status, iterations, time.perf_counter() - start)
         except (RuntimeError, ValueError, TypeError) as exc:
             self._qp = None  # rebuild next time
@@ -349,6 +400,13 @@ class QpsolversSolver(QPSolver):
 
         p = problem
         start = time.perf_counter()
+        self.cut = self.deadline is not None and start >= self.deadline
+        if self.cut:  # no time left: not even a try (the caller falls back)
+            z0 = np.zeros(p.n)
+            return _checked(
+                p, z0, np.zeros(p.n_eq), np.zeros(p.n_in), z0, False,
+                "time budget exhausted", 0, 0.0, self.tolerances,
+            )
         rows = one_sided(p)
         P, G, A = p.H, rows.G, p.A
         if self.backend in SPARSE_BACKENDS:
