@@ -156,9 +156,9 @@ def test_generic_qp_toolkit_knows_no_robot():
     for module, deps in GRAPH.items():
         if module.startswith("coop_qp.qp") and not module.startswith("coop_qp.qp.cooperative"):
             # kernels/ are array loops that know no robot either
-            others = {
-                d for d in deps if not d.startswith(("coop_qp.qp", "coop_qp.kernels"))
-            } - {"coop_qp.exceptions"}
+            others = {d for d in deps if not d.startswith(("coop_qp.qp", "coop_qp.kernels"))} - {
+                "coop_qp.exceptions"
+            }
             assert not others, f"{module} imports {sorted(others)}"
 
 

@@ -254,4 +254,3 @@ class FastQP:
             self.g_arm[i, :n] + self.damping[i, :n] * self.qd[i, :n]
             for i, n in enumerate(self.team.dofs)
         )
-

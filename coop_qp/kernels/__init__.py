@@ -18,12 +18,12 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 _DISABLED = os.environ.get("COOP_QP_NO_JIT", "0") not in ("", "0")
 
-try:
-    if _DISABLED:
-        raise ImportError
-    import numba as _numba
-except ImportError:  # pragma: no cover - depends on the environment
-    _numba = None
+_numba: Any = None
+if not _DISABLED:
+    try:
+        import numba as _numba
+    except ImportError:  # pragma: no cover - depends on the environment
+        _numba = None
 
 JIT: bool = _numba is not None
 """True when the kernels are compiled (numba present and not disabled)."""
@@ -36,4 +36,4 @@ def jit(fn: F) -> F:
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return _numba.njit(cache=True, fastmath=False)(fn)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True)(fn)  # type: ignore[no-any-return]

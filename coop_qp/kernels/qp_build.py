@@ -18,7 +18,6 @@ import numpy as np
 from coop_qp.kernels import jit
 
 
-
 @jit
 def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -260,9 +259,9 @@ def build_qp(
             Nm = np.eye(ni) - J.T @ np.linalg.solve(JJt, J)
             target = np.empty(ni)
             for j in range(ni):
-                target[j] = posture_kp * (arm_posture[i, j] - arm_q[i, j]) - posture_kd * arm_qd[
-                    i, j
-                ]
+                target[j] = (
+                    posture_kp * (arm_posture[i, j] - arm_q[i, j]) - posture_kd * arm_qd[i, j]
+                )
             WM = w_posture * Nm
             Hp = 2.0 * Nm.T @ WM
             gp = 2.0 * WM.T @ (Nm @ target)

@@ -16,7 +16,6 @@ is evaluated on its answer and a solution is accepted only if the residuals pass
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -30,6 +29,7 @@ from coop_qp.exceptions import SolverError
 from coop_qp.qp.problem import QPProblem, QPSolution, kkt_residuals
 
 INFEASIBILITY_TOL = 1e-8  # ProxQP's eps_primal_inf / eps_dual_inf
+MIN_BUDGET_ITERATIONS = 8  # iterations a started solve always gets (outer and inner caps)
 
 
 class Backend(Enum):
@@ -105,10 +105,11 @@ class QPSolver(ABC):
     """Solves :class:`~coop_qp.qp.problem.QPProblem` instances; never raises on failure.
 
     Attributes:
-        deadline: ``time.perf_counter()`` value by which the next solve must return, or
-            None (no time budget). A solver that can bound its iterations does so from its
-            measured time per iteration; past the deadline it returns at once, not found
-            (:attr:`cut` says whether the last solve was cut short or skipped).
+        deadline: ``time.perf_counter()`` value by which the next solve should return, or
+            None (no time budget). ProxQP bounds its iterations from its measured time per
+            iteration (never below :data:`MIN_BUDGET_ITERATIONS`); a qpsolvers backend
+            past the deadline returns at once, not found. :attr:`cut` says whether the
+            last solve was cut short or skipped.
     """
 
     backend: Backend
@@ -155,26 +156,24 @@ class ProxQPSolver(QPSolver):
         self._sec_per_iter = 2e-5  # running estimate [s] (budgeted iteration caps)
 
     def _iteration_caps(self) -> tuple[int, int]:
-        """(outer, inner) iteration caps that fit before :attr:`deadline`: ProxQP's own
-        ``max_iter`` and ``max_iter_in`` without one; (0, 0): no time left. A solve costs
-        up to outer x inner (inner) iterations: with ``k`` iterations left, the inner cap is
-        ``k / 4`` and the outer ``k / inner`` (a warm-started tick needs 2-6 in all, 1-2
-        per outer iteration, and is unchanged)."""
+        """(outer, inner) iteration caps for the time left before :attr:`deadline`
+        (ProxQP's own ``max_iter`` and ``max_iter_in`` without one).
+
+        With ``k`` iterations fitting in the time left (measured time per iteration), the
+        outer cap is ``k`` (at least :data:`MIN_BUDGET_ITERATIONS`) and the inner one
+        ``k / 8`` (at least 1): a warm-started tick (2-6 iterations, 1-2 per outer one) is
+        not changed by the budget, and a stage that cannot converge stops after about the
+        budget (the relaxation stages run about one inner iteration per outer one)."""
         tol = self.tolerances
         if self.deadline is None:
             return tol.max_iter, tol.max_iter_in
-        fits = int((self.deadline - time.perf_counter()) / self._sec_per_iter)
-        if fits <= 0:
-            return 0, 0
-        inner = min(tol.max_iter_in, max(1, fits // 4))
-        return min(tol.max_iter, max(1, fits // inner)), inner
+        fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
+        least = MIN_BUDGET_ITERATIONS
+        return min(tol.max_iter, max(fits, least)), min(tol.max_iter_in, max(fits // 8, 1))
 
     def _budgeted_run(self) -> tuple[bool, str, int]:
         """One solve within the deadline: (candidate, status, iterations)."""
         outer, inner = self._iteration_caps()
-        if outer == 0:
-            self.cut = True
-            return False, "time budget exhausted", 0
         s = self._qp.settings
         s.max_iter, s.max_iter_in = outer, inner
         start = time.perf_counter()
@@ -183,11 +182,11 @@ class ProxQPSolver(QPSolver):
         iterations = int(info.iter)
         tol = self.tolerances
         if (outer < tol.max_iter and status == "PROXQP_MAX_ITER_REACHED") or (
-            inner < tol.max_iter_in and iterations >= inner * max(int(info.iter_ext), 1)
+            inner < tol.max_iter_in and iterations >= inner * max(int(info.iter_ext), 1) > 1
         ):
             self.cut = True  # a lowered cap was reached
-        if iterations > 0:
-            per = (time.perf_counter() - start) / iterations
+        if iterations > 0:  # one preempted solve may at most double the estimate
+            per = min((time.perf_counter() - start) / iterations, 2.0 * self._sec_per_iter)
             self._sec_per_iter = max(0.5 * self._sec_per_iter + 0.5 * per, 1e-7)
         return solved, status, iterations
 
@@ -404,8 +403,16 @@ class QpsolversSolver(QPSolver):
         if self.cut:  # no time left: not even a try (the caller falls back)
             z0 = np.zeros(p.n)
             return _checked(
-                p, z0, np.zeros(p.n_eq), np.zeros(p.n_in), z0, False,
-                "time budget exhausted", 0, 0.0, self.tolerances,
+                p,
+                z0,
+                np.zeros(p.n_eq),
+                np.zeros(p.n_in),
+                z0,
+                False,
+                "time budget exhausted",
+                0,
+                0.0,
+                self.tolerances,
             )
         rows = one_sided(p)
         P, G, A = p.H, rows.G, p.A

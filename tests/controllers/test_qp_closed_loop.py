@@ -40,6 +40,7 @@ def heavy_qp():
     asm = assemble(load_scenario("heavy_two_panda"))
     ctrl = asm.controller
     assert isinstance(ctrl, QPController)
+    ctrl.fast = None  # the readable reference path: its tick models are recorded
     ctrl.recorder = []
     ticks: list[TickModel] = []
     original = ctrl.tick

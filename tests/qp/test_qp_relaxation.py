@@ -22,6 +22,8 @@ from coop_qp.scenario.assembly import Assembly
 
 
 def _controller(task: Assembly, cls: type[QPController] = QPController, **params: object):
+    # These tests are about the relaxation, not the time budget (tests/kernels/test_fast_qp.py).
+    params.setdefault("time_budget", 10.0)
     ctrl = cls(task.team, task.trajectory, dataclasses.replace(QPParams(), **params))
     ctrl.reset(TeamState(tuple(task.q0), tuple(np.zeros(a.nv) for a in task.arms)))
     return ctrl

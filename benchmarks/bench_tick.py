@@ -1,0 +1,330 @@
+"""Time one control tick of every controller and allocator, for 2, 4 and 8 Pandas.
+
+    python benchmarks/bench_tick.py [--json PATH] [--ticks 2000] [--arms 2,4,8]
+
+For each team (two Pandas: the ``heavy_two_panda`` task; 4 and 8 Pandas along a longer box,
+generated here by :func:`ring_task`), the joint states of a real closed-loop run are recorded first; every
+controller then replays ``--ticks`` of them after a warm-up, all in this one process, so
+ratios are taken within one run. Per row:
+
+* ``median_us``, ``p99_us``: the tick (``controller.compute``) as the runner calls it;
+* ``floor_us``: the median of what no Python implementation can avoid: the Pinocchio calls
+  of all arms, plus (QP controller) the solver's own ``solve`` call, timed inside the tick;
+* ``naive_median_us`` (QP controller): the straightforward implementation, the same QP
+  rebuilt with numpy (the reference builder) and ``qpsolvers.solve_qp`` each tick;
+* ``realtime_factor``: simulated time / wall time of a closed-loop MuJoCo run with the
+  project's runner (its logging and checks included), controller with its defaults.
+
+``path`` says which implementation ran: ``fast`` (compiled, where it covers the
+configuration) or ``reference`` (the readable code). Not a test: numbers depend on the
+machine; run it on a quiet one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from coop_qp.api import make_scene
+from coop_qp.controllers.qp import QPController
+from coop_qp.models.team import TeamState
+from coop_qp.qp.cooperative.formulation import build_problem, decode
+from coop_qp.qp.solver import ProxQPSolver
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import Scenario, load_scenario
+from coop_qp.simulation.runner import LoopSettings, run_closed_loop
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+CLOSED_FORM = ("alpha", "equal", "non_squeezing", "min_torque", "pinv", "alpha_load")
+QP_ALLOCATORS = ("qp", "qp_minimax")
+
+
+def ring_task(n_arms: int) -> str:
+    """A task file: ``n_arms`` Pandas, half on each long side of a box 0.3 m per pair of
+    arms long, 1.5 kg per arm, the heavy task's grasps (hand z into the box) and motion."""
+    per_side = n_arms // 2
+    length = 0.3 * per_side
+    robots = []
+    for k in range(n_arms):
+        side = -1.0 if k % 2 == 0 else 1.0
+        xo = -length / 2 + 0.15 + 0.3 * (k // 2)
+        robots.append(
+            f'[[robots]]\nname = "panda{k}"\nmodel = "panda"\n'
+            f"base = {{ xyz = [{xo:.4f}, {0.5 * side:.4f}, 0.0], rpy = [0.0, 0.0, 0.0] }}\n"
+            f"grasp = {{ xyz = [{xo:.4f}, {0.15 * side:.4f}, 0.0], "
+            f"rpy = [{1.5708 * side}, 0.0, 0.0] }}\n"
+        )
+    return (
+        f'name = "line_{n_arms}_panda"\nduration = 2.5\ndt = 0.001\n'
+        f"[object]\nmass = {1.5 * n_arms}\nsize = [{length}, 0.3, 0.2]\ncom = [0.0, 0.0, 0.0]\n"
+        "pose = { xyz = [0.45, 0.0, 0.35], rpy = [0.0, 0.0, 0.0] }\n"
+        + "\n".join(robots)
+        + '\n[trajectory]\ntype = "min_jerk"\n'
+        "displacement = { xyz = [0.1, 0.0, 0.08], rpy = [0.0, 0.0, 0.1] }\n"
+        "start = 0.3\ntime = 1.5\n"
+        '[controller]\ntype = "qp"\nallocator = "alpha"\n'
+    )
+
+
+def scenario_for(n_arms: int, tmp: Path) -> Scenario:
+    if n_arms == 2:
+        return load_scenario("heavy_two_panda")
+    path = tmp / f"line_{n_arms}_panda.toml"
+    path.write_text(ring_task(n_arms))
+    return load_scenario(path)
+
+
+def with_controller(sc: Scenario, controller: str, allocator: str | None = None) -> Scenario:
+    """The scenario with another controller type (its defaults) and allocator."""
+    ctl = sc.controller
+    if controller != ctl.type:
+        from coop_qp.controllers.registry import controller_entry
+
+        ctl = dataclasses.replace(
+            ctl, type=controller, params=controller_entry(controller).params()
+        )
+    if allocator is not None:
+        ctl = dataclasses.replace(ctl, allocator=allocator)
+    return dataclasses.replace(sc, controller=ctl)
+
+
+def record(sc: Scenario, ticks: int) -> tuple[list[float], list[TeamState], float]:
+    """States of a closed-loop run with the QP controller, and its real-time factor."""
+    a = assemble(sc)
+    scene = make_scene(a)
+    duration = (ticks + 200) * sc.dt
+    start = time.perf_counter()
+    log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
+    wall = time.perf_counter() - start
+    if log.status != "ok":
+        raise RuntimeError(f"{sc.name}: the recording run ended with {log.status}")
+    states = [
+        TeamState(tuple(q[k] for q in log.q), tuple(qd[k] for qd in log.qd))
+        for k in range(log.ticks)
+    ]
+    return [float(x) for x in log.t], states, duration / wall
+
+
+def realtime_factor(sc: Scenario, duration: float) -> float:
+    a = assemble(sc)
+    scene = make_scene(a)
+    start = time.perf_counter()
+    log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
+    wall = time.perf_counter() - start
+    return log.t.size * sc.dt / wall
+
+
+def replay(
+    fn: Callable[[float, TeamState], object], times: list[float], states: list[TeamState], n: int
+) -> np.ndarray:
+    """Per-tick wall times [us] of ``fn`` over ``n`` recorded states after 200 warm-up ticks."""
+    for k in range(200):
+        fn(times[k], states[k])
+    out = np.empty(n)
+    for j in range(n):
+        k = 200 + j % (len(states) - 200)
+        start = time.perf_counter()
+        fn(times[k], states[k])
+        out[j] = time.perf_counter() - start
+    return out * 1e6
+
+
+def pinocchio_floor(sc: Scenario, states: list[TeamState], n: int) -> float:
+    """Median [us] of the Pinocchio calls of all arms (terms, frame kinematics) per tick."""
+    arms = assemble(sc).arms
+    out = np.empty(n)
+    for j in range(n):
+        s = states[200 + j % (len(states) - 200)]
+        start = time.perf_counter()
+        for a, q, qd in zip(arms, s.q, s.qd, strict=True):
+            pin.computeAllTerms(a.model, a.data, q, qd)
+            pin.updateFramePlacement(a.model, a.data, a.ee_frame)
+            pin.getFrameClassicalAcceleration(a.model, a.data, a.ee_frame, _LWA)
+            pin.getFrameVelocity(a.model, a.data, a.ee_frame, _LWA)
+            pin.getFrameJacobian(a.model, a.data, a.ee_frame, _LWA)
+        out[j] = time.perf_counter() - start
+    return float(np.median(out) * 1e6)
+
+
+class SolveTimer:
+    """Times ProxQP's own ``solve`` calls inside a controller's ticks."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._orig = ProxQPSolver._run
+
+    def __enter__(self) -> SolveTimer:
+        timer = self
+
+        def run(solver: ProxQPSolver) -> tuple[bool, str]:
+            start = time.perf_counter()
+            out = timer._orig(solver)
+            timer.seconds += time.perf_counter() - start
+            return out
+
+        ProxQPSolver._run = run  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        ProxQPSolver._run = self._orig  # type: ignore[method-assign]
+
+
+def naive_qp(ctrl: QPController) -> Callable[[float, TeamState], object]:
+    """The straightforward tick: numpy rebuild of the same QP + ``qpsolvers.solve_qp``."""
+    import qpsolvers
+
+    def tick(t: float, state: TeamState) -> object:
+        model = ctrl.tick(t, state)
+        p = build_problem(ctrl.layout, model, ctrl.settings)
+        G = np.vstack([p.C, -p.C])
+        h = np.concatenate([p.u, -p.l])
+        x = qpsolvers.solve_qp(p.H, p.g, G, h, p.A, p.b, solver="proxqp", eps_abs=1e-9)
+        return decode(ctrl.layout, model, x).torques
+
+    return tick
+
+
+def row(controller: str, allocator: str | None, arms: int, us: np.ndarray, **kw: Any) -> dict:
+    out = {
+        "controller": controller,
+        "allocator": allocator,
+        "arms": arms,
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "floor_us": None,
+        "naive_median_us": None,
+        "realtime_factor": None,
+    }
+    out.update(kw)
+    return out
+
+
+def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list[dict]:
+    rows: list[dict] = []
+    sc = scenario_for(n_arms, tmp)
+    times, states, _ = record(with_controller(sc, "qp"), ticks)
+    pin_floor = pinocchio_floor(sc, states, ticks)
+    rows.append(row("pinocchio", None, n_arms, np.array([pin_floor]), path="floor"))
+    # QP controller: fast path (where it applies), reference path, naive implementation.
+    for path in ("fast", "reference"):
+        ctrl = assemble(with_controller(sc, "qp")).controller
+        assert isinstance(ctrl, QPController)
+        if path == "reference":
+            ctrl.fast = None
+        elif ctrl.fast is None:
+            continue
+        ctrl.reset(states[0])
+        with SolveTimer() as timer:
+            us = replay(ctrl.compute, times, states, ticks)
+        solve_us = timer.seconds / (ticks + 200) * 1e6
+        kw: dict[str, Any] = {"floor_us": pin_floor + solve_us, "path": path}
+        if path == "fast" or ctrl.fast_refusal is not None:
+            ref = assemble(with_controller(sc, "qp")).controller
+            assert isinstance(ref, QPController)
+            ref.reset(states[0])
+            kw["naive_median_us"] = float(np.median(replay(naive_qp(ref), times, states, ticks)))
+            kw["realtime_factor"] = realtime_factor(with_controller(sc, "qp"), closed_loop_s)
+        rows.append(row("qp", None, n_arms, us, **kw))
+    # The augmented-object controller with every allocator.
+    for alloc in CLOSED_FORM + QP_ALLOCATORS:
+        ctrl = assemble(with_controller(sc, "augmented_object", alloc)).controller
+        ctrl.reset(states[0])
+        us = replay(ctrl.compute, times, states, ticks)
+        kw = {"floor_us": pin_floor, "path": "reference"}
+        if alloc == "alpha":
+            kw["realtime_factor"] = realtime_factor(
+                with_controller(sc, "augmented_object", alloc), closed_loop_s
+            )
+        rows.append(row("augmented_object", alloc, n_arms, us, **kw))
+    if n_arms == 2:
+        ctrl = assemble(with_controller(sc, "qp_minimax")).controller
+        ctrl.reset(states[0])
+        rows.append(
+            row(
+                "qp_minimax",
+                None,
+                2,
+                replay(ctrl.compute, times, states, ticks),
+                floor_us=pin_floor,
+                path="reference",
+            )  # fmt: skip
+        )
+        ad = load_scenario("adaptive_two_panda")
+        a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
+        ctrl = assemble(ad).controller
+        ctrl.reset(a_states[0])
+        rows.append(
+            row(
+                "adaptive",
+                None,
+                2,
+                replay(ctrl.compute, a_times, a_states, ticks),
+                floor_us=pin_floor,
+                path="reference",
+                realtime_factor=realtime_factor(ad, closed_loop_s),
+            )  # fmt: skip
+        )
+    return rows
+
+
+def cpu_name() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def fmt(v: float | None, digits: int = 0) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--arms", default="2,4,8")
+    parser.add_argument("--closed-loop", type=float, default=1.0, help="closed-loop run [s]")
+    args = parser.parse_args()
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (int(x) for x in args.arms.split(",")):
+            try:
+                rows += bench_team(n, args.ticks, Path(tmp), args.closed_loop)
+            except Exception as exc:  # noqa: BLE001 - report, keep the other teams' rows
+                print(f"{n} arms: {type(exc).__name__}: {exc}")
+    print(f"CPU: {cpu_name()}, {len(__import__('os').sched_getaffinity(0))} cores available")
+    print(
+        "| controller | allocator | arms | path | median [us] | p99 [us] | floor [us] | "
+        "tick/floor | naive [us] | naive/tick | real time x |\n"
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"
+    )
+    for r in rows:
+        floor, naive = r["floor_us"], r["naive_median_us"]
+        print(
+            f"| {r['controller']} | {r['allocator'] or '-'} | {r['arms']} | {r.get('path')} | "
+            f"{r['median_us']:.0f} | {r['p99_us']:.0f} | {fmt(floor)} | "
+            f"{fmt(r['median_us'] / floor if floor else None, 1)} | {fmt(naive)} | "
+            f"{fmt(naive / r['median_us'] if naive else None, 2)} | "
+            f"{fmt(r['realtime_factor'], 2)} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
