@@ -99,7 +99,7 @@ class QPParams(ObjectTracking):
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
     time_budget: float = param(
-        1e-3,
+        0.05,
         unit="s",
         positive=True,
         help="wall time the QP and its relaxation may spend per tick: they stop there and "
