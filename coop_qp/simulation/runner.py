@@ -19,6 +19,7 @@ from coop_qp.controllers.controller import Controller
 from coop_qp.exceptions import CoopQPError, InputError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
+from coop_qp.simulation.fast_readout import StepMeasurements, step_readout_for
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import Progress, RunObserver
@@ -40,6 +41,27 @@ def _se3_matrix(p: pin.SE3) -> np.ndarray:
     return np.asarray(p.homogeneous)
 
 
+def measure_step(scene: Scene) -> StepMeasurements:
+    """The readable per-step read-out: weld wrenches, grasp points, their non-squeezing
+    split (skipped for non-finite wrenches) and the divergence figures."""
+    wrenches = scene.grasp_wrenches()
+    points = scene.grasp_points()
+    finite = bool(np.all(np.isfinite(wrenches)))
+    internal = (
+        split_wrenches(wrenches, points).internal if finite else np.full_like(wrenches, np.nan)
+    )
+    d = scene.data
+    return StepMeasurements(
+        wrenches=wrenches,
+        points=points,
+        internal=internal,
+        wrenches_finite=finite,
+        state_finite=bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))),
+        speed=max(float(np.max(np.abs(d.qvel[dofs]))) for dofs in scene.arm_dofs),
+        violation=scene.weld_violation(),
+    )
+
+
 def run_closed_loop(
     scene: Scene,
     controller: Controller,
@@ -49,6 +71,7 @@ def run_closed_loop(
     allocator: str = "",
     observers: Sequence[RunObserver] = (),
     progress: Progress | None = None,
+    fast_readout: bool = True,
 ) -> RunLog:
     """Simulate with ``controller`` in the loop at every MuJoCo step.
 
@@ -59,6 +82,9 @@ def run_closed_loop(
         settings: duration and divergence thresholds.
         observers: objects with ``on_start``, ``on_tick``, ``on_end`` (e.g. the live viewer).
         progress: an object with ``update(n)`` (e.g. a tqdm bar), or None.
+        fast_readout: the compiled per-step read-out where it covers the scene
+            (:mod:`coop_qp.simulation.fast_readout`); False: the readable one
+            (:func:`measure_step`), same numbers to 1e-12 (tested).
 
     Returns:
         The log of every completed tick; ``status`` is "ok" or says what went wrong.
@@ -95,6 +121,7 @@ def run_closed_loop(
         obs.on_start(arms, scene.object.size, grasps)
 
     status = "ok"
+    fast = step_readout_for(scene) if fast_readout else None
     wrenches = scene.grasp_wrenches()
     state = TeamState(
         q=tuple(scene.arm_state(i)[0] for i in range(n)),
@@ -125,11 +152,11 @@ def run_closed_loop(
         scene.step()
 
         # The constraint forces of this step act between the state of this tick and the next.
-        wrenches = scene.grasp_wrenches()
-        if not np.all(np.isfinite(wrenches)):
+        meas = fast.read() if fast is not None else measure_step(scene)
+        wrenches = meas.wrenches
+        if not meas.wrenches_finite:
             status = f"diverged at t = {scene.time:.4f} s: non-finite weld wrenches"
             break
-        split = split_wrenches(wrenches, scene.grasp_points())
         t_log[k] = t
         for i in range(n):
             q_log[i][k], qd_log[i][k] = states[i]
@@ -137,7 +164,7 @@ def run_closed_loop(
         pose_log[k] = _se3_matrix(pose)
         desired_log[k] = _se3_matrix(out.reference.pose)
         wrench_log[k] = wrenches
-        internal_log[k] = split.internal
+        internal_log[k] = meas.internal
         for key, value in out.info.items():
             arr = np.atleast_1d(np.asarray(value, dtype=float))
             if key not in extra:
@@ -146,21 +173,18 @@ def run_closed_loop(
                 extra[key][k] = arr
         done = k + 1
         for obs in observers:
-            obs.on_tick(t, [s[0] for s in states], pose, wrenches, split.internal, torques, limits)
+            obs.on_tick(t, [s[0] for s in states], pose, wrenches, meas.internal, torques, limits)
         if progress is not None:
             progress.update(1)
 
-        qvel = scene.data.qvel
-        if not (np.all(np.isfinite(scene.data.qpos)) and np.all(np.isfinite(qvel))):
+        if not meas.state_finite:
             status = f"diverged at t = {scene.time:.4f} s: non-finite state"
             break
-        speed = max(float(np.max(np.abs(qvel[d]))) for d in scene.arm_dofs)
-        if speed > settings.max_joint_speed:
-            status = f"diverged at t = {scene.time:.4f} s: joint speed {speed:.1f} rad/s"
+        if meas.speed > settings.max_joint_speed:
+            status = f"diverged at t = {scene.time:.4f} s: joint speed {meas.speed:.1f} rad/s"
             break
-        violation = scene.weld_violation()
-        if violation > settings.max_weld_violation:
-            status = f"diverged at t = {scene.time:.4f} s: weld residual {violation:.3g}"
+        if meas.violation > settings.max_weld_violation:
+            status = f"diverged at t = {scene.time:.4f} s: weld residual {meas.violation:.3g}"
             break
 
     for obs in observers:
