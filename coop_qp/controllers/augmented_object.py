@@ -31,6 +31,7 @@ import numpy as np
 from coop_qp.allocators import AllocationProblem, Allocator
 from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_augmented import fast_augmented_path
 from coop_qp.controllers.gains import NullSpacePosture, ObjectTracking
 from coop_qp.models.augmented_object import (
     augmented_object,
@@ -96,6 +97,10 @@ class AugmentedObjectController(Controller):
         self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
         self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
         self.q_posture = [a.home for a in team.arms]
+        # The compiled tick where it covers this configuration (docs/performance.md).
+        self.fast, self.fast_refusal = fast_augmented_path(
+            self, AugmentedObjectController, AugmentedObjectParams
+        )
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
@@ -166,6 +171,10 @@ class AugmentedObjectController(Controller):
         )
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
+        if self.fast is not None and self.fast.covers(self):
+            out = self.fast.compute(t, state)
+            if out is not None:
+                return out
         cmd, ref, _ = self.object_command(t, state)
         allocation = self.allocator.allocate(cmd.problem)
         torques = self.joint_torques(cmd, allocation.wrenches)
