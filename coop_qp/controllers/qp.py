@@ -33,9 +33,10 @@ from coop_qp.qp.cooperative.formulation import (
 )
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
+from coop_qp.qp.daqp_solver import make_direct_solver
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances, make_solver
+from coop_qp.qp.solver import Backend, Tolerances
 
 if TYPE_CHECKING:
     pass
@@ -170,7 +171,7 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances))
+        self.solver = RelaxingSolver(lambda: make_direct_solver(p.solver, tolerances))
         self.q_posture = [a.home for a in team.arms]
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))

@@ -1,0 +1,63 @@
+"""DAQP called directly against ProxQP and against DAQP through qpsolvers, its multipliers
+through the KKT check, box bounds, infeasibility and the time budget."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from test_qp_solver import SETS, _infeasible_qp, load_set
+
+from coop_qp.qp.daqp_solver import DaqpSolver, make_direct_solver
+from coop_qp.qp.problem import QPProblem
+from coop_qp.qp.solver import Backend, ProxQPSolver, QpsolversSolver, make_solver
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_direct_daqp_agrees_with_proxqp_and_qpsolvers(name: str) -> None:
+    """On every recorded QP the direct call is accepted by the KKT check and gives
+    qpsolvers' DAQP answer to 1e-9 and ProxQP's torques to 1e-6 relative."""
+    recorded = load_set(name)
+    direct, via, prox = DaqpSolver(), make_solver(Backend.DAQP), ProxQPSolver()
+    worst = 0.0
+    for k, p in enumerate(recorded.problems):
+        s = direct.solve(p)
+        assert s.found, s.status
+        r = via.solve(p)
+        assert np.max(np.abs(s.x - r.x)) <= 1e-9 * max(1.0, float(np.max(np.abs(r.x))))
+        tau, tau_ref = recorded.torques(k, s.x), recorded.torques(k, prox.solve(p).x)
+        worst = max(worst, float(np.max(np.abs(tau - tau_ref)) / np.max(np.abs(tau_ref))))
+    assert worst < 1e-6
+
+
+def test_direct_daqp_box_and_infeasible() -> None:
+    """Box bounds are honoured (their multipliers pass the KKT check); an infeasible QP is
+    reported, not raised."""
+    p = QPProblem(
+        H=np.eye(2), g=np.array([1.0, 1.0]), A=np.zeros((0, 2)), b=np.zeros(0),
+        C=np.array([[1.0, 1.0]]), l=np.array([-10.0]), u=np.array([10.0]),
+        lb=np.array([0.2, -np.inf]), ub=np.array([np.inf, -0.5]),
+    )  # fmt: skip
+    s = DaqpSolver().solve(p)
+    assert s.found, s.status
+    np.testing.assert_allclose(s.x, [0.2, -1.0], atol=1e-12)
+    np.testing.assert_allclose(s.z_box, [-1.2, 0.0], atol=1e-12)
+    bad = DaqpSolver().solve(_infeasible_qp())
+    assert not bad.found and bad.status
+
+
+def test_direct_daqp_past_deadline_is_cut() -> None:
+    """A solve that starts past the deadline is not tried and says so."""
+    solver = DaqpSolver()
+    solver.deadline = time.perf_counter() - 1.0
+    s = solver.solve(_infeasible_qp())
+    assert solver.cut and not s.found and s.status == "time budget exhausted"
+
+
+def test_make_direct_solver() -> None:
+    """DAQP is the direct solver; every other backend is make_solver's."""
+    assert isinstance(make_direct_solver("daqp"), DaqpSolver)
+    assert isinstance(make_direct_solver(Backend.DAQP), DaqpSolver)
+    assert isinstance(make_direct_solver(Backend.PROXQP), ProxQPSolver)
+    assert isinstance(make_direct_solver("quadprog"), QpsolversSolver)
