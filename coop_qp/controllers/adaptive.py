@@ -44,6 +44,7 @@ import pinocchio as pin
 from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
 from coop_qp.arms.operational import effector_terms
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_adaptive import fast_adaptive_path
 from coop_qp.controllers.gains import NullSpacePosture, PassiveCompensation
 from coop_qp.models.augmented_object import null_space_projector
 from coop_qp.models.closed_chain import OperationalInertiaRate, hand_maps
@@ -255,6 +256,8 @@ class AdaptiveController(Controller):
         self.force_integral = np.zeros(12)
         self._t_prev: float | None = None
         self.last: AdaptiveCommand | None = None
+        # The compiled tick where it covers this configuration (docs/performance.md).
+        self.fast, self.fast_refusal = fast_adaptive_path(self, AdaptiveController, AdaptiveParams)
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
@@ -268,6 +271,13 @@ class AdaptiveController(Controller):
         return ref.pose * self.team.grasps[0], nu_d, a_d
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
+        if self.fast is not None and self.fast.covers(self):
+            done = self.fast.compute(t, state)
+            if done is not None:
+                out, c = done
+                sr = SlidingReference(c.sr[0], c.sr[1], c.sr[2], c.sr[3])
+                self.last = AdaptiveCommand(sr, c.sr[4], c.motion, c.u_f)
+                return out
         p = self.params
         team = self.team
         dt = 0.0 if self._t_prev is None else t - self._t_prev

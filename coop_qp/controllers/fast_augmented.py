@@ -248,8 +248,11 @@ class FastAugmented:
         ref = self.trajectory(t)
         R = pose.rotation
         rot_error = pin.log3(ref.pose.rotation @ R.T)
-        status = self._kernel(R, pose.translation, ref.pose.rotation, ref.pose.translation,
-                              ref.twist, ref.acceleration, rot_error)  # fmt: skip
+        # Rotations as C-ordered arrays (Pinocchio's are Fortran-ordered: another signature).
+        c = np.ascontiguousarray
+        status = self._kernel(c(R), pose.translation, c(ref.pose.rotation),
+                              ref.pose.translation, ref.twist, ref.acceleration,
+                              rot_error)  # fmt: skip
         if status != OK:
             return None
         torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.dofs_list))
