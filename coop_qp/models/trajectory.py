@@ -141,15 +141,32 @@ class SumOfSines(Trajectory):
         s, ds, _ = self._coords(t)
         return pin.Jexp3(-s[3:]) @ ds[3:]  # J_l(theta) = J_r(-theta)
 
+    def _coords_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_coords` at several times at once, (T, 6) each: the same elementwise
+        operations and the same reductions (bit for bit, tested), one numpy call each."""
+        w = 2 * np.pi * self.frequencies
+        wt = w[None] * times[:, None, None]
+        sin, cos = np.sin(wt), np.cos(wt)
+        s = (self.amplitudes * sin).sum(axis=2)
+        ds = (self.amplitudes * w * cos).sum(axis=2)
+        dds = -(self.amplitudes * w * w * sin).sum(axis=2)
+        if self.ramp > 0:
+            prof = np.array([min_jerk_profile(float(x) / self.ramp) for x in times])
+            x, dx, ddx = prof[:, :1], prof[:, 1:2] / self.ramp, prof[:, 2:] / self.ramp**2
+            s, ds, dds = x * s, dx * s + x * ds, ddx * s + 2 * dx * ds + x * dds
+        return s, ds, dds
+
     def __call__(self, t: float) -> Reference:
-        s, ds, dds = self._coords(t)
+        h = 1e-6
+        # t, t + h, t - h in one pass (omega_dot is omega's central difference).
+        s3, ds3, dds3 = self._coords_at(np.array([t, t + h, t - h]))
+        s, ds, dds = s3[0], ds3[0], dds3[0]
         R = pin.exp3(s[3:]) @ self.start_pose.rotation
         pose = pin.SE3(R, self.start_pose.translation + s[:3])
-        h = 1e-6
-        omega = self._omega(t)
-        omega_dot = (self._omega(t + h) - self._omega(t - h)) / (2 * h)
+        omegas = [pin.Jexp3(-s3[k, 3:]) @ ds3[k, 3:] for k in range(3)]  # J_l = J_r(-theta)
+        omega_dot = (omegas[1] - omegas[2]) / (2 * h)
         return Reference(
-            pose, np.concatenate([ds[:3], omega]), np.concatenate([dds[:3], omega_dot])
+            pose, np.concatenate([ds[:3], omegas[0]]), np.concatenate([dds[:3], omega_dot])
         )
 
 

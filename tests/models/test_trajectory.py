@@ -64,3 +64,24 @@ def test_sines_start_at_rest_and_hold_is_still():
     assert np.allclose(ref.twist, 0) and np.allclose(ref.acceleration, 0)
     h = Hold(START)(3.0)
     assert np.allclose(h.twist, 0) and np.allclose(h.pose.homogeneous, START.homogeneous)
+
+
+def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
+    """``SumOfSines`` evaluates t, t + h, t - h in one vectorised pass: the reference equals,
+    bit for bit, the one built from ``_coords`` and ``_omega`` time by time."""
+    traj = SumOfSines(
+        pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, 0.0, 0.3])),
+        np.array([[0.05, 0.01], [0.04, 0.0], [0.03, 0.02], [0.1, 0.0], [0.0, 0.05], [0.2, 0.1]]),
+        np.array([[0.37, 1.1], [0.53, 0.2], [0.71, 0.9], [0.29, 0.4], [0.41, 0.6], [0.6, 1.3]]),
+        ramp=1.0,
+    )
+    h = 1e-6
+    for t in np.linspace(-0.1, 2.5, 131):
+        ref = traj(t)
+        s, ds, dds = traj._coords(t)
+        omega_dot = (traj._omega(t + h) - traj._omega(t - h)) / (2 * h)
+        R = pin.exp3(s[3:]) @ traj.start_pose.rotation
+        assert np.array_equal(ref.pose.rotation, R)
+        assert np.array_equal(ref.pose.translation, traj.start_pose.translation + s[:3])
+        assert np.array_equal(ref.twist, np.concatenate([ds[:3], traj._omega(t)]))
+        assert np.array_equal(ref.acceleration, np.concatenate([dds[:3], omega_dot]))
