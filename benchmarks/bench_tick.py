@@ -40,6 +40,7 @@ from coop_qp.api import make_scene
 from coop_qp.controllers.qp import QPController
 from coop_qp.models.team import TeamState
 from coop_qp.qp.cooperative.formulation import build_problem, decode
+from coop_qp.qp.daqp_solver import DaqpSolver
 from coop_qp.qp.solver import ProxQPSolver
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import Scenario, load_scenario
@@ -158,11 +159,13 @@ def pinocchio_floor(sc: Scenario, states: list[TeamState], n: int) -> float:
 
 
 class SolveTimer:
-    """Times ProxQP's own ``solve`` calls inside a controller's ticks."""
+    """Times the solver's own call inside a controller's ticks: ProxQP's ``solve`` (via
+    ``ProxQPSolver._run``) and the ``daqp.solve`` call of :class:`DaqpSolver`."""
 
     def __init__(self) -> None:
         self.seconds = 0.0
         self._orig = ProxQPSolver._run
+        self._orig_daqp = DaqpSolver.solve
 
     def __enter__(self) -> SolveTimer:
         timer = self
@@ -173,11 +176,27 @@ class SolveTimer:
             timer.seconds += time.perf_counter() - start
             return out
 
+        def solve_daqp(solver: DaqpSolver, problem: Any) -> Any:
+            inner = solver._solve
+            if not getattr(inner, "timed", False):
+
+                def timed(*args: Any, **kw: Any) -> Any:
+                    start = time.perf_counter()
+                    out = inner(*args, **kw)
+                    timer.seconds += time.perf_counter() - start
+                    return out
+
+                timed.timed = True  # type: ignore[attr-defined]
+                solver._solve = timed
+            return timer._orig_daqp(solver, problem)
+
         ProxQPSolver._run = run  # type: ignore[method-assign]
+        DaqpSolver.solve = solve_daqp  # type: ignore[method-assign]
         return self
 
     def __exit__(self, *exc: object) -> None:
         ProxQPSolver._run = self._orig  # type: ignore[method-assign]
+        DaqpSolver.solve = self._orig_daqp  # type: ignore[method-assign]
 
 
 def naive_qp(ctrl: QPController) -> Callable[[float, TeamState], object]:
@@ -205,6 +224,7 @@ def row(controller: str, allocator: str | None, arms: int, us: np.ndarray, **kw:
         "floor_us": None,
         "naive_median_us": None,
         "realtime_factor": None,
+        "solver_us": None,
     }
     out.update(kw)
     return out
@@ -216,9 +236,18 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
     times, states, _ = record(with_controller(sc, "qp"), ticks)
     pin_floor = pinocchio_floor(sc, states, ticks)
     rows.append(row("pinocchio", None, n_arms, np.array([pin_floor]), path="floor"))
-    # QP controller: fast path (where it applies), reference path, naive implementation.
-    for path in ("fast", "reference"):
-        ctrl = assemble(with_controller(sc, "qp")).controller
+    # QP controller: fast path (where it applies), reference path, naive implementation;
+    # then the fast path with DAQP called directly (solver = "daqp").
+    qp_sc = with_controller(sc, "qp")
+    daqp_sc = dataclasses.replace(
+        qp_sc,
+        controller=dataclasses.replace(
+            qp_sc.controller, params=dataclasses.replace(qp_sc.controller.params, solver="daqp")
+        ),
+    )
+    for name, path, s in (("qp", "fast", qp_sc), ("qp", "reference", qp_sc),
+                          ("qp (daqp)", "fast", daqp_sc)):  # fmt: skip
+        ctrl = assemble(s).controller
         assert isinstance(ctrl, QPController)
         if path == "reference":
             ctrl.fast = None
@@ -228,21 +257,26 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         with SolveTimer() as timer:
             us = replay(ctrl.compute, times, states, ticks)
         solve_us = timer.seconds / (ticks + 200) * 1e6
-        kw: dict[str, Any] = {"floor_us": pin_floor + solve_us, "path": path}
+        kw: dict[str, Any] = {"floor_us": pin_floor + solve_us, "path": path, "solver_us": solve_us}
         if path == "fast" or ctrl.fast_refusal is not None:
-            ref = assemble(with_controller(sc, "qp")).controller
+            ref = assemble(qp_sc).controller
             assert isinstance(ref, QPController)
             ref.reset(states[0])
             kw["naive_median_us"] = float(np.median(replay(naive_qp(ref), times, states, ticks)))
-            kw["realtime_factor"] = realtime_factor(with_controller(sc, "qp"), closed_loop_s)
-        rows.append(row("qp", None, n_arms, us, **kw))
+            kw["realtime_factor"] = realtime_factor(s, closed_loop_s)
+        rows.append(row(name, None, n_arms, us, **kw))
     # The augmented-object controller with every allocator.
-    for alloc in CLOSED_FORM + QP_ALLOCATORS:
+    for alloc, path in [(a, "fast") for a in CLOSED_FORM + QP_ALLOCATORS] + [
+        ("alpha", "reference")
+    ]:
         ctrl = assemble(with_controller(sc, "augmented_object", alloc)).controller
+        if path == "reference":
+            ctrl.fast = None  # type: ignore[attr-defined]
         ctrl.reset(states[0])
         us = replay(ctrl.compute, times, states, ticks)
-        kw = {"floor_us": pin_floor, "path": "reference"}
-        if alloc == "alpha":
+        fast = getattr(ctrl, "fast", None) is not None
+        kw = {"floor_us": pin_floor, "path": "fast" if fast else "reference"}
+        if alloc == "alpha" and fast:
             kw["realtime_factor"] = realtime_factor(
                 with_controller(sc, "augmented_object", alloc), closed_loop_s
             )
@@ -262,19 +296,24 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         )
         ad = load_scenario("adaptive_two_panda")
         a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
-        ctrl = assemble(ad).controller
-        ctrl.reset(a_states[0])
-        rows.append(
-            row(
-                "adaptive",
-                None,
-                2,
-                replay(ctrl.compute, a_times, a_states, ticks),
-                floor_us=pin_floor,
-                path="reference",
-                realtime_factor=realtime_factor(ad, closed_loop_s),
-            )  # fmt: skip
-        )
+        for path in ("fast", "reference"):
+            ctrl = assemble(ad).controller
+            if path == "reference":
+                ctrl.fast = None  # type: ignore[attr-defined]
+            elif getattr(ctrl, "fast", None) is None:
+                continue
+            ctrl.reset(a_states[0])
+            rows.append(
+                row(
+                    "adaptive",
+                    None,
+                    2,
+                    replay(ctrl.compute, a_times, a_states, ticks),
+                    floor_us=pin_floor,
+                    path=path,
+                    realtime_factor=realtime_factor(ad, closed_loop_s) if path == "fast" else None,
+                )  # fmt: skip
+            )
     return rows
 
 

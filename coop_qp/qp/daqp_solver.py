@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from coop_qp.exceptions import SolverError
 from coop_qp.qp.problem import QPProblem, QPSolution
 from coop_qp.qp.solver import (
     BACKEND_SETTINGS,
@@ -41,7 +42,13 @@ class DaqpSolver(QPSolver):
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         super().__init__(tolerances)
-        import daqp
+        try:
+            import daqp
+        except ImportError:
+            raise SolverError(
+                "QP backend 'daqp' is not installed. Install it with 'pip install "
+                "coop_qp[solvers]'."
+            ) from None
 
         self._solve = daqp.solve
         self._settings = BACKEND_SETTINGS[Backend.DAQP]
