@@ -32,7 +32,6 @@ from coop_qp.kernels.adaptive import (
     adaptive_tick,
 )
 from coop_qp.models.grasp import InternalSplit, MotionSplitRule
-from coop_qp.models.regressor import inertial_from_parameters
 from coop_qp.models.rigid_object import GRAVITY
 from coop_qp.models.team import TeamState
 
@@ -86,8 +85,6 @@ class AdaptiveController(Protocol):
     theta: np.ndarray
     force_integral: np.ndarray
     _t_prev: float | None
-
-    def desired_hand(self, ref: Any) -> tuple[pin.SE3, np.ndarray, np.ndarray]: ...
 
 
 class Intermediates(NamedTuple):
@@ -153,6 +150,10 @@ class FastAdaptive:
         self.taubar[self.taubar == 0.0] = 1.0  # padding only: never read for a real joint
         self.limits = [a.limits.torque for a in team.arms]
         self.grasp_inv0 = team.grasps[0].inverse()
+        # Hand 1 in the object frame (AdaptiveController.desired_hand).
+        self.grasp_1 = team.grasps[0].translation.copy()
+        self.grasp_1_R = team.grasps[0].rotation.copy()
+        self.ratio = np.zeros(1)
         self.gravity = np.array(GRAVITY, dtype=float)
         self.M = np.zeros((N, m, m))
         self.nle = np.zeros((N, m))
@@ -191,10 +192,10 @@ class FastAdaptive:
             self.J[i, :6, :6] = np.eye(6)
         self.t[1, 0] = 1.0
         eye, z3, z6 = np.eye(3), np.zeros(3), np.zeros(6)
-        self._kernel(eye, z3, z3, z6, z6, eye, z3, eye, 0.0, None, 0.0)
+        self._kernel(eye, z3, eye, z3, z6, z6, eye, z3, eye, 0.0, None, 0.0)
 
-    def _kernel(self, R_obj: np.ndarray, t_obj: np.ndarray, p_1d: np.ndarray,
-                nu_d: np.ndarray, a_d: np.ndarray, R_e: np.ndarray, log_R_e: np.ndarray,
+    def _kernel(self, R_obj: np.ndarray, t_obj: np.ndarray, Rd: np.ndarray, td: np.ndarray,
+                twd: np.ndarray, accd: np.ndarray, R_e: np.ndarray, log_R_e: np.ndarray,
                 Jlog_R_e: np.ndarray, f_d: float, wrenches: np.ndarray | None,
                 dt: float) -> int:  # fmt: skip
         ctrl, p = self.ctrl, self.params
@@ -204,14 +205,15 @@ class FastAdaptive:
             adaptive_tick(
                 self.dofs, self.M, self.nle, self.g, self.J, self.Jdot, self.twist, self.t,
                 self.C, self.dJ, self.q, self.qd, self.posture, self.damping, self.friction,
-                self.taubar, R_obj, t_obj, p_1d, nu_d, a_d, R_e, log_R_e, Jlog_R_e,
+                self.taubar, R_obj, t_obj, Rd, td, twd, accd, self.grasp_1, R_e, log_R_e,
+                Jlog_R_e,
                 np.asarray(ctrl.lam, dtype=float), np.asarray(ctrl.K_D, dtype=float),
                 np.asarray(ctrl.theta, dtype=float), self.gravity,
                 _SPLITS[p.motion_split], _INTERNAL[p.internal_split], float(f_d), w, measured,
                 np.asarray(ctrl.force_integral, dtype=float), float(dt), float(p.kf_p),
                 float(p.kf_i), float(p.null_damping), float(p.posture_gain),
                 bool(p.friction_compensation), FRICTION_VELOCITY, MAX_CONDITION, self.tau,
-                self.Y, self.sr, self.motion, self.internal, self.integral,
+                self.Y, self.sr, self.motion, self.internal, self.integral, self.ratio,
             )
         )  # fmt: skip
 
@@ -254,14 +256,14 @@ class FastAdaptive:
         assert oMf0 is not None
         obj = oMf0 * self.grasp_inv0
         ref = self.trajectory(t)
-        desired, nu_d, a_d = ctrl.desired_hand(ref)
-        R_e = oMf0.rotation @ desired.rotation.T
+        Rd = ref.pose.rotation
+        R_e = oMf0.rotation @ (Rd @ self.grasp_1_R).T  # R_1 R_1d^T (desired_hand)
         f_d = ctrl.f_d(t)
         # Rotations as C-ordered arrays (Pinocchio's are Fortran-ordered: another signature).
         c = np.ascontiguousarray
-        status = self._kernel(c(obj.rotation), obj.translation, desired.translation, nu_d,
-                              a_d, c(R_e), pin.log3(R_e), c(pin.Jlog3(R_e)), f_d,
-                              state.grasp_wrenches, dt)  # fmt: skip
+        status = self._kernel(c(obj.rotation), obj.translation, c(Rd), ref.pose.translation,
+                              ref.twist, ref.acceleration, c(R_e), pin.log3(R_e),
+                              c(pin.Jlog3(R_e)), f_d, state.grasp_wrenches, dt)  # fmt: skip
         if status != OK:
             return None
         # Commit the state the reference would have changed by now.
@@ -272,16 +274,15 @@ class FastAdaptive:
         Y = self.Y
 
         # The adaptation, as in the reference (explicit Euler, frozen when saturated).
-        ratio = max(
-            float(np.max(np.abs(tau) / limit))
-            for tau, limit in zip(torques, self.limits, strict=True)
-        )
+        ratio = float(self.ratio[0])  # max_ij |tau_ij| / taubar_ij, from the kernel
         frozen = p.freeze_when_saturated and ratio > 1.0
         if p.adaptation and dt > 0 and not frozen:
             ctrl.theta = ctrl.theta - ctrl.Gamma @ (Y.T @ sr[3]) * dt
             if p.projection:
                 ctrl.theta = ctrl.metric.project(ctrl.theta)
-        m_hat, com_hat, _ = inertial_from_parameters(ctrl.theta)
+        theta = ctrl.theta  # mass and centre of mass as inertial_from_parameters gives them
+        m_hat = float(theta[0])
+        com_hat = theta[1:4] / m_hat if m_hat != 0 else np.zeros(3)
         info: dict[str, float | np.ndarray] = {
             "theta_hat": ctrl.theta.copy(),
             "mass_hat": m_hat,

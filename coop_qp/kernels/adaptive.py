@@ -122,9 +122,11 @@ def adaptive_tick(
     taubar: np.ndarray,
     R_obj: np.ndarray,
     t_obj: np.ndarray,
-    p_1d: np.ndarray,
-    nu_d: np.ndarray,
-    a_d: np.ndarray,
+    Rd: np.ndarray,
+    td: np.ndarray,
+    twd: np.ndarray,
+    accd: np.ndarray,
+    grasp_1: np.ndarray,
     R_e: np.ndarray,
     log_R_e: np.ndarray,
     Jlog_R_e: np.ndarray,
@@ -152,6 +154,7 @@ def adaptive_tick(
     motion: np.ndarray,
     internal: np.ndarray,
     integral_out: np.ndarray,
+    tau_ratio: np.ndarray,
 ) -> int:
     """One tick for two arms: fill ``tau`` (2, m) [N m], ``Y`` (6, 10), ``sr`` (5, 6) the rows
     ``[e, nu_r, a_r, s, v]``, ``motion`` (2, 12) ``[u_m1; u_m2]`` and ``u_f``, ``internal``
@@ -161,8 +164,9 @@ def adaptive_tick(
     Arm arrays as in :func:`coop_qp.kernels.augmented.augmented_tick` at the hand frames,
     plus ``arm_C`` (2, m, m) Pinocchio's Coriolis matrix and ``arm_dJ`` (2, 6, m) the hand
     Jacobian's time derivative (world-aligned). ``R_obj, t_obj``: object pose from hand 1;
-    ``p_1d, nu_d, a_d`` hand 1's desired position, twist and acceleration; ``R_e = R_1
-    R_1d^T`` with its ``log3`` and ``Jlog3``.
+    ``Rd, td, twd, accd`` the object reference, ``grasp_1`` hand 1 in the object frame
+    [m] (hand 1's desired motion, ``desired_hand``); ``R_e = R_1 R_1d^T`` with its ``log3``
+    and ``Jlog3``. ``tau_ratio`` (1,) receives the peak ``|tau| / taubar``.
     """
     N = dofs.shape[0]
     m = arm_M.shape[1]
@@ -217,6 +221,18 @@ def adaptive_tick(
                 s += arm_J[i, a, k] * bb[k, 0]
             tmp[a] = s - arm_Jdot[i, a]
         mu[i] = _mv(Lam[i], tmp)
+
+    # -- hand 1's desired motion (desired_hand: operational_reference at grasp 1) ---------
+    rc = _mv(Rd, grasp_1)
+    p_1d = td + rc
+    wd = twd[3:6].copy()
+    dwd = accd[3:6].copy()
+    nu_d = np.empty(6)
+    nu_d[0:3] = twd[0:3] + _cross(wd, rc)
+    nu_d[3:6] = wd
+    a_d = np.empty(6)
+    a_d[0:3] = accd[0:3] + _cross(dwd, rc) + _cross(wd, _cross(wd, rc))
+    a_d[3:6] = dwd
 
     # -- sliding reference at grasp point 1 -----------------------------------------------
     tw1 = arm_twist[0]
@@ -419,6 +435,11 @@ def adaptive_tick(
                 for k in range(6):
                     s += arm_J[i, k, a] * y[k, 0]
                 tau[i, a] += friction[i, a] * np.tanh(s / friction_velocity)
+    peak = 0.0
+    for i in range(N):
+        for a in range(dofs[i]):
+            peak = max(peak, abs(tau[i, a]) / taubar[i, a])
+    tau_ratio[0] = peak
     sr[0] = e
     sr[1] = nu_r
     sr[2] = a_r

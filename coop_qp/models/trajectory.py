@@ -125,6 +125,9 @@ class SumOfSines(Trajectory):
                 f"{self.amplitudes.shape} and {self.frequencies.shape}."
             )
         self.ramp = float(ramp)
+        self._w: np.ndarray | None = None
+        self._aw: np.ndarray | None = None
+        self._aww: np.ndarray | None = None
 
     def _coords(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = 2 * np.pi * self.frequencies
@@ -144,13 +147,17 @@ class SumOfSines(Trajectory):
     def _coords_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`_coords` at several times at once, (T, 6) each: the same elementwise
         operations and the same reductions (bit for bit, tested), one numpy call each."""
-        w = 2 * np.pi * self.frequencies
+        if self._w is None:  # the same products as _coords, formed once
+            w = 2 * np.pi * self.frequencies
+            self._w, self._aw, self._aww = w, self.amplitudes * w, self.amplitudes * w * w
+        w = self._w
         wt = w[None] * times[:, None, None]
         sin, cos = np.sin(wt), np.cos(wt)
         s = (self.amplitudes * sin).sum(axis=2)
-        ds = (self.amplitudes * w * cos).sum(axis=2)
-        dds = -(self.amplitudes * w * w * sin).sum(axis=2)
-        if self.ramp > 0:
+        ds = (self._aw * cos).sum(axis=2)
+        dds = -(self._aww * sin).sum(axis=2)
+        # After the fade-in (x = 1, dx = ddx = 0) the products below change nothing.
+        if self.ramp > 0 and float(times.min()) < self.ramp:
             prof = np.array([min_jerk_profile(float(x) / self.ramp) for x in times])
             x, dx, ddx = prof[:, :1], prof[:, 1:2] / self.ramp, prof[:, 2:] / self.ramp**2
             s, ds, dds = x * s, dx * s + x * ds, ddx * s + 2 * dx * ds + x * dds
