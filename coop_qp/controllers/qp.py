@@ -10,17 +10,19 @@ again and the tick counts as failed. See ``docs/qp.md``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_qp import FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.contact import ContactPad
 from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.models.team import Team, TeamState
-from coop_qp.models.trajectory import Trajectory
+from coop_qp.models.trajectory import Reference, Trajectory
 from coop_qp.params import param
 from coop_qp.qp.cooperative.contact_constraints import ConeSettings
 from coop_qp.qp.cooperative.costs import CostWeights
@@ -33,9 +35,10 @@ from coop_qp.qp.cooperative.formulation import (
 )
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
+from coop_qp.qp.daqp_solver import make_direct_solver
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances, make_solver
+from coop_qp.qp.solver import Backend, Tolerances
 
 if TYPE_CHECKING:
     pass
@@ -127,6 +130,13 @@ class QPParams(ObjectTracking):
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
+    time_budget: float = param(
+        0.05,
+        unit="s",
+        positive=True,
+        help="wall time the QP and its relaxation may spend per tick: they stop there and "
+        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
+    )
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.internal_margin < 1.0:
@@ -207,11 +217,23 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant, team.pads)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        self.solver = RelaxingSolver(lambda: make_solver(p.solver, tolerances))
+        self.solver = RelaxingSolver(lambda: make_direct_solver(p.solver, tolerances))
         self.q_posture = [a.home for a in team.arms]
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
         self.internal_rows = independent_rows(self.internal_body)
+        # The compiled path where it covers the configuration (fast_qp.py), else None.
+        self.fast_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
+        if self.fast_refusal is None and team.has_contacts:
+            self.fast_refusal = "friction grasps (cone rows and the wrench feedback)"
+        if self.fast_refusal is None and (self.params.wrench_feedback or 0.0) > 0:
+            self.fast_refusal = "the wrench feedback on welds"
+        self.fast: FastQP | None = None
+        if self.fast_refusal is None:
+            self.fast = FastQP(
+                team, trajectory, self.settings, self.layout, self.point, self.Kp, self.Kd,
+                self.internal_body, self.internal_rows,
+            )  # fmt: skip
         self.recorder: list[QPProblem] | None = None
         self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
         self.last: RelaxedSolution | None = None
@@ -270,12 +292,14 @@ class QPController(Controller):
         )
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
+        if self.fast is not None:
+            return self._compute_fast(t, state)
         tick = self.tick(t, state)
         offset = self._update_offset(t, state)
         problem = build_problem(self.layout, tick, self.settings, offset)
         if self.recorder is not None:
             self.recorder.append(problem)
-        result = self.solver.solve(problem)
+        result = self.solver.solve(problem, time.perf_counter() + self.params.time_budget)
         self.last = result
         internal = np.full((tick.n_arms, 6), np.nan)
         planned = np.full((tick.n_arms, 6), np.nan)
@@ -292,13 +316,53 @@ class QPController(Controller):
             self._last_torques = torques
         else:
             torques = self._fallback(tick)
-        if result.level != 0:
-            self.relaxations.append((t, result.level, result.relaxed))
-        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
         ratio = max(
             float(np.max(np.abs(tau) / a.torque_limit))
             for tau, a in zip(torques, tick.arms, strict=True)
         )
+        return self._output(t, result, torques, internal, planned, ratio, tick.reference, offset)
+
+    def _compute_fast(self, t: float, state: TeamState) -> ControlOutput:
+        """:meth:`compute` by the compiled path (same QP, same solver, same outputs)."""
+        fast = self.fast
+        assert fast is not None
+        reference = fast.problem(t, state, self.q_posture)
+        problem = fast.qp()
+        if self.recorder is not None:
+            self.recorder.append(problem)
+        result = self.solver.solve(problem, time.perf_counter() + self.params.time_budget)
+        self.last = result
+        planned = np.full((self.team.n_arms, 6), np.nan)
+        if result.found:
+            torques, internal, ratio = fast.decode(result.solution.x)
+            planned = result.solution.x[self.layout.wrenches].reshape(-1, 6).copy()
+            self._last_torques = torques
+        else:
+            internal = np.full((self.team.n_arms, 6), np.nan)
+            base = self._last_torques if self._last_torques is not None else fast.fallback_base()
+            limits = [a.limits.torque for a in self.team.arms]
+            torques = tuple(np.clip(tau, -lim, lim) for tau, lim in zip(base, limits, strict=True))
+            ratio = max(
+                float(np.max(np.abs(tau) / lim)) for tau, lim in zip(torques, limits, strict=True)
+            )
+        return self._output(t, result, torques, internal, planned, ratio, reference, None)
+
+    def _output(
+        self,
+        t: float,
+        result: RelaxedSolution,
+        torques: tuple[np.ndarray, ...],
+        internal: np.ndarray,
+        planned: np.ndarray,
+        ratio: float,
+        reference: Reference,
+        offset: np.ndarray | None,
+    ) -> ControlOutput:
+        """The command and the tick's diagnostics (both paths): ``planned`` the grasp wrenches
+        of the solution (N, 6), ``offset`` the outer loop's wrench offset (None: off)."""
+        if result.level != 0:
+            self.relaxations.append((t, result.level, result.relaxed))
+        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
         info: dict[str, float | np.ndarray] = {
             "qp_iterations": float(result.iterations),
             "qp_solve_time_us": result.solve_time_us,
@@ -308,10 +372,11 @@ class QPController(Controller):
             "qp_peak_ratio": ratio,
             "qp_internal_wrench": internal,
             "qp_grasp_wrenches": planned,
+            "qp_budget_exceeded": float(result.budget_exceeded),
         }
         if offset is not None:
             info["qp_wrench_offset"] = offset.reshape(-1, 6)
-        return ControlOutput(torques=torques, reference=tick.reference, info=info)
+        return ControlOutput(torques=torques, reference=reference, info=info)
 
 
 class MinimaxQPController(QPController):
