@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.controllers.controller import Controller
+from coop_qp.arms.robot import Robot
+from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.exceptions import CoopQPError, InputError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
@@ -138,19 +139,8 @@ def run_closed_loop(
             f"duration of at least one step."
         )
     grasps = [obj_pose0.actInv(scene_hand) for scene_hand in _hand_poses(scene)]
-
-    t_log = np.zeros(ticks)
-    q_log = [np.zeros((ticks, a.nv)) for a in arms]
-    qd_log = [np.zeros((ticks, a.nv)) for a in arms]
-    tau_log = [np.zeros((ticks, a.nv)) for a in arms]
-    pose_log = np.zeros((ticks, 4, 4))
-    desired_log = np.zeros((ticks, 4, 4))
-    wrench_log = np.zeros((ticks, n, 6))
-    internal_log = np.zeros((ticks, n, 6))
-    tick_time = np.zeros(ticks)
-    extra: dict[str, np.ndarray] = {}
+    rec = _Recorder(arms, ticks)
     limits = [a.limits.torque for a in arms]
-
     for obs in observers:
         obs.on_start(arms, scene.object.size, grasps)
 
@@ -165,20 +155,9 @@ def run_closed_loop(
     controller.reset(state)
     monitor = None
     if scene.has_contacts:
-        settle_time = SETTLE_TIME if settings.settle is None else settings.settle
-        pressed = 0.5 * settle_time
-        scene.data.time = -settle_time
-        try:
-            settle(scene, controller, pressed, fixture=True)
-            # The pressed pads are the reference of the slip: a box that falls out of its
-            # pads while settling has lost its grasp at t = 0.
-            monitor = ContactMonitor(scene, ticks)
-            settle(scene, controller, settle_time - pressed, fixture=False)
-        except CoopQPError as exc:
-            status = f"controller failed while settling the grasp: {exc}"
-            ticks = 0
-            monitor = ContactMonitor(scene, ticks)
-        scene.data.time = 0.0
+        monitor, failure = _settle_grasp(scene, controller, settings, ticks)
+        if failure is not None:
+            status, ticks = failure, 0
         wrenches = scene.grasp_wrenches()
     done = 0
     for k in range(ticks):
@@ -194,7 +173,7 @@ def run_closed_loop(
         except CoopQPError as exc:
             status = f"controller failed at t = {t:.4f} s: {exc}"
             break
-        tick_time[k] = time.perf_counter() - start
+        rec.tick_time[k] = time.perf_counter() - start
         torques = out.torques
         if not all(np.all(np.isfinite(tau)) for tau in torques):
             status = f"controller returned non-finite torques at t = {t:.4f} s"
@@ -208,22 +187,9 @@ def run_closed_loop(
         if not meas.wrenches_finite:
             status = f"diverged at t = {scene.time:.4f} s: non-finite weld wrenches"
             break
-        t_log[k] = t
-        for i in range(n):
-            q_log[i][k], qd_log[i][k] = states[i]
-            tau_log[i][k] = torques[i]
-        pose_log[k] = _se3_matrix(pose)
-        desired_log[k] = _se3_matrix(out.reference.pose)
-        wrench_log[k] = wrenches
-        internal_log[k] = meas.internal
+        rec.record(k, t, states, torques, pose, out, wrenches, meas.internal)
         if monitor is not None:
             monitor.record(k, wrenches)
-        for key, value in out.info.items():
-            arr = np.atleast_1d(np.asarray(value, dtype=float))
-            if key not in extra:
-                extra[key] = np.full((ticks, *arr.shape), np.nan)
-            if extra[key].shape[1:] == arr.shape:
-                extra[key][k] = arr
         done = k + 1
         for obs in observers:
             if monitor is not None and hasattr(obs, "on_contacts"):
@@ -231,60 +197,143 @@ def run_closed_loop(
             obs.on_tick(t, [s[0] for s in states], pose, wrenches, meas.internal, torques, limits)
         if progress is not None:
             progress.update(1)
-
-        if not meas.state_finite:
-            status = f"diverged at t = {scene.time:.4f} s: non-finite state"
-            break
-        if meas.speed > settings.max_joint_speed:
-            status = f"diverged at t = {scene.time:.4f} s: joint speed {meas.speed:.1f} rad/s"
-            break
-        if meas.violation > settings.max_weld_violation:
-            status = f"diverged at t = {scene.time:.4f} s: weld residual {meas.violation:.3g}"
-            break
-        if monitor is not None:
+        failure = _failure(scene, meas, settings)
+        if failure is None and monitor is not None:
             lost = monitor.lost(k, settings.max_slip, settings.max_slip_rot)
-            if lost is not None:
-                status = f"grasp_lost at t = {scene.time:.4f} s: {lost}"
-                break
+            failure = None if lost is None else f"grasp_lost at t = {scene.time:.4f} s: {lost}"
+        if failure is not None:
+            status = failure
+            break
 
     for obs in observers:
         obs.on_end(status)
     if monitor is not None:
-        extra.update(monitor.arrays(done))
+        rec.extra.update(monitor.arrays(done))
+    return rec.log(scene, grasps, done, status, task, controller.name, allocator)
 
-    records = [
-        ArmRecord(
-            a.name,
-            a.definition.name,
-            _se3_matrix(a.base),
-            _se3_matrix(g),
-            a.limits.torque.copy(),
-            a.limits.position_lower.copy(),
-            a.limits.position_upper.copy(),
+
+def _settle_grasp(
+    scene: Scene, controller: Controller, settings: LoopSettings, ticks: int
+) -> tuple[ContactMonitor, str | None]:
+    """Friction grasps: press the pads with the object on its fixture, then hold it on the
+    pads alone, before the task's clock starts at 0; the monitor of the pads' slip (whose
+    reference is the pressed pads) and a failure status, or None."""
+    settle_time = SETTLE_TIME if settings.settle is None else settings.settle
+    pressed = 0.5 * settle_time
+    scene.data.time = -settle_time
+    failure = None
+    try:
+        settle(scene, controller, pressed, fixture=True)
+        # The pressed pads are the reference of the slip: a box that falls out of its
+        # pads while settling has lost its grasp at t = 0.
+        monitor = ContactMonitor(scene, ticks)
+        settle(scene, controller, settle_time - pressed, fixture=False)
+    except CoopQPError as exc:
+        failure = f"controller failed while settling the grasp: {exc}"
+        monitor = ContactMonitor(scene, 0)
+    scene.data.time = 0.0
+    return monitor, failure
+
+
+def _failure(scene: Scene, meas: StepMeasurements, settings: LoopSettings) -> str | None:
+    """The divergence this step shows (non-finite state, runaway joint, torn weld), or None."""
+    if not meas.state_finite:
+        return f"diverged at t = {scene.time:.4f} s: non-finite state"
+    if meas.speed > settings.max_joint_speed:
+        return f"diverged at t = {scene.time:.4f} s: joint speed {meas.speed:.1f} rad/s"
+    if meas.violation > settings.max_weld_violation:
+        return f"diverged at t = {scene.time:.4f} s: weld residual {meas.violation:.3g}"
+    return None
+
+
+class _Recorder:
+    """The run's time series, preallocated for ``ticks`` and cut to the ticks done."""
+
+    def __init__(self, arms: Sequence[Robot], ticks: int) -> None:
+        n = len(arms)
+        self.ticks = ticks
+        self.t = np.zeros(ticks)
+        self.q = [np.zeros((ticks, a.nv)) for a in arms]
+        self.qd = [np.zeros((ticks, a.nv)) for a in arms]
+        self.tau = [np.zeros((ticks, a.nv)) for a in arms]
+        self.pose = np.zeros((ticks, 4, 4))
+        self.desired = np.zeros((ticks, 4, 4))
+        self.wrenches = np.zeros((ticks, n, 6))
+        self.internal = np.zeros((ticks, n, 6))
+        self.tick_time = np.zeros(ticks)
+        self.extra: dict[str, np.ndarray] = {}
+
+    def record(
+        self,
+        k: int,
+        t: float,
+        states: Sequence[tuple[np.ndarray, np.ndarray]],
+        torques: Sequence[np.ndarray],
+        pose: pin.SE3,
+        out: ControlOutput,
+        wrenches: np.ndarray,
+        internal: np.ndarray,
+    ) -> None:
+        """Tick ``k``: the state it saw, what it commanded and what the welds measured."""
+        self.t[k] = t
+        for i, (q, qd) in enumerate(states):
+            self.q[i][k], self.qd[i][k] = q, qd
+            self.tau[i][k] = torques[i]
+        self.pose[k] = _se3_matrix(pose)
+        self.desired[k] = _se3_matrix(out.reference.pose)
+        self.wrenches[k] = wrenches
+        self.internal[k] = internal
+        for key, value in out.info.items():
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            if key not in self.extra:
+                self.extra[key] = np.full((self.ticks, *arr.shape), np.nan)
+            if self.extra[key].shape[1:] == arr.shape:
+                self.extra[key][k] = arr
+
+    def log(
+        self,
+        scene: Scene,
+        grasps: Sequence[pin.SE3],
+        done: int,
+        status: str,
+        task: str,
+        controller: str,
+        allocator: str,
+    ) -> RunLog:
+        """The :class:`RunLog` of the first ``done`` ticks."""
+        records = [
+            ArmRecord(
+                a.name,
+                a.definition.name,
+                _se3_matrix(a.base),
+                _se3_matrix(g),
+                a.limits.torque.copy(),
+                a.limits.position_lower.copy(),
+                a.limits.position_upper.copy(),
+            )
+            for a, g in zip(scene.arms, grasps, strict=True)
+        ]
+        return RunLog(
+            task=task,
+            controller=controller,
+            allocator=allocator,
+            arms=records,
+            object_size=scene.object.size.copy(),
+            object_mass=scene.object.mass,
+            object_com=scene.object.com.copy(),
+            object_inertia=scene.object.inertia.copy(),
+            t=self.t[:done],
+            q=[x[:done] for x in self.q],
+            qd=[x[:done] for x in self.qd],
+            tau=[x[:done] for x in self.tau],
+            object_pose=self.pose[:done],
+            desired_pose=self.desired[:done],
+            grasp_wrenches=self.wrenches[:done],
+            internal_wrenches=self.internal[:done],
+            tick_time=self.tick_time[:done],
+            extra={k: v[:done] for k, v in self.extra.items()},
+            status=status,
         )
-        for a, g in zip(arms, grasps, strict=True)
-    ]
-    return RunLog(
-        task=task,
-        controller=controller.name,
-        allocator=allocator,
-        arms=records,
-        object_size=scene.object.size.copy(),
-        object_mass=scene.object.mass,
-        object_com=scene.object.com.copy(),
-        object_inertia=scene.object.inertia.copy(),
-        t=t_log[:done],
-        q=[x[:done] for x in q_log],
-        qd=[x[:done] for x in qd_log],
-        tau=[x[:done] for x in tau_log],
-        object_pose=pose_log[:done],
-        desired_pose=desired_log[:done],
-        grasp_wrenches=wrench_log[:done],
-        internal_wrenches=internal_log[:done],
-        tick_time=tick_time[:done],
-        extra={k: v[:done] for k, v in extra.items()},
-        status=status,
-    )
 
 
 def _hand_poses(scene: Scene) -> list[pin.SE3]:
