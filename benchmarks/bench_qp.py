@@ -48,6 +48,7 @@ def record(task: str, variant: str, duration: float | None) -> tuple[QPControlle
     asm = assemble(sc)
     ctrl = asm.controller
     assert isinstance(ctrl, QPController)
+    ctrl.fast = None  # the readable path: it builds the tick models this benchmark records
     ticks: list[TickModel] = []
     original = ctrl.tick
 
