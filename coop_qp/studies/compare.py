@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from coop_qp.api import RunResult, run
+from coop_qp.api import RunResult, check_overrides, run
 from coop_qp.exceptions import CoopQPError
 from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
 from coop_qp.status import RunStatus, StatusLimits
@@ -89,9 +89,11 @@ def compare(
 
     Raises:
         UnknownNameError: a name is unknown (checked for every name before any run).
+        OptionError: ``duration`` is not a positive number of steps.
         SweepSpecError: allocators were given but no controller allocates.
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators)
     rows: list[dict[str, Any]] = []
     results: dict[str, RunResult] = {}

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from coop_qp.api import check_overrides
 from coop_qp.exceptions import SweepSpecError
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
@@ -193,6 +194,7 @@ def stress(
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
+    check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators)
     searches = {s.name: _Search(s) for s in strategies}
     runs: list[dict[str, Any]] = []

@@ -421,6 +421,9 @@ def run_sweep(
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
+    from coop_qp.api import check_overrides
+
+    check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators, every_allocator=False)
     specs = [
         RunSpec(

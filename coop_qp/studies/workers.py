@@ -16,10 +16,12 @@ import os
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from coop_qp.exceptions import OptionalDependencyError
+from coop_qp.exceptions import OptionalDependencyError, OptionError
 from coop_qp.studies.store import RunStore
 
 CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
+
+CLUSTER_TIMEOUT = 10.0  # [s] to connect to a Dask scheduler
 
 
 class SerialExecutor(cf.Executor):
@@ -66,6 +68,7 @@ def open_executor(
 
     Raises:
         OptionalDependencyError: ``cluster`` is given but Dask distributed is not installed.
+        OptionError: no scheduler answers at ``cluster``.
     """
     if cluster:
         try:
@@ -74,7 +77,15 @@ def open_executor(
             raise OptionalDependencyError(
                 f"--cluster needs Dask distributed: {CLUSTER_EXTRA}"
             ) from exc
-        client = Client(cluster)
+        try:
+            client = Client(cluster, timeout=CLUSTER_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise OptionError(
+                "--cluster",
+                f"cannot reach a Dask scheduler at {cluster!r} within {CLUSTER_TIMEOUT:g} s "
+                f"({exc}). Start one ('dask scheduler', then 'dask worker ADDRESS' on each "
+                f"machine) and give its address, e.g. tcp://host:8786.",
+            ) from exc
         try:
             capacity = max(1, sum(client.nthreads().values()))
             yield client.get_executor(pure=False), capacity

@@ -19,6 +19,36 @@ def test_compare_checks_every_name_before_running(capsys):
     )
 
 
+@pytest.mark.parametrize("command", ["compare", "stress", "sweep"])
+def test_a_bad_duration_is_refused_before_any_run(command, tmp_path, capsys):
+    """--duration -3 is named once, exit 2, instead of one invalid run per strategy."""
+    args = {
+        "compare": ["compare", "two_panda_box"],
+        "stress": ["stress", "two_panda_box", "--vary", "object.mass=1:2"],
+        "sweep": ["sweep", "two_panda_box", "object.mass", "1,2"],
+    }[command]
+    out_file = ["--out", str(tmp_path / "runs.jsonl")] if command != "compare" else []
+    assert main([*args, *out_file, "--duration", "-3", "-q"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert (
+        err == "coop-qp: error: duration: the duration must be positive and finite [s], got -3.0.\n"
+    )
+    assert not (tmp_path / "runs.jsonl").exists() or not (tmp_path / "runs.jsonl").read_text()
+
+
+@pytest.mark.slow
+def test_an_unreachable_cluster_is_named(capsys):
+    """--cluster with no scheduler behind it: a message with the address and what to start."""
+    argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--allocators", "alpha"]
+    assert main([*argv, "--cluster", "tcp://127.0.0.1:9", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(
+        "coop-qp: error: --cluster: cannot reach a Dask scheduler at 'tcp://127.0.0.1:9' within 10 s"
+    )
+    assert "Start one ('dask scheduler'" in err
+
+
 def test_compare_checks_output_paths_before_running(tmp_path, capsys):
     """--json naming a folder is refused before any simulation."""
     assert main(["compare", "--json", str(tmp_path), "--duration", "0.01"]) == 2
