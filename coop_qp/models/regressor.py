@@ -33,10 +33,9 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 from scipy.linalg import lapack
 
-from coop_qp.models.rigid_object import GRAVITY, InertialParameters
+from coop_qp.models.rigid_object import GRAVITY
 from coop_qp.spatial import cross, skew
 
 _potrf = lapack.dpotrf
@@ -145,11 +144,6 @@ def object_regressor(
     return Y
 
 
-def parameters_from_inertial(inertial: InertialParameters) -> np.ndarray:
-    """``theta`` (10,) of mass, centre of mass and inertia (object frame)."""
-    return inertial.as_vector()
-
-
 def inertial_from_parameters(theta: npt.ArrayLike) -> tuple[float, np.ndarray, np.ndarray]:
     """``(mass [kg], com [m], inertia about the com [kg m^2])``, object frame, from ``theta``.
 
@@ -178,7 +172,7 @@ def is_physically_consistent(theta: npt.ArrayLike, tolerance: float | None = Non
     RA-L 2017).
 
     Args:
-        theta: the ten inertial parameters (see :func:`parameters_from_inertial`).
+        theta: the ten inertial parameters (``InertialParameters.as_vector()``).
         tolerance: the most negative eigenvalue accepted [kg m^2]; by default
             :data:`RELATIVE_TOLERANCE` times the largest eigenvalue's size.
     """
@@ -189,11 +183,6 @@ def is_physically_consistent(theta: npt.ArrayLike, tolerance: float | None = Non
     if tolerance is None:
         tolerance = RELATIVE_TOLERANCE * float(np.max(np.abs(eig)))
     return bool(eig[0] >= -tolerance)
-
-
-def pinocchio_inertia(theta: npt.ArrayLike) -> pin.Inertia:
-    """The spatial inertia of ``theta`` as a Pinocchio ``Inertia`` (for checks)."""
-    return pin.Inertia.FromDynamicParameters(np.asarray(theta, dtype=float))
 
 
 def pseudo_inertia(theta: npt.ArrayLike) -> np.ndarray:

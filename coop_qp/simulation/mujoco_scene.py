@@ -461,17 +461,6 @@ class Scene:
             self.model.eq_data[self.fixture_id, 6:10] = _quat_wxyz(pose.rotation)
         self.data.eq_active[self.fixture_id] = int(active)
 
-    def hand_poses(self) -> list[pin.SE3]:
-        """Hand frame placements in the world as MuJoCo has them."""
-        out = []
-        for robot, prefix in zip(self.arms, self.prefixes, strict=True):
-            body = self.model.body(prefix + self._hand_body_name(robot)).id
-            placement = pin.SE3(
-                self.data.xmat[body].reshape(3, 3).copy(), self.data.xpos[body].copy()
-            )
-            out.append(placement * self._hand_offset(robot))
-        return out
-
     def grasp_points(self) -> np.ndarray:
         """World positions of the hand frames as seen by MuJoCo, (N, 3) [m]."""
         pts = np.empty((len(self.arms), 3))

@@ -132,10 +132,6 @@ class Dispatcher:
         self._pending: dict[cf.Future[dict[str, Any]], Any] = {}
         self._ready: list[tuple[Any, dict[str, Any]]] = []
 
-    @property
-    def pending(self) -> int:
-        return len(self._pending)
-
     def submit(self, spec: Any) -> None:
         """Queue one run (a :class:`~coop_qp.studies.sweep.RunSpec`)."""
         record = self._known.get(spec.key)
