@@ -18,7 +18,17 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.kernels import jit
-from coop_qp.kernels.augmented import NOT_FINITE, OK, SINGULAR, _cho_solve, _chol, _cross, _mv
+from coop_qp.kernels.augmented import (
+    NOT_FINITE,
+    OK,
+    SINGULAR,
+    _cho_solve,
+    _chol,
+    _cross,
+    _mm,
+    _mv,
+    add_passive,
+)
 
 EDGE_CASE = 2
 MIN_NORM, TORQUE_WEIGHTED = 0, 1
@@ -54,20 +64,6 @@ def _force_cross(nu: np.ndarray) -> np.ndarray:
     X[3:6, 0:3] = V
     X[3:6, 3:6] = W
     return X
-
-
-@jit
-def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    r, k = A.shape
-    c = B.shape[1]
-    out = np.zeros((r, c))
-    for i in range(r):
-        for j in range(c):
-            s = 0.0
-            for h in range(k):
-                s += A[i, h] * B[h, j]
-            out[i, j] = s
-    return out
 
 
 @jit
@@ -411,30 +407,11 @@ def adaptive_tick(
                 for k in range(6):
                     s += arm_J[i, k, a] * z[k]
                 tau[i, a] += tau0[a] - s
-        for a in range(n):
-            tau[i, a] += damping[i, a] * arm_qd[i, a]
-        has_friction = False
-        for a in range(n):
-            if friction[i, a] != 0.0:
-                has_friction = True
-        if friction_on and has_friction:
-            JJt = np.zeros((6, 6))
-            for a in range(6):
-                for c in range(6):
-                    s = 0.0
-                    for k in range(n):
-                        s += arm_J[i, a, k] * arm_J[i, c, k]
-                    JJt[a, c] = s
-            if not _chol(JJt, 6, Lc):
-                return SINGULAR
-            y = np.empty((6, 1))
-            y[:, 0] = nu_r_i
-            _cho_solve(Lc, 6, y)
-            for a in range(n):
-                s = 0.0
-                for k in range(6):
-                    s += arm_J[i, k, a] * y[k, 0]
-                tau[i, a] += friction[i, a] * np.tanh(s / friction_velocity)
+        if not add_passive(
+            arm_J[i], n, arm_qd[i], damping[i], friction[i], nu_r_i, friction_on,
+            friction_velocity, Lc, tau[i],
+        ):  # fmt: skip
+            return SINGULAR
     peak = 0.0
     for i in range(N):
         for a in range(dofs[i]):

@@ -101,6 +101,49 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 @jit
+def add_passive(
+    J: np.ndarray,
+    n: int,
+    qd: np.ndarray,
+    damping: np.ndarray,
+    friction: np.ndarray,
+    nu: np.ndarray,
+    friction_on: bool,
+    friction_velocity: float,
+    Lc: np.ndarray,
+    tau: np.ndarray,
+) -> bool:
+    """``tau[:n] += D qd`` and, with ``friction_on``, the feed-forward dry friction
+    ``F tanh(qd_ref / v0)``, ``qd_ref = J^+ nu`` (least norm; :mod:`coop_qp.arms.friction`);
+    False if ``J J^T`` is singular. ``Lc`` is a (6, 6) work array."""
+    for a in range(n):
+        tau[a] += damping[a] * qd[a]
+    has_friction = False
+    for a in range(n):
+        if friction[a] != 0.0:
+            has_friction = True
+    if friction_on and has_friction:
+        JJt = np.zeros((6, 6))
+        for a in range(6):
+            for c in range(6):
+                s = 0.0
+                for k in range(n):
+                    s += J[a, k] * J[c, k]
+                JJt[a, c] = s
+        if not _chol(JJt, 6, Lc):
+            return False
+        y = np.empty((6, 1))
+        y[:, 0] = nu
+        _cho_solve(Lc, 6, y)
+        for a in range(n):
+            s = 0.0
+            for k in range(6):
+                s += J[k, a] * y[k, 0]
+            tau[a] += friction[a] * np.tanh(s / friction_velocity)
+    return True
+
+
+@jit
 def augmented_tick(
     dofs: np.ndarray,
     arm_M: np.ndarray,
@@ -332,31 +375,11 @@ def augmented_tick(
                 for k in range(6):
                     s += Jp[i, k, a] * z[k]
                 base[i, a] += tau0[a] - s
-        for a in range(n):
-            base[i, a] += damping[i, a] * arm_qd[i, a]
-        has_friction = False
-        for a in range(n):
-            if friction[i, a] != 0.0:
-                has_friction = True
-        if friction_on and has_friction:
-            # Feed-forward dry friction, F tanh(qd_ref / v0), qd_ref = J^+ nu_d (least norm).
-            JJt = np.zeros((6, 6))
-            for a in range(6):
-                for c in range(6):
-                    s = 0.0
-                    for k in range(n):
-                        s += Jp[i, a, k] * Jp[i, c, k]
-                    JJt[a, c] = s
-            if not _chol(JJt, 6, Lc):
-                return SINGULAR
-            y = np.empty((6, 1))
-            y[:, 0] = nu_d
-            _cho_solve(Lc, 6, y)
-            for a in range(n):
-                s = 0.0
-                for k in range(6):
-                    s += Jp[i, k, a] * y[k, 0]
-                base[i, a] += friction[i, a] * np.tanh(s / friction_velocity)
+        if not add_passive(
+            Jp[i], n, arm_qd[i], damping[i], friction[i], nu_d, friction_on,
+            friction_velocity, Lc, base[i],
+        ):  # fmt: skip
+            return SINGULAR
 
     # -- the allocation ------------------------------------------------------------------
     pts = arm_t
