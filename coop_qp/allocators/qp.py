@@ -196,28 +196,28 @@ def allocation_problem(
     return b.build()
 
 
-class QPAllocator(Allocator):
-    """Effort-minimizing allocation under torque limits and internal-wrench bounds.
+class GraspQPAllocator(Allocator):
+    """An allocation solved as one QP per tick over the stacked shares (its first ``6N``
+    variables), with a persistent relaxing solver; if no level solves, alpha's allocation
+    is returned and the tick counts as failed. Subclasses say which QP (:meth:`qp`)."""
 
-    Args:
-        settings: weights, bounds and solver; defaults are what ``allocator = "qp"`` uses.
-    """
-
-    name = "qp"
     contact_squeeze = False  # the cones set the squeeze
 
-    def __init__(self, settings: QPAllocatorSettings | None = None) -> None:
-        self.settings = settings or QPAllocatorSettings()
+    def __init__(self, settings: GraspLimits) -> None:
+        self.settings = settings
         s = self.settings
         self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
         self._fallback = AlphaAllocator()
         self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
 
+    def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
+        """This tick's QP; ``internal_rows`` are the bounded rows of the internal projector."""
+        raise NotImplementedError
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
         if self._rows is None:
             self._rows = independent_rows(non_squeezing_projector(problem.grasp_points))
-        qp = allocation_problem(problem, self.settings, self._rows)
-        result = self.solver.solve(qp)
+        result = self.solver.solve(self.qp(problem, self._rows))
         info = {
             "qp_iterations": float(result.iterations),
             "qp_solve_time_us": result.solve_time_us,
@@ -227,4 +227,24 @@ class QPAllocator(Allocator):
         if not result.found:
             fallback = self._fallback.allocate(problem)
             return Allocation(wrenches=fallback.wrenches, alpha=fallback.alpha, info=info)
-        return Allocation(wrenches=result.solution.x.reshape(problem.n_arms, 6).copy(), info=info)
+        x = result.solution.x
+        return Allocation(
+            wrenches=x[: 6 * problem.n_arms].reshape(problem.n_arms, 6).copy(), info=info
+        )
+
+
+class QPAllocator(GraspQPAllocator):
+    """Effort-minimizing allocation under torque limits and internal-wrench bounds.
+
+    Args:
+        settings: weights, bounds and solver; defaults are what ``allocator = "qp"`` uses.
+    """
+
+    name = "qp"
+    settings: QPAllocatorSettings
+
+    def __init__(self, settings: QPAllocatorSettings | None = None) -> None:
+        super().__init__(settings or QPAllocatorSettings())
+
+    def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
+        return allocation_problem(problem, self.settings, internal_rows)

@@ -25,22 +25,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
-from coop_qp.allocators.alpha import AlphaAllocator
+from coop_qp.allocators.allocator import AllocationProblem
 from coop_qp.allocators.qp import (
     TORQUE_MARGIN,
     GraspLimits,
+    GraspQPAllocator,
     add_grasp_constraints,
     add_sum_equality,
     share_blocks,
     torque_ratio_rows,
 )
-from coop_qp.models.grasp import non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
-from coop_qp.qp.cooperative.model import independent_rows
 from coop_qp.qp.problem import INF, Block, QPProblem
-from coop_qp.qp.relaxation import RelaxingSolver
-from coop_qp.qp.solver import make_solver
 
 
 @dataclass(frozen=True)
@@ -95,7 +91,7 @@ def minimax_problem(
     return b.build()
 
 
-class QPMinimaxAllocator(Allocator):
+class QPMinimaxAllocator(GraspQPAllocator):
     """The largest torque ratio minimized, under the torque limits and internal-wrench bounds.
 
     Args:
@@ -103,31 +99,11 @@ class QPMinimaxAllocator(Allocator):
             uses.
     """
 
-    contact_squeeze = False  # the cones set the squeeze
-
     name = "qp_minimax"
+    settings: QPMinimaxAllocatorSettings
 
     def __init__(self, settings: QPMinimaxAllocatorSettings | None = None) -> None:
-        self.settings = settings or QPMinimaxAllocatorSettings()
-        s = self.settings
-        self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
-        self._fallback = AlphaAllocator()
-        self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
+        super().__init__(settings or QPMinimaxAllocatorSettings())
 
-    def allocate(self, problem: AllocationProblem) -> Allocation:
-        if self._rows is None:
-            self._rows = independent_rows(non_squeezing_projector(problem.grasp_points))
-        result = self.solver.solve(minimax_problem(problem, self.settings, self._rows))
-        info = {
-            "qp_iterations": float(result.iterations),
-            "qp_solve_time_us": result.solve_time_us,
-            "qp_relaxed": float(result.level > 0),
-            "qp_failed": float(not result.found),
-        }
-        if not result.found:
-            fallback = self._fallback.allocate(problem)
-            return Allocation(wrenches=fallback.wrenches, alpha=fallback.alpha, info=info)
-        x = result.solution.x
-        return Allocation(
-            wrenches=x[: 6 * problem.n_arms].reshape(problem.n_arms, 6).copy(), info=info
-        )
+    def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
+        return minimax_problem(problem, self.settings, internal_rows)
