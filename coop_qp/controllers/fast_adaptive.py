@@ -22,6 +22,7 @@ import pinocchio as pin
 from coop_qp.arms.friction import FRICTION_VELOCITY
 from coop_qp.arms.operational import MAX_CONDITION
 from coop_qp.controllers.controller import ControlOutput
+from coop_qp.controllers.fast_augmented import load_arm_terms
 from coop_qp.kernels import JIT
 from coop_qp.kernels.adaptive import (
     MIN_NORM,
@@ -230,16 +231,7 @@ class FastAdaptive:
             nv = self.dofs_list[i]
             if q.shape != (nv,) or qd.shape != (nv,):
                 return None
-            pin.computeAllTerms(model, data, q, qd)
-            pin.updateFramePlacement(model, data, frame)
-            M = data.M
-            self.M[i, :nv, :nv] = np.triu(M) + np.triu(M, 1).T if fill_lower else M
-            self.nle[i, :nv] = data.nle
-            self.g[i, :nv] = data.g
-            self.J[i, :, :nv] = pin.getFrameJacobian(model, data, frame, _LWA)
-            self.Jdot[i] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-            self.twist[i] = pin.getFrameVelocity(model, data, frame, _LWA).vector
-            oMf = data.oMf[frame]
+            oMf = load_arm_terms(self, i, model, data, frame, fill_lower, q, qd)
             self.t[i] = oMf.translation
             if i == 0:
                 oMf0 = oMf.copy()

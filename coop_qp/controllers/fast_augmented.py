@@ -126,6 +126,25 @@ def fast_augmented_refusal(
     return None
 
 
+def load_arm_terms(
+    buf: Any, i: int, model: Any, data: Any, frame: int, fill_lower: bool, q: Any, qd: Any
+) -> pin.SE3:
+    """One ``computeAllTerms`` pass of arm ``i`` into the fast path's buffers ``buf.M``,
+    ``nle``, ``g``, ``J``, ``Jdot``, ``twist`` (world-aligned axes at ``frame``); returns the
+    frame's placement."""
+    nv = q.shape[0]
+    pin.computeAllTerms(model, data, q, qd)
+    pin.updateFramePlacement(model, data, frame)
+    M = data.M
+    buf.M[i, :nv, :nv] = np.triu(M) + np.triu(M, 1).T if fill_lower else M
+    buf.nle[i, :nv] = data.nle
+    buf.g[i, :nv] = data.g
+    buf.J[i, :, :nv] = pin.getFrameJacobian(model, data, frame, _LWA)
+    buf.Jdot[i] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
+    buf.twist[i] = pin.getFrameVelocity(model, data, frame, _LWA).vector
+    return data.oMf[frame]
+
+
 class FastAugmented:
     """One tick of a covered :class:`AugmentedObjectController` (:func:`fast_augmented_refusal`).
 
@@ -232,16 +251,7 @@ class FastAugmented:
             nv = self.dofs_list[i]
             if q.shape != (nv,) or qd.shape != (nv,):
                 return None
-            pin.computeAllTerms(model, data, q, qd)
-            pin.updateFramePlacement(model, data, frame)
-            M = data.M
-            self.M[i, :nv, :nv] = np.triu(M) + np.triu(M, 1).T if fill_lower else M
-            self.nle[i, :nv] = data.nle
-            self.g[i, :nv] = data.g
-            self.J[i, :, :nv] = pin.getFrameJacobian(model, data, frame, _LWA)
-            self.Jdot[i] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-            self.twist[i] = pin.getFrameVelocity(model, data, frame, _LWA).vector
-            oMf = data.oMf[frame]
+            oMf = load_arm_terms(self, i, model, data, frame, fill_lower, q, qd)
             self.R[i] = oMf.rotation
             self.t[i] = oMf.translation
             self.q[i, :nv] = q
