@@ -41,7 +41,7 @@ from coop_qp.controllers.qp import QPController
 from coop_qp.models.team import TeamState
 from coop_qp.qp.cooperative.formulation import build_problem, decode
 from coop_qp.qp.daqp_solver import DaqpSolver
-from coop_qp.qp.solver import ProxQPSolver
+from coop_qp.qp.solver import BACKEND_SETTINGS, Backend, ProxQPSolver
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import Scenario, load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
@@ -200,15 +200,20 @@ class SolveTimer:
 
 
 def naive_qp(ctrl: QPController) -> Callable[[float, TeamState], object]:
-    """The straightforward tick: numpy rebuild of the same QP + ``qpsolvers.solve_qp``."""
+    """The straightforward tick: numpy rebuild of the same QP + ``qpsolvers.solve_qp`` with
+    the backend of the controller's hard stage (ProxQP at ``eps_abs = 1e-9``, DAQP at its
+    tolerances)."""
     import qpsolvers
+
+    backend = ctrl.backends[0]
+    settings = {"eps_abs": 1e-9} if backend is Backend.PROXQP else BACKEND_SETTINGS[backend]
 
     def tick(t: float, state: TeamState) -> object:
         model = ctrl.tick(t, state)
         p = build_problem(ctrl.layout, model, ctrl.settings)
         G = np.vstack([p.C, -p.C])
         h = np.concatenate([p.u, -p.l])
-        x = qpsolvers.solve_qp(p.H, p.g, G, h, p.A, p.b, solver="proxqp", eps_abs=1e-9)
+        x = qpsolvers.solve_qp(p.H, p.g, G, h, p.A, p.b, solver=backend.value, **settings)
         return decode(ctrl.layout, model, x).torques
 
     return tick
@@ -236,17 +241,19 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
     times, states, _ = record(with_controller(sc, "qp"), ticks)
     pin_floor = pinocchio_floor(sc, states, ticks)
     rows.append(row("pinocchio", None, n_arms, np.array([pin_floor]), path="floor"))
-    # QP controller: fast path (where it applies), reference path, naive implementation;
-    # then the fast path with DAQP called directly (solver = "daqp").
+    # QP controller (its default solver = "auto": DAQP for the QP, ProxQP for the
+    # relaxation): fast path (where it applies), reference path, naive implementation;
+    # then the fast path with ProxQP for every stage (solver = "proxqp").
     qp_sc = with_controller(sc, "qp")
-    daqp_sc = dataclasses.replace(
+    proxqp_sc = dataclasses.replace(
         qp_sc,
         controller=dataclasses.replace(
-            qp_sc.controller, params=dataclasses.replace(qp_sc.controller.params, solver="daqp")
+            qp_sc.controller,
+            params=dataclasses.replace(qp_sc.controller.params, solver=Backend.PROXQP),
         ),
     )
     for name, path, s in (("qp", "fast", qp_sc), ("qp", "reference", qp_sc),
-                          ("qp (daqp)", "fast", daqp_sc)):  # fmt: skip
+                          ("qp (proxqp)", "fast", proxqp_sc)):  # fmt: skip
         ctrl = assemble(s).controller
         assert isinstance(ctrl, QPController)
         if path == "reference":
@@ -259,7 +266,7 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         solve_us = timer.seconds / (ticks + 200) * 1e6
         kw: dict[str, Any] = {"floor_us": pin_floor + solve_us, "path": path, "solver_us": solve_us}
         if path == "fast" or ctrl.fast_refusal is not None:
-            ref = assemble(qp_sc).controller
+            ref = assemble(s).controller
             assert isinstance(ref, QPController)
             ref.reset(states[0])
             kw["naive_median_us"] = float(np.median(replay(naive_qp(ref), times, states, ticks)))

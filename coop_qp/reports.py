@@ -20,6 +20,7 @@ from coop_qp.controllers.qp import QPParams
 from coop_qp.metrics import WINDOW
 from coop_qp.models.grasp import InternalSplit, squeeze_wrench, two_arm_projector
 from coop_qp.models.regressor import inertial_from_parameters, is_physically_consistent
+from coop_qp.qp.daqp_solver import stage_backends
 from coop_qp.qp.relaxation import RELAXATION_ORDER
 from coop_qp.simulation.log import RunLog
 
@@ -106,8 +107,10 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
     """QP figures of a run: iterations, solve times, relaxed and failed ticks, and the
     internal wrench measured in MuJoCo (welds) against its bounds."""
     ex = log.extra
+    hard, stages = stage_backends(params.solver, strictly_convex=log.controller == "qp")
+    solver = hard.value if hard is stages else f"{hard.value} (relaxation: {stages.value})"
     out: dict[str, Any] = {
-        "qp_solver": params.solver.value,
+        "qp_solver": solver,
         "qp_torques": params.torques.value,
     }
     if "qp_iterations" in ex and ex["qp_iterations"].size:

@@ -6,7 +6,12 @@
 from coop_qp.controllers.adaptive import AdaptiveController, AdaptiveParams
 from coop_qp.controllers.augmented_object import AugmentedObjectController, AugmentedObjectParams
 from coop_qp.controllers.controller import Controller, ControlOutput
-from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
+from coop_qp.controllers.qp import (
+    MinimaxQPController,
+    MinimaxQPParams,
+    QPController,
+    QPParams,
+)
 
 __all__ = [
     "AdaptiveController",
@@ -16,6 +21,7 @@ __all__ = [
     "ControlOutput",
     "Controller",
     "MinimaxQPController",
+    "MinimaxQPParams",
     "QPController",
     "QPParams",
 ]

@@ -161,7 +161,21 @@ class FastQP:
             blocks.append(Block("joint_limits", k, k + nJ, Priority.JOINT_LIMITS))
         self.in_blocks = tuple(blocks)
         self.variables = layout.blocks
-        self._models = [(a.model, a.data, a.ee_frame, a._fill_lower) for a in arms]
+        # The problem over the arrays above, rewritten in place by every :meth:`problem`
+        # (the solvers copy what they keep); :meth:`snapshot` is a copy to keep.
+        self.live = QPProblem(
+            H=self.H, g=self.g, A=self.A, b=self.b, C=self.C, l=self.l, u=self.u,
+            lb=self.lb, ub=self.ub, eq_blocks=self.eq_blocks, in_blocks=self.in_blocks,
+            variables=self.variables,
+        )  # fmt: skip
+        # Per arm: its Pinocchio model and data, and views of its rows in the stacked arrays.
+        self._arm_views = [
+            (a.model, a.data, a.ee_frame, a._fill_lower, self.M[i, : a.nv, : a.nv],
+             self.nle[i, : a.nv], self.g_arm[i, : a.nv], self.J[i, :, : a.nv], self.Jdot[i],
+             self.hand_t[i], self.q[i, : a.nv], self.qd[i, : a.nv])
+            for i, a in enumerate(arms)
+        ]  # fmt: skip
+        self._posture_views = [self.posture[i, : a.nv] for i, a in enumerate(arms)]
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -179,31 +193,32 @@ class FastQP:
             self.b, self.C, self.l, self.u, self.bias, self.P, self.a_star,
         )  # fmt: skip
         self.decode(np.zeros(self.H.shape[0]))
-        kkt_residuals(self.qp(), np.zeros(self.g.size), np.zeros(self.b.size),
+        kkt_residuals(self.live, np.zeros(self.g.size), np.zeros(self.b.size),
                       np.zeros(self.l.size), np.zeros(self.g.size))  # fmt: skip
 
     def problem(self, t: float, state: TeamState, q_posture: Sequence[np.ndarray]) -> Reference:
-        """Fill the QP arrays for time ``t`` [s] and ``state``; returns the reference used.
-        :meth:`qp` wraps the arrays as a :class:`QPProblem`."""
-        for i, (model, data, frame, fill_lower) in enumerate(self._models):
+        """Fill the QP arrays (:attr:`live`) for time ``t`` [s] and ``state``; returns the
+        reference used."""
+        for i, (model, data, frame, fill_lower, M, nle, g_arm, J, Jdot, hand_t, q_i, qd_i) in (
+            enumerate(self._arm_views)
+        ):  # fmt: skip
             q = np.asarray(state.q[i], dtype=float)
             qd = np.asarray(state.qd[i], dtype=float)
-            nv = q.shape[0]
             pin.computeAllTerms(model, data, q, qd)
             pin.updateFramePlacement(model, data, frame)
-            M = data.M
-            self.M[i, :nv, :nv] = np.triu(M) + np.triu(M, 1).T if fill_lower else M
-            self.nle[i, :nv] = data.nle
-            self.g_arm[i, :nv] = data.g
-            self.J[i, :, :nv] = pin.getFrameJacobian(model, data, frame, _LWA)
-            self.Jdot[i] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-            self.hand_t[i] = data.oMf[frame].translation
-            self.q[i, :nv] = q
-            self.qd[i, :nv] = qd
-            self.posture[i, :nv] = q_posture[i]
+            M[...] = np.triu(data.M) + np.triu(data.M, 1).T if fill_lower else data.M
+            nle[...] = data.nle
+            g_arm[...] = data.g
+            J[...] = pin.getFrameJacobian(model, data, frame, _LWA)
+            Jdot[...] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
+            hand_t[...] = data.oMf[frame].translation
+            q_i[...] = q
+            qd_i[...] = qd
             if i == 0:
                 self.hand0_twist[:] = pin.getFrameVelocity(model, data, frame, _LWA).vector
                 pose = data.oMf[frame] * self.grasp_inv0
+        for posture, target in zip(self._posture_views, q_posture, strict=True):
+            posture[...] = target
         ref = self.trajectory(t)
         R = pose.rotation
         rot_error = pin.log3(ref.pose.rotation @ R.T)
@@ -221,9 +236,9 @@ class FastQP:
         )  # fmt: skip
         return ref
 
-    def qp(self) -> QPProblem:
-        """The arrays of the last :meth:`problem` as a :class:`QPProblem` (copies: a solver
-        or a recorder may keep it)."""
+    def snapshot(self) -> QPProblem:
+        """The last :meth:`problem` as a :class:`QPProblem` that owns its arrays (copies: for
+        a recorder, which keeps it; :attr:`live` is rewritten every tick)."""
         return QPProblem(
             H=self.H.copy(),
             g=self.g.copy(),

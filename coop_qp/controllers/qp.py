@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,16 +34,14 @@ from coop_qp.qp.cooperative.formulation import (
 )
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
-from coop_qp.qp.daqp_solver import make_direct_solver
+from coop_qp.qp.daqp_solver import make_direct_solver, stage_backends
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
 from coop_qp.qp.solver import Backend, Tolerances
 
-if TYPE_CHECKING:
-    pass
-
-
 DEFAULT_WRENCH_FEEDBACK = 20.0  # [1/s] with friction grasps (README, "Friction grasps")
+_NOT_RELAXED = np.zeros(len(RELAXATION_ORDER))  # qp_relaxed_priorities of most ticks
+_NOT_RELAXED.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -126,12 +123,15 @@ class QPParams(ObjectTracking):
         TorqueFormulation.ELIMINATED, help="joint torques 'eliminated' or 'explicit' variables"
     )
     solver: Backend = param(
-        Backend.PROXQP, help="proxqp (persistent, warm started) or daqp, quadprog, osqp, ..."
+        Backend.AUTO,
+        help="auto: daqp for the qp controller's QP, proxqp for qp_minimax's and for every "
+        "relaxation stage (each where it wins: docs/performance.md); or one backend for "
+        "every stage: proxqp (persistent, warm started), daqp, quadprog, osqp, ...",
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
     time_budget: float = param(
-        0.05,
+        1e-3,
         unit="s",
         positive=True,
         help="wall time the QP and its relaxation may spend per tick: they stop there and "
@@ -151,6 +151,22 @@ class QPParams(ObjectTracking):
             )
         if self.squeeze is not None and not np.isfinite(self.squeeze):
             raise ValueError(f"squeeze must be a finite force [N], got {self.squeeze!r}.")
+
+
+@dataclass(frozen=True)
+class MinimaxQPParams(QPParams):
+    """Parameters of ``qp_minimax``: those of ``qp`` with a longer default time budget. Its
+    tracking equality gives way by relaxation in normal operation near the limits, and a
+    relaxed tick (readable path, ProxQP stages) takes 3-8 ms: a 1 ms budget would cut
+    them (docs/performance.md)."""
+
+    time_budget: float = param(
+        0.05,
+        unit="s",
+        positive=True,
+        help="wall time the QP and its relaxation may spend per tick: they stop there and "
+        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
+    )
 
 
 def settings_from_params(
@@ -203,11 +219,12 @@ class QPController(Controller):
 
     name = "qp"
     variant = Variant.WEIGHTED
+    params_type: type[QPParams] = QPParams
 
     def __init__(self, team: Team, trajectory: Trajectory, params: QPParams | None = None) -> None:
         self.team = team
         self.trajectory = trajectory
-        self.params = params or QPParams()
+        self.params = params or self.params_type()
         p = self.params
         self.point = (
             team.object.com.copy() if p.operational_point is None else np.array(p.operational_point)
@@ -217,7 +234,12 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant, team.pads)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        self.solver = RelaxingSolver(lambda: make_direct_solver(p.solver, tolerances))
+        hard, stages = stage_backends(p.solver, strictly_convex=self.variant is Variant.WEIGHTED)
+        self.backends = (hard, stages)
+        self.solver = RelaxingSolver(
+            lambda: make_direct_solver(stages, tolerances),
+            lambda: make_direct_solver(hard, tolerances),
+        )
         self.q_posture = [a.home for a in team.arms]
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
@@ -327,17 +349,17 @@ class QPController(Controller):
         fast = self.fast
         assert fast is not None
         reference = fast.problem(t, state, self.q_posture)
-        problem = fast.qp()
+        problem = fast.live
         if self.recorder is not None:
-            self.recorder.append(problem)
+            self.recorder.append(fast.snapshot())
         result = self.solver.solve(problem, time.perf_counter() + self.params.time_budget)
         self.last = result
-        planned = np.full((self.team.n_arms, 6), np.nan)
         if result.found:
             torques, internal, ratio = fast.decode(result.solution.x)
             planned = result.solution.x[self.layout.wrenches].reshape(-1, 6).copy()
             self._last_torques = torques
         else:
+            planned = np.full((self.team.n_arms, 6), np.nan)
             internal = np.full((self.team.n_arms, 6), np.nan)
             base = self._last_torques if self._last_torques is not None else fast.fallback_base()
             limits = [a.limits.torque for a in self.team.arms]
@@ -362,7 +384,11 @@ class QPController(Controller):
         of the solution (N, 6), ``offset`` the outer loop's wrench offset (None: off)."""
         if result.level != 0:
             self.relaxations.append((t, result.level, result.relaxed))
-        relaxed_mask = np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
+        relaxed_mask = (
+            np.array([float(p in result.priorities) for p in RELAXATION_ORDER])
+            if result.priorities
+            else _NOT_RELAXED
+        )
         info: dict[str, float | np.ndarray] = {
             "qp_iterations": float(result.iterations),
             "qp_solve_time_us": result.solve_time_us,
@@ -386,6 +412,7 @@ class MinimaxQPController(QPController):
 
     name = "qp_minimax"
     variant = Variant.MINIMAX
+    params_type = MinimaxQPParams
 
 
-__all__ = ["MinimaxQPController", "QPController", "QPParams"]
+__all__ = ["MinimaxQPController", "MinimaxQPParams", "QPController", "QPParams"]

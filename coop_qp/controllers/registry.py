@@ -16,7 +16,12 @@ from coop_qp.allocators.allocator import Allocator
 from coop_qp.controllers.adaptive import AdaptiveController, AdaptiveParams
 from coop_qp.controllers.augmented_object import AugmentedObjectController, AugmentedObjectParams
 from coop_qp.controllers.controller import Controller
-from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
+from coop_qp.controllers.qp import (
+    MinimaxQPController,
+    MinimaxQPParams,
+    QPController,
+    QPParams,
+)
 from coop_qp.exceptions import AllocatorNotUsedError, UnknownNameError
 from coop_qp.models.team import Team
 from coop_qp.models.trajectory import Trajectory
@@ -92,7 +97,7 @@ BUILTIN_CONTROLLERS: tuple[ControllerEntry, ...] = (
     ),
     ControllerEntry(
         "qp_minimax",
-        QPParams,
+        MinimaxQPParams,
         _qp_minimax,
         summary="whole-body QP minimizing the largest torque ratio |tau|/tau_limit",
     ),

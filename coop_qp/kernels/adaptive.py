@@ -18,17 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.kernels import jit
-from coop_qp.kernels.augmented import (
-    NOT_FINITE,
-    OK,
-    SINGULAR,
-    _cho_solve,
-    _chol,
-    _cross,
-    _mm,
-    _mv,
-    add_passive,
-)
+from coop_qp.kernels.augmented import NOT_FINITE, OK, SINGULAR, add_passive
+from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv
 
 EDGE_CASE = 2
 MIN_NORM, TORQUE_WEIGHTED = 0, 1
@@ -74,27 +65,27 @@ def object_regressor(
     """:func:`coop_qp.models.regressor.object_regressor` (6, 10)."""
     w, w_r = nu[3:6], nu_r[3:6]
     Rt = R.T.copy()
-    v_ro = nu_r[0:3] + _cross(w_r, r)
+    v_ro = nu_r[0:3] + cross(w_r, r)
     nu_b = np.empty(6)
-    nu_b[0:3] = _mv(Rt, nu[0:3] + _cross(w, r))
-    nu_b[3:6] = _mv(Rt, w)
+    nu_b[0:3] = mv(Rt, nu[0:3] + cross(w, r))
+    nu_b[3:6] = mv(Rt, w)
     nu_rb = np.empty(6)
-    nu_rb[0:3] = _mv(Rt, v_ro)
-    nu_rb[3:6] = _mv(Rt, w_r)
-    a_o = a_r[0:3] + _cross(a_r[3:6], r) - _cross(w, v_ro) + _cross(w_r, _cross(w, r))
+    nu_rb[0:3] = mv(Rt, v_ro)
+    nu_rb[3:6] = mv(Rt, w_r)
+    a_o = a_r[0:3] + cross(a_r[3:6], r) - cross(w, v_ro) + cross(w_r, cross(w, r))
     a_o = a_o - gravity
     a_rb = np.empty(6)
-    a_rb[0:3] = _mv(Rt, a_o)
-    a_rb[3:6] = _mv(Rt, a_r[3:6] - _cross(w, w_r))
+    a_rb[0:3] = mv(Rt, a_o)
+    a_rb[3:6] = mv(Rt, a_r[3:6] - cross(w, w_r))
     # body_regressor: Phi(a_r + 1/2 nu x nu_r) + 1/2 (nu x* Phi(nu_r) + nu_r x* Phi(nu))
     mc = np.empty(6)
-    mc[0:3] = _cross(nu_b[3:6], nu_rb[0:3]) + _cross(nu_b[0:3], nu_rb[3:6])
-    mc[3:6] = _cross(nu_b[3:6], nu_rb[3:6])
+    mc[0:3] = cross(nu_b[3:6], nu_rb[0:3]) + cross(nu_b[0:3], nu_rb[3:6])
+    mc[3:6] = cross(nu_b[3:6], nu_rb[3:6])
     Yb = _phi(a_rb + 0.5 * mc)
-    Yb += 0.5 * (_mm(_force_cross(nu_b), _phi(nu_rb)) + _mm(_force_cross(nu_rb), _phi(nu_b)))
+    Yb += 0.5 * (mm(_force_cross(nu_b), _phi(nu_rb)) + mm(_force_cross(nu_rb), _phi(nu_b)))
     Y = np.empty((6, 10))
-    Y[0:3] = _mm(R, Yb[0:3])
-    Y[3:6] = _mm(R, Yb[3:6]) + _mm(_skew(r), Y[0:3])
+    Y[0:3] = mm(R, Yb[0:3])
+    Y[3:6] = mm(R, Yb[3:6]) + mm(_skew(r), Y[0:3])
     return Y
 
 
@@ -178,12 +169,12 @@ def adaptive_tick(
     Lc = np.zeros((6, 6))
     for i in range(N):
         n = dofs[i]
-        if not _chol(arm_M[i], n, L):
+        if not chol(arm_M[i], n, L):
             return SINGULAR
         for a in range(n):
             for c in range(6):
                 X[i, a, c] = arm_J[i, c, a]
-        _cho_solve(L, n, X[i, :n])
+        cho_solve(L, n, X[i, :n])
         Li = np.zeros((6, 6))
         for a in range(6):
             for c in range(6):
@@ -191,7 +182,7 @@ def adaptive_tick(
                 for k in range(n):
                     s += arm_J[i, a, k] * X[i, k, c]
                 Li[a, c] = s
-        if not _chol(Li, 6, Lc):
+        if not chol(Li, 6, Lc):
             return SINGULAR
         dmax = 0.0
         dmin = np.inf
@@ -202,32 +193,32 @@ def adaptive_tick(
         if not (np.isfinite(cond) and cond <= max_condition):
             return SINGULAR
         Yi = np.eye(6)
-        _cho_solve(Lc, 6, Yi)
+        cho_solve(Lc, 6, Yi)
         for a in range(6):
             for c in range(6):
                 Lam[i, a, c] = 0.5 * (Yi[a, c] + Yi[c, a])
         bb = np.zeros((n, 1))
         for a in range(n):
             bb[a, 0] = arm_nle[i, a] - arm_g[i, a]
-        _cho_solve(L, n, bb)
+        cho_solve(L, n, bb)
         tmp = np.empty(6)
         for a in range(6):
             s = 0.0
             for k in range(n):
                 s += arm_J[i, a, k] * bb[k, 0]
             tmp[a] = s - arm_Jdot[i, a]
-        mu[i] = _mv(Lam[i], tmp)
+        mu[i] = mv(Lam[i], tmp)
 
     # -- hand 1's desired motion (desired_hand: operational_reference at grasp 1) ---------
-    rc = _mv(Rd, grasp_1)
+    rc = mv(Rd, grasp_1)
     p_1d = td + rc
     wd = twd[3:6].copy()
     dwd = accd[3:6].copy()
     nu_d = np.empty(6)
-    nu_d[0:3] = twd[0:3] + _cross(wd, rc)
+    nu_d[0:3] = twd[0:3] + cross(wd, rc)
     nu_d[3:6] = wd
     a_d = np.empty(6)
-    a_d[0:3] = accd[0:3] + _cross(dwd, rc) + _cross(wd, _cross(wd, rc))
+    a_d[0:3] = accd[0:3] + cross(dwd, rc) + cross(wd, cross(wd, rc))
     a_d[3:6] = dwd
 
     # -- sliding reference at grasp point 1 -----------------------------------------------
@@ -236,35 +227,35 @@ def adaptive_tick(
     e = np.empty(6)
     e[0:3] = arm_t[0] - p_1d
     e[3:6] = log_R_e
-    Rw_d = _mv(R_e, nu_d[3:6])
+    Rw_d = mv(R_e, nu_d[3:6])
     nu_r = np.empty(6)
     nu_r[0:3] = nu_d[0:3] - lam[0:3] * e[0:3]
     nu_r[3:6] = Rw_d - lam[3:6] * e[3:6]
-    e_R_dot = _mv(Jlog_R_e, _mv(R_e.T.copy(), w - Rw_d))
+    e_R_dot = mv(Jlog_R_e, mv(R_e.T.copy(), w - Rw_d))
     a_r = np.empty(6)
     a_r[0:3] = a_d[0:3] - lam[0:3] * (tw1[0:3] - nu_d[0:3])
-    a_r[3:6] = _cross(w, Rw_d) + _mv(R_e, a_d[3:6]) - lam[3:6] * e_R_dot
+    a_r[3:6] = cross(w, Rw_d) + mv(R_e, a_d[3:6]) - lam[3:6] * e_R_dot
     s_1 = tw1 - nu_r
 
     # -- object command and its split ------------------------------------------------------
     p_1 = arm_t[0]
     p_2 = arm_t[1]
     Y[:, :] = object_regressor(R_obj, t_obj - p_1, tw1, nu_r, a_r, gravity)
-    v = _mv(Y, theta) - K_D * s_1
+    v = mv(Y, theta) - K_D * s_1
     K = np.eye(6)
     K[3:6, 0:3] = _skew(p_2 - p_1)
     Kt = K.T.copy()
     u_1 = np.empty(6)
     u_2 = np.empty(6)
     if split_rule == MIN_NORM:
-        S = np.eye(6) + _mm(K, Kt)
-        if not _chol(S, 6, Lc):
+        S = np.eye(6) + mm(K, Kt)
+        if not chol(S, 6, Lc):
             return SINGULAR
         y = np.empty((6, 1))
         y[:, 0] = v
-        _cho_solve(Lc, 6, y)
+        cho_solve(Lc, 6, y)
         u_1[:] = y[:, 0]
-        u_2[:] = _mv(Kt, u_1)
+        u_2[:] = mv(Kt, u_1)
     else:
         inv = np.zeros((N, 6, 6))
         for i in range(N):
@@ -281,20 +272,20 @@ def adaptive_tick(
                 tr += Mi[a, a]
             for a in range(6):
                 Mi[a, a] += 1e-9 * max(tr, 1e-300)
-            if not _chol(Mi, 6, Lc):
+            if not chol(Mi, 6, Lc):
                 return SINGULAR
             Z = np.eye(6)
-            _cho_solve(Lc, 6, Z)
+            cho_solve(Lc, 6, Z)
             inv[i] = Z
-        S = inv[0] + _mm(_mm(K, inv[1]), Kt)
+        S = inv[0] + mm(mm(K, inv[1]), Kt)
         S = 0.5 * (S + S.T)
-        if not _chol(S, 6, Lc):
+        if not chol(S, 6, Lc):
             return SINGULAR
         y = np.empty((6, 1))
         y[:, 0] = v
-        _cho_solve(Lc, 6, y)
-        u_1[:] = _mv(inv[0], y[:, 0])
-        u_2[:] = _mv(inv[1], _mv(Kt, y[:, 0]))
+        cho_solve(Lc, 6, y)
+        u_1[:] = mv(inv[0], y[:, 0])
+        u_2[:] = mv(inv[1], mv(Kt, y[:, 0]))
 
     # -- internal wrench: feedforward + PI --------------------------------------------------
     P = np.zeros((12, 12))
@@ -321,7 +312,7 @@ def adaptive_tick(
         Js = np.zeros((3, 3))
         for i in range(2):
             Si = _skew(rel[i])
-            Js += 0.5 * kappa * np.eye(3) - 0.5 * _mm(Si, Si)
+            Js += 0.5 * kappa * np.eye(3) - 0.5 * mm(Si, Si)
         Jinv = np.linalg.inv(Js)
         G = np.zeros((12, 6))
         W = np.zeros((6, 12))
@@ -329,12 +320,12 @@ def adaptive_tick(
             Si = _skew(rel[i])
             for a in range(3):
                 G[6 * i + a, a] = 0.5
-            G[6 * i : 6 * i + 3, 3:6] = -0.5 * _mm(Si, Jinv)
+            G[6 * i : 6 * i + 3, 3:6] = -0.5 * mm(Si, Jinv)
             G[6 * i + 3 : 6 * i + 6, 3:6] = 0.5 * kappa * Jinv
             for a in range(6):
                 W[a, 6 * i + a] = 1.0
             W[3:6, 6 * i : 6 * i + 3] = Si
-        P = np.eye(12) - _mm(G, W)
+        P = np.eye(12) - mm(G, W)
     d = p_2 - p_1
     dn = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
     if dn < 1e-9:
@@ -348,23 +339,23 @@ def adaptive_tick(
         Fc = np.empty(12)
         Fc[0:6] = wrenches[0]
         Fc[6:12] = wrenches[1]
-        internal[:] = _mv(P, Fc)
+        internal[:] = mv(P, Fc)
         e_f = internal - f_target
         integral_out += e_f * dt
         correction = kf_p * e_f + kf_i * integral_out
     else:
         internal[:] = np.nan
-    u_f = _mv(P, f_target - correction)
+    u_f = mv(P, f_target - correction)
 
     # -- hand level: each arm's own dynamics, then joint torques ------------------------
     for i in range(N):
         n = dofs[i]
         r_i = arm_t[i] - p_1
         nu_r_i = nu_r.copy()
-        nu_r_i[0:3] += _cross(nu_r[3:6], r_i)  # twist_shift: v - [r x] w = v + w x r
+        nu_r_i[0:3] += cross(nu_r[3:6], r_i)  # twist_shift: v - [r x] w = v + w x r
         a_r_i = a_r.copy()
-        a_r_i[0:3] += _cross(a_r[3:6], r_i)
-        a_r_i[0:3] += _cross(nu_r[3:6], _cross(w, r_i))
+        a_r_i[0:3] += cross(a_r[3:6], r_i)
+        a_r_i[0:3] += cross(nu_r[3:6], cross(w, r_i))
         s_i = arm_twist[i] - nu_r_i
         # dLambda/dt = -Lambda (Jdot A^-1 J^T + its transpose - J A^-1 (C + C^T) A^-1 J^T) Lambda
         Xd = np.zeros((6, 6))
@@ -378,7 +369,7 @@ def adaptive_tick(
         for a in range(n):
             for c in range(n):
                 CC[a, c] = arm_C[i, a, c] + arm_C[i, c, a]
-        CX = _mm(CC, X[i, :n])
+        CX = mm(CC, X[i, :n])
         Q = np.zeros((6, 6))
         for a in range(6):
             for c in range(6):
@@ -386,9 +377,9 @@ def adaptive_tick(
                 for k in range(n):
                     s += X[i, k, a] * CX[k, c]
                 Q[a, c] = Xd[a, c] + Xd[c, a] - s
-        Ld = -_mm(_mm(Lam[i], Q), Lam[i])
+        Ld = -mm(mm(Lam[i], Q), Lam[i])
         u_m = u_1 if i == 0 else u_2
-        u_i = _mv(Lam[i], a_r_i) + mu[i] - 0.5 * _mv(Ld, s_i) + u_m + u_f[6 * i : 6 * i + 6]
+        u_i = mv(Lam[i], a_r_i) + mu[i] - 0.5 * mv(Ld, s_i) + u_m + u_f[6 * i : 6 * i + 6]
         for a in range(n):
             s = 0.0
             for k in range(6):
@@ -401,7 +392,7 @@ def adaptive_tick(
                     arm_posture[i, a] - arm_q[i, a]
                 )
             # (I - J^T Jbar^T) tau0, Jbar^T = Lambda J A^-1 = Lambda X^T
-            z = _mv(Lam[i], _mv(X[i, :n].T.copy(), tau0))
+            z = mv(Lam[i], mv(X[i, :n].T.copy(), tau0))
             for a in range(n):
                 s = 0.0
                 for k in range(6):

@@ -17,87 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv
 
 ALPHA, EQUAL, ALPHA_LOAD, NON_SQUEEZING, MIN_TORQUE, PINV = 0, 1, 2, 3, 4, 5
 """Allocator codes of :func:`augmented_tick`."""
 
 OK, SINGULAR, EDGE_CASE, NOT_FINITE = 0, 1, 2, 3
 """Status codes of :func:`augmented_tick` (nonzero: run the reference instead)."""
-
-
-@jit
-def _chol(A: np.ndarray, n: int, L: np.ndarray) -> bool:
-    """Lower Cholesky factor of ``A[:n, :n]`` into ``L[:n, :n]``; False if not positive."""
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@jit
-def _cho_solve(L: np.ndarray, n: int, B: np.ndarray) -> None:
-    """``B[:n] <- (L L^T)^-1 B[:n]`` in place, ``B`` (n, k)."""
-    k = B.shape[1]
-    for c in range(k):
-        for i in range(n):
-            s = B[i, c]
-            for j in range(i):
-                s -= L[i, j] * B[j, c]
-            B[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = B[i, c]
-            for j in range(i + 1, n):
-                s -= L[j, i] * B[j, c]
-            B[i, c] = s / L[i, i]
-
-
-@jit
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-@jit
-def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A x`` as a loop (numba's ``@`` calls BLAS: slower on 3- and 6-vectors)."""
-    r, c = A.shape
-    out = np.zeros(r)
-    for i in range(r):
-        s = 0.0
-        for j in range(c):
-            s += A[i, j] * x[j]
-        out[i] = s
-    return out
-
-
-@jit
-def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A B`` as a loop (small matrices)."""
-    r, k = A.shape
-    c = B.shape[1]
-    out = np.zeros((r, c))
-    for i in range(r):
-        for j in range(c):
-            s = 0.0
-            for h in range(k):
-                s += A[i, h] * B[h, j]
-            out[i, j] = s
-    return out
 
 
 @jit
@@ -130,11 +56,11 @@ def add_passive(
                 for k in range(n):
                     s += J[a, k] * J[c, k]
                 JJt[a, c] = s
-        if not _chol(JJt, 6, Lc):
+        if not chol(JJt, 6, Lc):
             return False
         y = np.empty((6, 1))
         y[:, 0] = nu
-        _cho_solve(Lc, 6, y)
+        cho_solve(Lc, 6, y)
         for a in range(n):
             s = 0.0
             for k in range(6):
@@ -209,20 +135,20 @@ def augmented_tick(
 
     # -- object state and F* at the operational point (object_command) --------------------
     w = arm_twist[0, 3:6].copy()
-    v_obj = arm_twist[0, 0:3] + _cross(w, t_obj - arm_t[0])
-    rc = _mv(R, point)
+    v_obj = arm_twist[0, 0:3] + cross(w, t_obj - arm_t[0])
+    rc = mv(R, point)
     p = t_obj + rc
     nu = np.empty(6)
-    nu[0:3] = v_obj + _cross(w, rc)
+    nu[0:3] = v_obj + cross(w, rc)
     nu[3:6] = w
-    rcd = _mv(Rd, point)
+    rcd = mv(Rd, point)
     wd = twd[3:6].copy()
     dwd = accd[3:6].copy()
     nu_d = np.empty(6)
-    nu_d[0:3] = twd[0:3] + _cross(wd, rcd)
+    nu_d[0:3] = twd[0:3] + cross(wd, rcd)
     nu_d[3:6] = wd
     a_d = np.empty(6)
-    a_d[0:3] = accd[0:3] + _cross(dwd, rcd) + _cross(wd, _cross(wd, rcd))
+    a_d[0:3] = accd[0:3] + cross(dwd, rcd) + cross(wd, cross(wd, rcd))
     a_d[3:6] = dwd
     error = np.empty(6)
     error[0:3] = td + rcd - p
@@ -241,8 +167,8 @@ def augmented_tick(
     bb = np.zeros((m, 1))
     for i in range(N):
         n = dofs[i]
-        pih = _mv(grasp_inv_R[i], point) + grasp_inv_t[i]
-        r = _mv(arm_R[i], pih)
+        pih = mv(grasp_inv_R[i], point) + grasp_inv_t[i]
+        r = mv(arm_R[i], pih)
         wi = arm_twist[i, 3:6]
         for j in range(n):
             Jp[i, 3, j] = arm_J[i, 3, j]
@@ -252,15 +178,15 @@ def augmented_tick(
             Jp[i, 1, j] = arm_J[i, 1, j] - (r[2] * arm_J[i, 3, j] - r[0] * arm_J[i, 5, j])
             Jp[i, 2, j] = arm_J[i, 2, j] - (r[0] * arm_J[i, 4, j] - r[1] * arm_J[i, 3, j])
         jd = np.empty(6)
-        jd[0:3] = arm_Jdot[i, 0:3] - _cross(r, arm_Jdot[i, 3:6]) + _cross(wi, _cross(wi, r))
+        jd[0:3] = arm_Jdot[i, 0:3] - cross(r, arm_Jdot[i, 3:6]) + cross(wi, cross(wi, r))
         jd[3:6] = arm_Jdot[i, 3:6]
-        if not _chol(arm_M[i], n, L):
+        if not chol(arm_M[i], n, L):
             return SINGULAR
         # X = A^-1 J^T (n, 6); Lambda^-1 = J A^-1 J^T.
         for a in range(n):
             for c in range(6):
                 X[a, c] = Jp[i, c, a]
-        _cho_solve(L, n, X[:n])
+        cho_solve(L, n, X[:n])
         Li = np.zeros((6, 6))
         for a in range(6):
             for c in range(6):
@@ -273,7 +199,7 @@ def augmented_tick(
                 s = 0.5 * (Li[a, c] + Li[c, a])
                 Li[a, c] = s
                 Li[c, a] = s
-        if not _chol(Li, 6, Lc):
+        if not chol(Li, 6, Lc):
             return SINGULAR
         dmax = 0.0
         dmin = np.inf
@@ -284,7 +210,7 @@ def augmented_tick(
         if not (np.isfinite(cond) and cond <= max_condition):
             return SINGULAR
         Y = np.eye(6)
-        _cho_solve(Lc, 6, Y)
+        cho_solve(Lc, 6, Y)
         for a in range(6):
             for c in range(6):
                 Lam[i, a, c] = 0.5 * (Y[a, c] + Y[c, a])
@@ -297,7 +223,7 @@ def augmented_tick(
                 Jbar[i, a, c] = s
         for a in range(n):
             bb[a, 0] = arm_nle[i, a] - arm_g[i, a]
-        _cho_solve(L, n, bb[:n])
+        cho_solve(L, n, bb[:n])
         tmp = np.empty(6)
         for a in range(6):
             s = 0.0
@@ -315,22 +241,22 @@ def augmented_tick(
             pg[i, a] = s
 
     # -- the object's terms and the augmented object (object_terms, Lemma 2) --------------
-    I_w = _mm(_mm(R, inertia), R.T)
-    cc = _mv(R, com - point)  # operational point -> centre of mass
+    I_w = mm(mm(R, inertia), R.T)
+    cc = mv(R, com - point)  # operational point -> centre of mass
     Ll = np.empty((6, 6))
     C = np.array([[0.0, -cc[2], cc[1]], [cc[2], 0.0, -cc[0]], [-cc[1], cc[0], 0.0]])
     Ll[0:3, 0:3] = mass * np.eye(3)
     Ll[0:3, 3:6] = -mass * C
     Ll[3:6, 0:3] = mass * C
-    Ll[3:6, 3:6] = I_w - mass * _mm(C, C)
-    centripetal = mass * _cross(w, _cross(w, cc))
+    Ll[3:6, 3:6] = I_w - mass * mm(C, C)
+    centripetal = mass * cross(w, cross(w, cc))
     mu_l = np.empty(6)
     mu_l[0:3] = centripetal
-    mu_l[3:6] = _cross(w, _mv(I_w, w)) + _cross(cc, centripetal)
+    mu_l[3:6] = cross(w, mv(I_w, w)) + cross(cc, centripetal)
     weight = mass * gravity
     p_l = np.empty(6)
     p_l[0:3] = -weight
-    p_l[3:6] = -_cross(cc, weight)
+    p_l[3:6] = -cross(cc, weight)
     Ls = Ll.copy()
     mus = mu_l.copy()
     ps = p_l.copy()
@@ -338,11 +264,11 @@ def augmented_tick(
         Ls += Lam[i]
         mus += mu[i]
         ps += pg[i]
-    F_o[:] = _mv(Ls, F_star) + mus + (ps if pooled else p_l)
-    load = _mv(Ll, F_star) + mu_l + p_l
+    F_o[:] = mv(Ls, F_star) + mus + (ps if pooled else p_l)
+    load = mv(Ll, F_star) + mu_l + p_l
     own = np.zeros((N, 6))
     for i in range(N):
-        own[i] = _mv(Lam[i], F_star) + mu[i]
+        own[i] = mv(Lam[i], F_star) + mu[i]
         if pooled:
             own[i] += pg[i]
 
@@ -430,22 +356,22 @@ def augmented_tick(
         for i in range(N):
             r0, r1, r2 = rel[i, 0], rel[i, 1], rel[i, 2]
             S = np.array([[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]])
-            Js += (1.0 / N) * kappa * np.eye(3) - (1.0 / N) * _mm(S, S)
+            Js += (1.0 / N) * kappa * np.eye(3) - (1.0 / N) * mm(S, S)
         Js_inv = np.linalg.inv(Js)
         f = load[0:3]
-        nc = _mv(Js_inv, load[3:6] + _cross(p - cen, f))
+        nc = mv(Js_inv, load[3:6] + cross(p - cen, f))
         for i in range(N):
-            sf = f / N - _cross(rel[i], nc) / N
+            sf = f / N - cross(rel[i], nc) / N
             sn = kappa / N * nc
             wr[i, 0:3] = own[i, 0:3] + sf
-            wr[i, 3:6] = own[i, 3:6] + sn + _cross(pts[i] - p, sf)
+            wr[i, 3:6] = own[i, 3:6] + sn + cross(pts[i] - p, sf)
     elif allocator == PINV:
         cen = np.zeros(3)
         for i in range(N):
             cen += pts[i]
         cen /= N
         Fl = load.copy()
-        Fl[3:6] += _cross(p - cen, load[0:3])
+        Fl[3:6] += cross(p - cen, load[0:3])
         Fl[3:6] /= length_unit
         W = np.zeros((6, 6 * N))
         for i in range(N):
@@ -458,18 +384,18 @@ def augmented_tick(
             W[4, 6 * i + 2] = -rho[0]
             W[5, 6 * i + 0] = -rho[1]
             W[5, 6 * i + 1] = rho[0]
-        WWt = _mm(W, W.T)
-        if not _chol(WWt, 6, Lc):
+        WWt = mm(W, W.T)
+        if not chol(WWt, 6, Lc):
             return SINGULAR
         y = np.empty((6, 1))
         y[:, 0] = Fl
-        _cho_solve(Lc, 6, y)
-        Fc = _mv(W.T, y[:, 0])
+        cho_solve(Lc, 6, y)
+        Fc = mv(W.T, y[:, 0])
         for i in range(N):
             sf = Fc[6 * i : 6 * i + 3].copy()
             sn = Fc[6 * i + 3 : 6 * i + 6] * length_unit
             wr[i, 0:3] = own[i, 0:3] + sf
-            wr[i, 3:6] = own[i, 3:6] + sn + _cross(pts[i] - p, sf)
+            wr[i, 3:6] = own[i, 3:6] + sn + cross(pts[i] - p, sf)
     elif allocator == MIN_TORQUE:
         comp = np.zeros((N, 6, 7))
         for i in range(N):
@@ -478,7 +404,7 @@ def augmented_tick(
             for a in range(n):
                 for k in range(6):
                     WJt[a, k] = Jp[i, k, a] / taubar[i, a]
-            Mi = _mm(WJt.T, WJt)
+            Mi = mm(WJt.T, WJt)
             rhs = np.zeros((6, 7))
             for k in range(6):
                 rhs[k, k] = 1.0
@@ -486,20 +412,20 @@ def augmented_tick(
                 for a in range(n):
                     s += WJt[a, k] * (base[i, a] / taubar[i, a])
                 rhs[k, 6] = s
-            if not _chol(Mi, 6, Lc):
+            if not chol(Mi, 6, Lc):
                 return SINGULAR
-            _cho_solve(Lc, 6, rhs)
+            cho_solve(Lc, 6, rhs)
             comp[i] = rhs
         tot = np.zeros((6, 7))
         for i in range(N):
             tot += comp[i]
-        if not _chol(tot[:, 0:6].copy(), 6, Lc):
+        if not chol(tot[:, 0:6].copy(), 6, Lc):
             return SINGULAR
         lam = np.empty((6, 1))
         lam[:, 0] = F_o + tot[:, 6]
-        _cho_solve(Lc, 6, lam)
+        cho_solve(Lc, 6, lam)
         for i in range(N):
-            wr[i] = _mv(comp[i, :, 0:6], lam[:, 0]) - comp[i, :, 6]
+            wr[i] = mv(comp[i, :, 0:6], lam[:, 0]) - comp[i, :, 6]
     else:
         return EDGE_CASE
 

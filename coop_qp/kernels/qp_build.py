@@ -16,13 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.kernels import jit
-
-
-@jit
-def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+from coop_qp.kernels.linalg import cho_solve, chol, cross_into, mm, mv
 
 
 @jit
@@ -105,30 +99,30 @@ def build_qp(
     tmp2 = np.empty(3)
 
     # -- object state at the operational point (tick_model) ---------------------------
-    rc = R @ point
+    rc = mv(R, point)
     w = hand0_twist[3:6]
     r0 = t_obj - hand0_t
-    _cross(w, r0, tmp)
+    cross_into(w, r0, tmp)
     v_obj = hand0_twist[0:3] + tmp
     p = t_obj + rc
-    _cross(w, rc, tmp)
+    cross_into(w, rc, tmp)
     nu = np.empty(6)
     nu[0:3] = v_obj + tmp
     nu[3:6] = w
     # operational_reference
-    rcd = Rd @ point
+    rcd = mv(Rd, point)
     wd = twd[3:6]
     dwd = accd[3:6]
     pd = td + rcd
     nud = np.empty(6)
-    _cross(wd, rcd, tmp)
+    cross_into(wd, rcd, tmp)
     nud[0:3] = twd[0:3] + tmp
     nud[3:6] = wd
     ad = np.empty(6)
-    _cross(dwd, rcd, tmp)
-    _cross(wd, rcd, tmp2)
+    cross_into(dwd, rcd, tmp)
+    cross_into(wd, rcd, tmp2)
     c2 = np.empty(3)
-    _cross(wd, tmp2, c2)
+    cross_into(wd, tmp2, c2)
     ad[0:3] = accd[0:3] + tmp + c2
     ad[3:6] = dwd
     err = np.empty(6)
@@ -138,8 +132,8 @@ def build_qp(
         a_star[k] = ad[k] + Kd[k] * (nud[k] - nu[k]) + Kp[k] * err[k]
 
     # -- object terms (rigid_object.object_terms) ---------------------------------------
-    I_w = R @ inertia @ R.T
-    c = R @ (com - point)
+    I_w = mm(mm(R, inertia), R.T)
+    c = mv(R, com - point)
     Cm = np.zeros((3, 3))
     Cm[0, 1] = -c[2]
     Cm[0, 2] = c[1]
@@ -151,19 +145,19 @@ def build_qp(
     Lam[0:3, 0:3] = mass * np.eye(3)
     Lam[0:3, 3:6] = -mass * Cm
     Lam[3:6, 0:3] = mass * Cm
-    Lam[3:6, 3:6] = I_w - mass * Cm @ Cm
-    _cross(w, c, tmp)
-    _cross(w, tmp, tmp2)
+    Lam[3:6, 3:6] = I_w - mass * mm(Cm, Cm)
+    cross_into(w, c, tmp)
+    cross_into(w, tmp, tmp2)
     centripetal = mass * tmp2
     muv = np.empty(6)
     muv[0:3] = centripetal
-    _cross(w, I_w @ w, tmp)
-    _cross(c, centripetal, tmp2)
+    cross_into(w, mv(I_w, w), tmp)
+    cross_into(c, centripetal, tmp2)
     muv[3:6] = tmp + tmp2
     weight = mass * gravity
     pv = np.empty(6)
     pv[0:3] = -weight
-    _cross(c, weight, tmp)
+    cross_into(c, weight, tmp)
     pv[3:6] = -tmp
 
     # -- equalities: rigid grasps, then object Newton-Euler -----------------------------
@@ -183,8 +177,8 @@ def build_qp(
         A[6 * i + 1, ia + 5] = -r[0]
         A[6 * i + 2, ia + 3] = -r[1]
         A[6 * i + 2, ia + 4] = r[0]
-        _cross(w, r, tmp)
-        _cross(w, tmp, tmp2)
+        cross_into(w, r, tmp)
+        cross_into(w, tmp, tmp2)
         for row in range(3):
             b[6 * i + row] = tmp2[row] - arm_Jdot[i, row]
         for row in range(3, 6):
@@ -254,17 +248,24 @@ def build_qp(
                 lo[jl0 + k + j] = lower / 10.0
                 hi[jl0 + k + j] = upper / 10.0
         if w_posture > 0.0 and ni > 6:
-            J = arm_J[i, :, :ni].copy()
-            JJt = J @ J.T + 1e-9 * np.eye(6)
-            Nm = np.eye(ni) - J.T @ np.linalg.solve(JJt, J)
+            # Nm = I - J^T (J J^T + 1e-9 I)^-1 J; cost w |Nm (qdd - target)|^2
+            J = arm_J[i, :, :ni]
+            JJt = mm(J, J.T) + 1e-9 * np.eye(6)
+            L6 = np.empty((6, 6))
+            X = J.copy()
+            if chol(JJt, 6, L6):
+                cho_solve(L6, 6, X)
+            else:  # not positive (a NaN state): keep LU's answer (NaN propagates alike)
+                X = np.linalg.solve(JJt, J)
+            Nm = np.eye(ni) - mm(J.T, X)
             target = np.empty(ni)
             for j in range(ni):
                 target[j] = (
                     posture_kp * (arm_posture[i, j] - arm_q[i, j]) - posture_kd * arm_qd[i, j]
                 )
             WM = w_posture * Nm
-            Hp = 2.0 * Nm.T @ WM
-            gp = 2.0 * WM.T @ (Nm @ target)
+            Hp = 2.0 * mm(Nm.T, WM)
+            gp = 2.0 * mv(WM.T, mv(Nm, target))
             for r1 in range(ni):
                 g[k + r1] -= gp[r1]
                 for r2 in range(ni):

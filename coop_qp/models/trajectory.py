@@ -82,15 +82,14 @@ class MinimumJerk(Trajectory):
         self.rotation = np.asarray(rotation, dtype=float)
         self.start = float(start)
         self.duration = float(duration)
+        self._direction = np.concatenate([self.translation, self.rotation])
 
     def __call__(self, t: float) -> Reference:
         x, dx, ddx = min_jerk_profile((t - self.start) / self.duration)
         T = self.duration
         R = pin.exp3(x * self.rotation) @ self.start_pose.rotation
         pose = pin.SE3(R, self.start_pose.translation + x * self.translation)
-        twist = np.concatenate([self.translation, self.rotation]) * (dx / T)
-        acc = np.concatenate([self.translation, self.rotation]) * (ddx / T**2)
-        return Reference(pose, twist, acc)
+        return Reference(pose, self._direction * (dx / T), self._direction * (ddx / T**2))
 
 
 class SumOfSines(Trajectory):

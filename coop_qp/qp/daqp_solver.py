@@ -9,8 +9,13 @@ equalities (``sense`` 5: always active), then the two-sided inequalities; multip
 back in the same order, ``H x + g + A^T y + C^T z + z_box = 0`` (ProxQP's convention).
 Every answer still goes through the KKT acceptance check (:func:`coop_qp.qp.problem.kkt_residuals`).
 
-Time budget: DAQP's ``time_limit`` [s] is set to the time left before the deadline; a solve
-that starts past the deadline is not tried (``cut``), as for the qpsolvers backends.
+Time budget: DAQP's iteration cap is set to the iterations that fit in the time left before
+the deadline (from its measured time per iteration, never below
+:data:`~coop_qp.qp.solver.MIN_BUDGET_ITERATIONS`), as for ProxQP, not its wall-clock
+``time_limit``: a solve preempted by the operating system is then not cut (a tick of
+tens of microseconds, with a millisecond left, that loses the processor for a millisecond
+would otherwise fail on a loaded machine). A solve that starts past the deadline is not
+tried (``cut``).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from coop_qp.exceptions import SolverError
 from coop_qp.qp.problem import QPProblem, QPSolution
 from coop_qp.qp.solver import (
     BACKEND_SETTINGS,
+    MIN_BUDGET_ITERATIONS,
     Backend,
     QPSolver,
     Tolerances,
@@ -32,7 +38,9 @@ from coop_qp.qp.solver import (
 
 DAQP_INF = 1e30  # DAQP's own infinity: larger bounds are dropped
 EQUALITY = 5  # DAQP sense: active and immutable
+ITERATION_LIMIT = 1000  # DAQP's default iteration cap
 _SOLVED = (1, 2)  # optimal, soft optimal
+_ITERATION_LIMIT_REACHED = -4
 
 
 class DaqpSolver(QPSolver):
@@ -46,16 +54,25 @@ class DaqpSolver(QPSolver):
             import daqp
         except ImportError:
             raise SolverError(
-                "QP backend 'daqp' is not installed. Install it with 'pip install "
-                "coop_qp[solvers]'."
+                "QP backend 'daqp' is not installed (coop_qp depends on it). Install it "
+                "with 'pip install daqp'."
             ) from None
 
         self._solve = daqp.solve
         self._settings = BACKEND_SETTINGS[Backend.DAQP]
         self._dims: tuple[int, int, int, bool] | None = None
+        self._sec_per_iter = 1e-6  # running estimate [s] (budgeted iteration caps)
+
+    def _iteration_cap(self, now: float) -> int:
+        """The iterations that fit before :attr:`deadline` (at least
+        :data:`MIN_BUDGET_ITERATIONS`), DAQP's default without one."""
+        if self.deadline is None:
+            return ITERATION_LIMIT
+        fits = int((self.deadline - now) / self._sec_per_iter)
+        return min(ITERATION_LIMIT, max(fits, MIN_BUDGET_ITERATIONS))
 
     def _layout(self, p: QPProblem) -> None:
-        """Preallocate the stacked rows for ``p``'s dimensions."""
+        """Preallocate the stacked rows for ``p``'s dimensions (the senses never change)."""
         n, n_eq, n_in, box = p.n, p.n_eq, p.n_in, p.has_box
         k = n if box else 0
         self._k = k
@@ -63,6 +80,7 @@ class DaqpSolver(QPSolver):
         self._bu = np.zeros(k + n_eq + n_in)
         self._bl = np.zeros(k + n_eq + n_in)
         self._sense = np.zeros(k + n_eq + n_in, dtype=np.int32)
+        self._sense[k : k + n_eq] = EQUALITY
         self._dims = (n, n_eq, n_in, box)
 
     def solve(self, problem: QPProblem) -> QPSolution:
@@ -77,7 +95,7 @@ class DaqpSolver(QPSolver):
         if self._dims != (n, n_eq, n_in, p.has_box):
             self._layout(p)
         k = self._k
-        Ab, bu, bl, sense = self._Ab, self._bu, self._bl, self._sense
+        Ab, bu, bl = self._Ab, self._bu, self._bl
         Ab[:n_eq] = p.A
         Ab[n_eq:] = p.C
         if k:
@@ -86,42 +104,53 @@ class DaqpSolver(QPSolver):
         bl[k : k + n_eq] = p.b
         bu[k + n_eq :] = p.u
         bl[k + n_eq :] = p.l
-        np.clip(bu, -DAQP_INF, DAQP_INF, out=bu)
-        np.clip(bl, -DAQP_INF, DAQP_INF, out=bl)
-        sense[:] = 0
-        sense[k : k + n_eq] = EQUALITY
-        limit = 0.0 if self.deadline is None else max(self.deadline - start, 1e-6)
+        np.minimum(bu, DAQP_INF, out=bu)
+        np.maximum(bl, -DAQP_INF, out=bl)
+        cap = self._iteration_cap(start)
         try:
             x, _, flag, info = self._solve(
-                p.H, p.g, Ab, bu, bl, sense, time_limit=limit, **self._settings
+                p.H, p.g, Ab, bu, bl, self._sense, iter_limit=cap, **self._settings
             )
         except Exception as exc:  # noqa: BLE001 - any backend error is a failed solve
             z0 = np.zeros(n)
             return _checked(p, z0, np.zeros(n_eq), np.zeros(n_in), z0, False,
                             f"daqp raised {type(exc).__name__}: {exc}", 0,
                             time.perf_counter() - start, self.tolerances)  # fmt: skip
-        flag = int(flag)
-        self.cut = (
-            self.deadline is not None
-            and flag not in _SOLVED
-            and time.perf_counter() >= self.deadline
-        )
-        lam = np.asarray(info["lam"], dtype=float)
-        z_box = lam[:k].copy() if k else np.zeros(n)
-        y = lam[k : k + n_eq].copy()
-        z = lam[k + n_eq :].copy()
+        solved = flag in _SOLVED
+        seconds = time.perf_counter() - start
+        iterations = info["iterations"]
+        self.cut = flag == _ITERATION_LIMIT_REACHED and cap < ITERATION_LIMIT
+        if iterations > 0:  # one preempted solve may at most double the estimate
+            # DAQP's own solve time: its setup (one factorization) is paid once per call
+            per = min(info["solve_time"] / iterations, 2.0 * self._sec_per_iter)
+            self._sec_per_iter = max(0.5 * self._sec_per_iter + 0.5 * per, 1e-8)
+        lam = info["lam"]  # a fresh array per call: views of it are owned by the solution
         return _checked(
             p,
-            np.asarray(x, dtype=float),
-            y,
-            z,
-            z_box,
-            flag in _SOLVED,
-            "solved" if flag in _SOLVED else f"daqp exit flag {flag}",
-            int(info["iterations"]),
-            time.perf_counter() - start,
+            x,
+            lam[k : k + n_eq],
+            lam[k + n_eq :],
+            lam[:k] if k else np.zeros(n),
+            solved,
+            "solved" if solved else f"daqp exit flag {flag}",
+            iterations,
+            seconds,
             self.tolerances,
         )
+
+
+def stage_backends(choice: Backend, strictly_convex: bool) -> tuple[Backend, Backend]:
+    """``(hard stage, relaxation stages)`` backends of a relaxing QP controller.
+
+    ``AUTO`` picks where each solver wins (docs/performance.md): DAQP for a strictly convex
+    hard QP (a dual active-set solver finishes the tick's QP in a few iterations; its cost
+    is one factorization of ``H``), ProxQP otherwise (``qp_minimax``: no quadratic cost on
+    the peak) and for every least-violation stage (semi-definite, nearly linear programs,
+    where an active-set solver on a regularized Hessian of 1e-10 is ill-conditioned). Any
+    other choice runs every stage."""
+    if choice is Backend.AUTO:
+        return (Backend.DAQP if strictly_convex else Backend.PROXQP), Backend.PROXQP
+    return choice, choice
 
 
 def make_direct_solver(backend: Backend | str, tolerances: Tolerances | None = None) -> QPSolver:

@@ -67,7 +67,9 @@ class Block:
 
 @dataclass(frozen=True)
 class QPProblem:
-    """One dense QP (see the module docstring). Arrays are owned by the problem.
+    """One dense QP (see the module docstring). Arrays are owned by the problem, except
+    a compiled fast path's live problem, rewritten in place every tick: a solver copies
+    what it keeps between solves.
 
     Attributes:
         H: (n, n) symmetric positive semi-definite cost matrix.
@@ -92,7 +94,6 @@ class QPProblem:
     in_blocks: tuple[Block, ...] = ()
     variables: tuple[Block, ...] = ()
     _has_box: bool = field(init=False, repr=False, compare=False, default=False)
-    _bounds: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self) -> None:
         n = self.g.shape[0]
@@ -119,10 +120,6 @@ class QPProblem:
                 raise ValueError(f"QPProblem.{name} must cover rows 0..{rows} contiguously.")
         has_box = bool(np.isfinite(self.lb).any() or np.isfinite(self.ub).any())
         object.__setattr__(self, "_has_box", has_box)
-        # Stacked bounds of [C x; x] and where they are finite, for kkt_residuals.
-        hi = np.concatenate([self.u, self.ub])
-        lo = np.concatenate([self.l, self.lb])
-        object.__setattr__(self, "_bounds", (hi, lo, np.isfinite(hi), np.isfinite(lo)))
 
     @property
     def n(self) -> int:
@@ -187,7 +184,10 @@ def kkt_residuals(
         return Residuals(*kkt(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub, x, y, z, z_box))
     Cx = p.C @ x
     values = np.concatenate([Cx, x])
-    hi, lo, gap_hi, gap_lo = p._bounds
+    # Stacked bounds of [C x; x] and where they are finite.
+    hi = np.concatenate([p.u, p.ub])
+    lo = np.concatenate([p.l, p.lb])
+    gap_hi, gap_lo = np.isfinite(hi), np.isfinite(lo)
     primal = np.max(
         np.concatenate([_ZERO, np.abs(p.A @ x - p.b), lo - values, values - hi]), initial=0.0
     )

@@ -161,17 +161,24 @@ class RelaxingSolver:
 
     Args:
         factory: makes one persistent solver per stage.
+        hard_factory: makes the hard stage's solver (None: ``factory``).
     """
 
-    def __init__(self, factory: Callable[[], QPSolver]) -> None:
+    def __init__(
+        self, factory: Callable[[], QPSolver], hard_factory: Callable[[], QPSolver] | None = None
+    ) -> None:
         self.factory = factory
+        self.hard_factory = hard_factory
         self._solvers: dict[str, QPSolver] = {}
         self._deadline: float | None = None
         self._cut = False
 
     def _solver(self, key: str) -> QPSolver:
         if key not in self._solvers:
-            solver = self.factory()
+            make = self.factory
+            if key == "hard" and self.hard_factory is not None:
+                make = self.hard_factory
+            solver = make()
             if key.startswith("least") and isinstance(solver, ProxQPSolver):
                 # Nearly linear programs: ProxQP's duality-gap test would run them to
                 # max_iter; the KKT check (complementarity) judges the answer instead.

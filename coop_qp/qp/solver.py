@@ -33,7 +33,9 @@ MIN_BUDGET_ITERATIONS = 8  # iterations a started solve always gets (outer and i
 
 
 class Backend(Enum):
-    """Which QP solver runs: ProxQP directly (persistent, warm started) or via qpsolvers."""
+    """Which QP solver runs: ProxQP directly (persistent, warm started), DAQP directly, or
+    another one via qpsolvers. ``AUTO`` is not a solver: the QP controllers resolve it per
+    stage (:func:`coop_qp.qp.daqp_solver.stage_backends`)."""
 
     PROXQP = "proxqp"
     DAQP = "daqp"
@@ -41,6 +43,11 @@ class Backend(Enum):
     OSQP = "osqp"
     CLARABEL = "clarabel"
     PIQP = "piqp"
+    AUTO = "auto"
+
+
+SOLVERS: tuple[Backend, ...] = tuple(b for b in Backend if b is not Backend.AUTO)
+"""The backends that are solvers (every :class:`Backend` but ``AUTO``)."""
 
 
 @dataclass(frozen=True)
@@ -474,6 +481,11 @@ def make_solver(backend: Backend | str, tolerances: Tolerances | None = None) ->
             raise SolverError(
                 f"unknown QP backend {backend!r}; known: {', '.join(b.value for b in Backend)}."
             ) from None
+    if backend is Backend.AUTO:
+        raise SolverError(
+            "QP backend 'auto' picks a solver per stage and only the qp and qp_minimax "
+            "controllers offer it; name one of: " + ", ".join(b.value for b in SOLVERS) + "."
+        )
     if backend is Backend.PROXQP:
         return ProxQPSolver(tolerances)
     return QpsolversSolver(backend, tolerances)

@@ -18,6 +18,7 @@ from coop_qp.kernels.qp_build import build_qp
 from coop_qp.models.team import TeamState
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.problem import Residuals
+from coop_qp.qp.solver import Backend
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import load_scenario
 
@@ -65,6 +66,7 @@ def _random_states(ctrl: QPController, rng: np.random.Generator, n: int) -> list
     ("task", "params"),
     [
         ("heavy_two_panda", {}),
+        ("heavy_two_panda", {"solver": Backend.PROXQP}),
         ("two_panda_box", {"joint_limits": False}),
         ("two_panda_box", {"internal_wrench_bounds": False, "posture_weight": 0.0}),
         ("two_ur5_box", {}),
@@ -72,7 +74,11 @@ def _random_states(ctrl: QPController, rng: np.random.Generator, n: int) -> list
 )
 def test_fast_qp_equals_the_reference(task, params, rng):
     """Every QP matrix of the fast path equals the reference builder's to 1e-12 and the
-    commanded torques agree to 1e-9 (relative, and absolute in N m), on random states."""
+    commanded torques agree to 1e-8 of the torque limits (the QP's own units), on random
+    states; with ProxQP to 1e-9 N m as well. DAQP (the default) is an active-set solver
+    and these QPs' Hessians have condition numbers of 1e10 and more (posture weight 0
+    leaves the null space to the 1e-6 regularization): between matrices equal to 1e-12 its
+    answers move by up to 3e-9 of the limits (quadprog's by 1e-6)."""
     fast, ref = _pair(task, **params)
     assert fast.fast is not None, fast.fast_refusal
     states = _random_states(fast, rng, 12)
@@ -91,10 +97,13 @@ def test_fast_qp_equals_the_reference(task, params, rng):
             assert np.max(np.abs(x[fin] - y[fin]), initial=0.0) <= 1e-12 * scale, name
         assert [blk.name for blk in pa.in_blocks] == [blk.name for blk in pb.in_blocks]
         assert fast.last.level == ref.last.level
-        for ta, tb in zip(a.torques, b.torques, strict=True):
-            np.testing.assert_allclose(ta, tb, rtol=1e-9, atol=1e-9)
+        for ta, tb, arm in zip(a.torques, b.torques, fast.team.arms, strict=True):
+            lim = arm.limits.torque
+            np.testing.assert_allclose(ta / lim, tb / lim, rtol=0, atol=1e-8)
+            if fast.backends[0] is Backend.PROXQP:
+                np.testing.assert_allclose(ta, tb, rtol=1e-9, atol=1e-9)
         assert set(a.info) == set(b.info)
-        assert a.info["qp_peak_ratio"] == pytest.approx(b.info["qp_peak_ratio"], abs=1e-10)
+        assert a.info["qp_peak_ratio"] == pytest.approx(b.info["qp_peak_ratio"], abs=1e-8)
         np.testing.assert_allclose(
             a.info["qp_internal_wrench"], b.info["qp_internal_wrench"], atol=1e-8
         )
@@ -178,7 +187,7 @@ def test_interpreted_build_kernel_equals_compiled(rng):
     assert f is not None
     s = _random_states(fast, rng, 1)[0]
     f.problem(0.3, s, [a.home for a in fast.team.arms])
-    compiled = f.qp()
+    compiled = f.snapshot()
     H_before = compiled.H.copy()
     saved = build_qp
     try:
@@ -188,7 +197,7 @@ def test_interpreted_build_kernel_equals_compiled(rng):
         f.problem(0.3, s, [a.home for a in fast.team.arms])
     finally:
         mod.build_qp = saved
-    interpreted = f.qp()
+    interpreted = f.snapshot()
     for name in ("H", "g", "A", "b", "C", "l", "u"):
         np.testing.assert_allclose(
             getattr(interpreted, name), getattr(compiled, name), rtol=0, atol=1e-12

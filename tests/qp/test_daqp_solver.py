@@ -55,6 +55,35 @@ def test_direct_daqp_past_deadline_is_cut() -> None:
     assert solver.cut and not s.found and s.status == "time budget exhausted"
 
 
+def _many_active_qp() -> QPProblem:
+    """30 variables, 80 two-sided rows: DAQP needs ~100 iterations."""
+    rng = np.random.default_rng(0)
+    n, m = 30, 80
+    return QPProblem(
+        H=np.eye(n), g=10.0 * rng.normal(size=n), A=np.zeros((0, n)), b=np.zeros(0),
+        C=rng.normal(size=(m, n)), l=np.full(m, -0.1), u=np.full(m, 0.1),
+        lb=np.full(n, -np.inf), ub=np.full(n, np.inf),
+    )  # fmt: skip
+
+
+def test_direct_daqp_budget_caps_iterations_not_wall_time() -> None:
+    """The budget caps DAQP's iterations (what fits in the time left at the measured time
+    per iteration), so a solve is cut by its own work, not by being preempted."""
+    p = _many_active_qp()
+    free = DaqpSolver().solve(p)
+    assert free.found and free.iterations > 50, free.status
+    solver = DaqpSolver()
+    solver._sec_per_iter = 1e-4  # as measured on a slow machine: 10 iterations fit in 1 ms
+    solver.deadline = time.perf_counter() + 1e-3
+    s = solver.solve(p)
+    assert solver.cut and not s.found and s.iterations <= 10, s.status
+    roomy = DaqpSolver()
+    roomy.deadline = time.perf_counter() + 1e-3  # ~1000 iterations fit at ~1 us each
+    r = roomy.solve(p)
+    assert r.found and not roomy.cut
+    np.testing.assert_allclose(r.x, free.x, atol=1e-12)
+
+
 def test_make_direct_solver() -> None:
     """DAQP is the direct solver; every other backend is make_solver's."""
     assert isinstance(make_direct_solver("daqp"), DaqpSolver)

@@ -204,6 +204,7 @@ def test_summary_counts_relaxed_and_failed_ticks(panda_task):
             "qp_relaxed_priorities": mask,
         },
         internal_wrenches=np.zeros((T, 2, 6)),
+        controller="qp",
     )
     s = qp_report(log, QPParams())  # type: ignore[arg-type]
     assert s["qp_iterations_median"] == 2.0

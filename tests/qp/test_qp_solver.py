@@ -23,6 +23,7 @@ from coop_qp.qp.cooperative.formulation import build_problem, decode
 from coop_qp.qp.cooperative.model import TickModel
 from coop_qp.qp.problem import Block, QPProblem, kkt_residuals
 from coop_qp.qp.solver import (
+    SOLVERS,
     Backend,
     ProxQPSolver,
     QpsolversSolver,
@@ -148,7 +149,7 @@ def _box_qp() -> QPProblem:
     )
 
 
-@pytest.mark.parametrize("backend", list(Backend))
+@pytest.mark.parametrize("backend", SOLVERS)
 def test_every_backend_solves_a_known_qp(backend: Backend) -> None:
     """Every backend finds x = (1, 0) with multipliers that pass the KKT check."""
     s = make_solver(backend).solve(_box_qp())
@@ -187,7 +188,7 @@ def _infeasible_qp() -> QPProblem:
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("backend", list(Backend))
+@pytest.mark.parametrize("backend", SOLVERS)
 def test_infeasible_qp_is_reported_not_raised(backend: Backend) -> None:
     """An infeasible QP returns found = False (no exception), with a status to read."""
     s = make_solver(backend).solve(_infeasible_qp())
