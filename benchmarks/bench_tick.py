@@ -13,7 +13,8 @@ ratios are taken within one run. Per row:
 * ``naive_median_us`` (QP controller): the straightforward implementation, the same QP
   rebuilt with numpy (the reference builder) and ``qpsolvers.solve_qp`` each tick;
 * ``realtime_factor``: simulated time / wall time of a closed-loop MuJoCo run with the
-  project's runner (its logging and checks included), controller with its defaults.
+  project's runner (its logging and checks included), controller with its defaults; the
+  median of 3 runs after a warm-up run.
 
 ``path`` says which implementation ran: ``fast`` (compiled, where it covers the
 configuration) or ``reference`` (the readable code). Not a test: numbers depend on the
@@ -117,13 +118,20 @@ def record(sc: Scenario, ticks: int) -> tuple[list[float], list[TeamState], floa
     return [float(x) for x in log.t], states, duration / wall
 
 
-def realtime_factor(sc: Scenario, duration: float) -> float:
-    a = assemble(sc)
-    scene = make_scene(a)
-    start = time.perf_counter()
-    log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
-    wall = time.perf_counter() - start
-    return log.t.size * sc.dt / wall
+def realtime_factor(sc: Scenario, duration: float, repeats: int = 3) -> float:
+    """Simulated time / wall time of closed-loop runs of ``duration`` [s]: the median of
+    ``repeats`` runs after one warm-up run (the first run in a process pays one-off costs:
+    MuJoCo's first steps, the caches)."""
+    factors = []
+    for k in range(repeats + 1):
+        a = assemble(sc)
+        scene = make_scene(a)
+        start = time.perf_counter()
+        log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
+        wall = time.perf_counter() - start
+        if k > 0:
+            factors.append(log.t.size * sc.dt / wall)
+    return float(np.median(factors))
 
 
 def replay(

@@ -21,8 +21,8 @@ import pinocchio as pin
 
 from coop_qp.arms.friction import FRICTION_VELOCITY
 from coop_qp.arms.operational import MAX_CONDITION
+from coop_qp.controllers.arm_buffers import ArmBuffers
 from coop_qp.controllers.controller import ControlOutput
-from coop_qp.controllers.fast_augmented import load_arm_terms
 from coop_qp.kernels import JIT
 from coop_qp.kernels.adaptive import (
     MIN_NORM,
@@ -135,19 +135,11 @@ class FastAdaptive:
         self.ctrl = ctrl
         self.team, self.trajectory, self.params = ctrl.team, ctrl.trajectory, ctrl.params
         team = ctrl.team
-        N, m = team.n_arms, max(team.dofs)
-        self.dofs_list = list(team.dofs)
-        self.dofs = np.array(team.dofs, dtype=np.int64)
-
-        def pad(values: list[np.ndarray]) -> np.ndarray:
-            out = np.zeros((N, m))
-            for i, v in enumerate(values):
-                out[i, : v.size] = v
-            return out
-
-        self.damping = pad([a.damping for a in team.arms])
-        self.friction = pad([a.friction for a in team.arms])
-        self.taubar = pad([a.limits.torque for a in team.arms])
+        self.arms = arms = ArmBuffers(team.arms)
+        N, m = arms.M.shape[:2]
+        self.damping = arms.pad([a.damping for a in team.arms])
+        self.friction = arms.pad([a.friction for a in team.arms])
+        self.taubar = arms.pad([a.limits.torque for a in team.arms])
         self.taubar[self.taubar == 0.0] = 1.0  # padding only: never read for a real joint
         self.limits = [a.limits.torque for a in team.arms]
         self.grasp_inv0 = team.grasps[0].inverse()
@@ -156,18 +148,10 @@ class FastAdaptive:
         self.grasp_1_R = team.grasps[0].rotation.copy()
         self.ratio = np.zeros(1)
         self.gravity = np.array(GRAVITY, dtype=float)
-        self.M = np.zeros((N, m, m))
-        self.nle = np.zeros((N, m))
-        self.g = np.zeros((N, m))
-        self.J = np.zeros((N, 6, m))
-        self.Jdot = np.zeros((N, 6))
-        self.twist = np.zeros((N, 6))
-        self.t = np.zeros((N, 3))
         self.C = np.zeros((N, m, m))
         self.dJ = np.zeros((N, 6, m))
-        self.q = np.zeros((N, m))
-        self.qd = np.zeros((N, m))
-        self.posture = np.zeros((N, m))
+        self._rate_views = [(self.C[i, : a.nv, : a.nv], self.dJ[i, :, : a.nv])
+                            for i, a in enumerate(team.arms)]  # fmt: skip
         self.tau = np.zeros((N, m))
         self.Y = np.zeros((6, 10))
         self.sr = np.zeros((5, 6))
@@ -175,7 +159,6 @@ class FastAdaptive:
         self.internal = np.zeros(12)
         self.integral = np.zeros(12)
         self.no_wrenches = np.zeros((2, 6))
-        self._models = [(a.model, a.data, a.ee_frame, a._fill_lower) for a in team.arms]
         self._warm_up()
 
     def covers(self, ctrl: AdaptiveController) -> bool:
@@ -188,10 +171,11 @@ class FastAdaptive:
 
     def _warm_up(self) -> None:
         """Load (or compile) the kernel now, at assembly, not in the first control tick."""
-        for i, n in enumerate(self.dofs_list):
-            self.M[i, :n, :n] = np.eye(n)
-            self.J[i, :6, :6] = np.eye(6)
-        self.t[1, 0] = 1.0
+        a = self.arms
+        for i, n in enumerate(a.dofs_list):
+            a.M[i, :n, :n] = np.eye(n)
+            a.J[i, :6, :6] = np.eye(6)
+        a.t[1, 0] = 1.0
         eye, z3, z6 = np.eye(3), np.zeros(3), np.zeros(6)
         self._kernel(eye, z3, eye, z3, z6, z6, eye, z3, eye, 0.0, None, 0.0)
 
@@ -202,12 +186,12 @@ class FastAdaptive:
         ctrl, p = self.ctrl, self.params
         measured = wrenches is not None and bool(p.force_control)
         w = np.asarray(wrenches, dtype=float) if measured else self.no_wrenches
+        a = self.arms
         return int(
             adaptive_tick(
-                self.dofs, self.M, self.nle, self.g, self.J, self.Jdot, self.twist, self.t,
-                self.C, self.dJ, self.q, self.qd, self.posture, self.damping, self.friction,
-                self.taubar, R_obj, t_obj, Rd, td, twd, accd, self.grasp_1, R_e, log_R_e,
-                Jlog_R_e,
+                a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.twist, a.t, self.C, self.dJ, a.q, a.qd,
+                a.posture, self.damping, self.friction, self.taubar, R_obj, t_obj, Rd, td, twd,
+                accd, self.grasp_1, R_e, log_R_e, Jlog_R_e,
                 np.asarray(ctrl.lam, dtype=float), np.asarray(ctrl.K_D, dtype=float),
                 np.asarray(ctrl.theta, dtype=float), self.gravity,
                 _SPLITS[p.motion_split], _INTERNAL[p.internal_split], float(f_d), w, measured,
@@ -224,28 +208,17 @@ class FastAdaptive:
         if len(state.q) != 2 or len(state.qd) != 2:
             return None
         dt = 0.0 if ctrl._t_prev is None else t - ctrl._t_prev
-        oMf0 = None
-        for i, (model, data, frame, fill_lower) in enumerate(self._models):
-            q = np.asarray(state.q[i], dtype=float)
-            qd = np.asarray(state.qd[i], dtype=float)
-            nv = self.dofs_list[i]
-            if q.shape != (nv,) or qd.shape != (nv,):
-                return None
-            oMf = load_arm_terms(self, i, model, data, frame, fill_lower, q, qd)
-            self.t[i] = oMf.translation
-            if i == 0:
-                oMf0 = oMf.copy()
-            rate = ctrl.rates[i]
-            self.C[i, :nv, :nv] = pin.computeCoriolisMatrix(rate.model, rate.data, q, qd)
+        hands = self.arms.load(state.q, state.qd, ctrl.q_posture)
+        if hands is None:
+            return None
+        a = self.arms
+        for (C, dJ), rate, q, qd in zip(self._rate_views, ctrl.rates, a.q, a.qd, strict=True):
+            q, qd = q[: C.shape[0]], qd[: C.shape[0]]  # this arm's joints
+            C[...] = pin.computeCoriolisMatrix(rate.model, rate.data, q, qd)
             pin.computeJointJacobiansTimeVariation(rate.model, rate.data, q, qd)
             pin.updateFramePlacement(rate.model, rate.data, rate.frame)
-            self.dJ[i, :, :nv] = pin.getFrameJacobianTimeVariation(
-                rate.model, rate.data, rate.frame, _LWA
-            )
-            self.q[i, :nv] = q
-            self.qd[i, :nv] = qd
-            self.posture[i, :nv] = ctrl.q_posture[i]
-        assert oMf0 is not None
+            dJ[...] = pin.getFrameJacobianTimeVariation(rate.model, rate.data, rate.frame, _LWA)
+        oMf0 = hands[0]
         obj = oMf0 * self.grasp_inv0
         ref = self.trajectory(t)
         Rd = ref.pose.rotation
@@ -261,7 +234,7 @@ class FastAdaptive:
         # Commit the state the reference would have changed by now.
         ctrl._t_prev = t
         ctrl.force_integral[:] = self.integral
-        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.dofs_list))
+        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.arms.dofs_list))
         sr = self.sr.copy()
         Y = self.Y
 

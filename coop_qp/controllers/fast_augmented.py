@@ -34,6 +34,7 @@ from coop_qp.allocators.non_squeezing import NonSqueezingAllocator
 from coop_qp.allocators.pinv import PinvAllocator
 from coop_qp.arms.friction import FRICTION_VELOCITY
 from coop_qp.arms.operational import MAX_CONDITION
+from coop_qp.controllers.arm_buffers import ArmBuffers
 from coop_qp.controllers.controller import ControlOutput
 from coop_qp.kernels import JIT
 from coop_qp.kernels.augmented import (
@@ -63,8 +64,6 @@ class AugmentedObjectController(Protocol):
     Kd: np.ndarray
     q_posture: list[np.ndarray]
 
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 ALLOCATORS: dict[type, tuple[int, frozenset[str]]] = {
     AlphaAllocator: (ALPHA, frozenset()),
@@ -126,25 +125,6 @@ def fast_augmented_refusal(
     return None
 
 
-def load_arm_terms(
-    buf: Any, i: int, model: Any, data: Any, frame: int, fill_lower: bool, q: Any, qd: Any
-) -> pin.SE3:
-    """One ``computeAllTerms`` pass of arm ``i`` into the fast path's buffers ``buf.M``,
-    ``nle``, ``g``, ``J``, ``Jdot``, ``twist`` (world-aligned axes at ``frame``); returns the
-    frame's placement."""
-    nv = q.shape[0]
-    pin.computeAllTerms(model, data, q, qd)
-    pin.updateFramePlacement(model, data, frame)
-    M = data.M
-    buf.M[i, :nv, :nv] = np.triu(M) + np.triu(M, 1).T if fill_lower else M
-    buf.nle[i, :nv] = data.nle
-    buf.g[i, :nv] = data.g
-    buf.J[i, :, :nv] = pin.getFrameJacobian(model, data, frame, _LWA)
-    buf.Jdot[i] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-    buf.twist[i] = pin.getFrameVelocity(model, data, frame, _LWA).vector
-    return data.oMf[frame]
-
-
 class FastAugmented:
     """One tick of a covered :class:`AugmentedObjectController` (:func:`fast_augmented_refusal`).
 
@@ -161,40 +141,19 @@ class FastAugmented:
         self.length_unit = float(getattr(ctrl.allocator, "length_unit", 1.0))
         self.with_alpha = self.code in (ALPHA, EQUAL, ALPHA_LOAD)
         team = ctrl.team
-        N, m = team.n_arms, max(team.dofs)
-        self.dofs_list = list(team.dofs)
-        self.dofs = np.array(team.dofs, dtype=np.int64)
-
-        def pad(values: list[np.ndarray]) -> np.ndarray:
-            out = np.zeros((N, m))
-            for i, v in enumerate(values):
-                out[i, : v.size] = v
-            return out
-
-        self.damping = pad([a.damping for a in team.arms])
-        self.friction = pad([a.friction for a in team.arms])
-        self.taubar = pad([a.limits.torque for a in team.arms])
+        self.arms = arms = ArmBuffers(team.arms)
+        self.damping = arms.pad([a.damping for a in team.arms])
+        self.friction = arms.pad([a.friction for a in team.arms])
+        self.taubar = arms.pad([a.limits.torque for a in team.arms])
         self.taubar[self.taubar == 0.0] = 1.0  # padding only: never read for a real joint
         inv = [g.inverse() for g in team.grasps]
         self.grasp_inv_R = np.array([g.rotation for g in inv])
         self.grasp_inv_t = np.array([g.translation for g in inv])
         self.grasp_inv0 = inv[0]
         self.gravity = np.array(GRAVITY, dtype=float)
-        self.M = np.zeros((N, m, m))
-        self.nle = np.zeros((N, m))
-        self.g = np.zeros((N, m))
-        self.J = np.zeros((N, 6, m))
-        self.Jdot = np.zeros((N, 6))
-        self.twist = np.zeros((N, 6))
-        self.R = np.zeros((N, 3, 3))
-        self.t = np.zeros((N, 3))
-        self.q = np.zeros((N, m))
-        self.qd = np.zeros((N, m))
-        self.posture = np.zeros((N, m))
-        self.tau = np.zeros((N, m))
+        self.tau = np.zeros(arms.q.shape)
         self.F_o = np.zeros(6)
-        self.alpha = np.zeros(N)
-        self._models = [(a.model, a.data, a.ee_frame, a._fill_lower) for a in team.arms]
+        self.alpha = np.zeros(team.n_arms)
         self._warm_up()
 
     def covers(self, ctrl: AugmentedObjectController) -> bool:
@@ -208,9 +167,9 @@ class FastAugmented:
 
     def _warm_up(self) -> None:
         """Load (or compile) the kernel now, at assembly, not in the first control tick."""
-        for i, n in enumerate(self.dofs_list):
-            self.M[i, :n, :n] = np.eye(n)
-        self.R[:] = np.eye(3)
+        for i, n in enumerate(self.arms.dofs_list):
+            self.arms.M[i, :n, :n] = np.eye(n)
+        self.arms.R[:] = np.eye(3)
         self._kernel(np.eye(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(6), np.zeros(6),
                      np.zeros(3))  # fmt: skip
 
@@ -226,10 +185,11 @@ class FastAugmented:
     ) -> int:
         ctrl, p = self.ctrl, self.params
         obj = ctrl.team.object.inertial
+        a = self.arms
         return int(
             augmented_tick(
-                self.dofs, self.M, self.nle, self.g, self.J, self.Jdot, self.twist, self.R,
-                self.t, self.q, self.qd, self.posture, self.damping, self.friction, self.taubar,
+                a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.twist, a.R, a.t, a.q, a.qd, a.posture,
+                self.damping, self.friction, self.taubar,
                 self.grasp_inv_R, self.grasp_inv_t, R, t_obj,
                 np.asarray(ctrl.point, dtype=float), float(obj.mass), obj.com, obj.inertia,
                 self.gravity, Rd, td, twd, accd, rot_error,
@@ -242,24 +202,10 @@ class FastAugmented:
 
     def compute(self, t: float, state: TeamState) -> ControlOutput | None:
         """The controller's output at ``t`` [s] for ``state``, or None (run the reference)."""
-        if len(state.q) != len(self._models) or len(state.qd) != len(self._models):
+        hands = self.arms.load(state.q, state.qd, self.ctrl.q_posture)
+        if hands is None:
             return None
-        pose = None
-        for i, (model, data, frame, fill_lower) in enumerate(self._models):
-            q = np.asarray(state.q[i], dtype=float)
-            qd = np.asarray(state.qd[i], dtype=float)
-            nv = self.dofs_list[i]
-            if q.shape != (nv,) or qd.shape != (nv,):
-                return None
-            oMf = load_arm_terms(self, i, model, data, frame, fill_lower, q, qd)
-            self.R[i] = oMf.rotation
-            self.t[i] = oMf.translation
-            self.q[i, :nv] = q
-            self.qd[i, :nv] = qd
-            self.posture[i, :nv] = self.ctrl.q_posture[i]
-            if i == 0:
-                pose = oMf * self.grasp_inv0
-        assert pose is not None
+        pose = hands[0] * self.grasp_inv0
         ref = self.trajectory(t)
         R = pose.rotation
         rot_error = pin.log3(ref.pose.rotation @ R.T)
@@ -270,7 +216,7 @@ class FastAugmented:
                               rot_error)  # fmt: skip
         if status != OK:
             return None
-        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.dofs_list))
+        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.arms.dofs_list))
         info: dict[str, float | np.ndarray] = {"F_o": self.F_o.copy()}
         if self.with_alpha:
             info["alpha"] = self.alpha.copy()

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.controllers.arm_buffers import ArmBuffers
 from coop_qp.kernels import JIT
 from coop_qp.kernels.qp_build import build_qp, decode_torques
 from coop_qp.models.rigid_object import GRAVITY
@@ -29,8 +30,6 @@ from coop_qp.qp.cooperative.constraints import G0, internal_scales
 from coop_qp.qp.cooperative.formulation import FormulationSettings, Variant
 from coop_qp.qp.cooperative.layout import Layout
 from coop_qp.qp.problem import INF, Block, Priority, QPProblem, kkt_residuals
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def fast_qp_path_refusal(team: Team, settings: FormulationSettings, layout: Layout) -> str | None:
@@ -80,8 +79,7 @@ class FastQP:
         self.team = team
         self.trajectory = trajectory
         N = team.n_arms
-        m = max(team.dofs)
-        self.dofs = np.array(team.dofs, dtype=np.int64)
+        self.arms = buf = ArmBuffers(team.arms)
         self.point = np.array(point, dtype=float)
         self.Kp, self.Kd = np.array(Kp, dtype=float), np.array(Kd, dtype=float)
         obj = team.object.inertial
@@ -105,29 +103,13 @@ class FastQP:
         self.w = (np.array(w.tracking, dtype=float), w.effort, w.posture)
         self.posture_gains = (w.posture_kp, w.posture_kd, w.regularization)
 
-        def pad(values: Sequence[np.ndarray]) -> np.ndarray:
-            out = np.zeros((N, m))
-            for i, v in enumerate(values):
-                out[i, : v.size] = v
-            return out
-
         arms = team.arms
-        self.damping = pad([a.damping for a in arms])
-        self.taubar = pad([a.limits.torque for a in arms])
+        self.damping = buf.pad([a.damping for a in arms])
+        self.taubar = buf.pad([a.limits.torque for a in arms])
         self.taubar[self.taubar == 0.0] = 1.0  # padding only: never read for a real joint
-        self.vmax = pad([a.limits.velocity for a in arms])
-        self.qlo = pad([a.limits.position_lower for a in arms])
-        self.qhi = pad([a.limits.position_upper for a in arms])
-        self.M = np.zeros((N, m, m))
-        self.nle = np.zeros((N, m))
-        self.g_arm = np.zeros((N, m))
-        self.J = np.zeros((N, 6, m))
-        self.Jdot = np.zeros((N, 6))
-        self.hand_t = np.zeros((N, 3))
-        self.q = np.zeros((N, m))
-        self.qd = np.zeros((N, m))
-        self.posture = np.zeros((N, m))
-        self.hand0_twist = np.zeros(6)
+        self.vmax = buf.pad([a.limits.velocity for a in arms])
+        self.qlo = buf.pad([a.limits.position_lower for a in arms])
+        self.qhi = buf.pad([a.limits.position_upper for a in arms])
         n, nJ = layout.n, layout.n_joints
         n_eq = 6 * N + 6
         n_in = nJ + self.keep.size + (nJ if self.horizon > 0 else 0)
@@ -142,10 +124,10 @@ class FastQP:
         self.ub = np.full(n, INF)
         self.lb.flags.writeable = False
         self.ub.flags.writeable = False
-        self.bias = np.zeros((N, m))
+        self.bias = np.zeros(buf.q.shape)
         self.P = np.zeros((6 * N, 6 * N))
         self.a_star = np.zeros(6)
-        self.tau = np.zeros((N, m))
+        self.tau = np.zeros(buf.q.shape)
         self.internal = np.zeros((N, 6))
         self.eq_blocks = (
             Block("rigid_grasps", 0, 6 * N),
@@ -168,25 +150,18 @@ class FastQP:
             lb=self.lb, ub=self.ub, eq_blocks=self.eq_blocks, in_blocks=self.in_blocks,
             variables=self.variables,
         )  # fmt: skip
-        # Per arm: its Pinocchio model and data, and views of its rows in the stacked arrays.
-        self._arm_views = [
-            (a.model, a.data, a.ee_frame, a._fill_lower, self.M[i, : a.nv, : a.nv],
-             self.nle[i, : a.nv], self.g_arm[i, : a.nv], self.J[i, :, : a.nv], self.Jdot[i],
-             self.hand_t[i], self.q[i, : a.nv], self.qd[i, : a.nv])
-            for i, a in enumerate(arms)
-        ]  # fmt: skip
-        self._posture_views = [self.posture[i, : a.nv] for i, a in enumerate(arms)]
         self._warm_up()
 
     def _warm_up(self) -> None:
         """Load (or compile) the kernels now, at assembly, not in the first control tick."""
         eye, zero3, zero6 = np.eye(3), np.zeros(3), np.zeros(6)
-        for i, n in enumerate(self.team.dofs):
-            self.M[i, :n, :n] = np.eye(n)
+        a = self.arms
+        for i, n in enumerate(a.dofs_list):
+            a.M[i, :n, :n] = np.eye(n)
         build_qp(
-            self.dofs, self.M, self.nle, self.g_arm, self.J, self.Jdot, self.hand_t,
-            self.q, self.qd, self.posture, self.damping, self.taubar, self.vmax, self.qlo,
-            self.qhi, self.hand0_twist, zero3, eye, zero3, self.point, self.mass,
+            a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.t, a.q, a.qd, a.posture, self.damping,
+            self.taubar, self.vmax, self.qlo, self.qhi, a.twist[0], zero3, eye, zero3,
+            self.point, self.mass,
             self.gravity, G0, self.com, self.inertia, eye, zero3, zero6, zero6, zero3,
             self.Kp, self.Kd, self.P_body, self.keep, self.bound_scales, self.horizon,
             self.w[0], self.w[1], self.w[2], *self.posture_gains, self.H, self.g, self.A,
@@ -196,38 +171,26 @@ class FastQP:
         kkt_residuals(self.live, np.zeros(self.g.size), np.zeros(self.b.size),
                       np.zeros(self.l.size), np.zeros(self.g.size))  # fmt: skip
 
-    def problem(self, t: float, state: TeamState, q_posture: Sequence[np.ndarray]) -> Reference:
+    def problem(
+        self, t: float, state: TeamState, q_posture: Sequence[np.ndarray]
+    ) -> Reference | None:
         """Fill the QP arrays (:attr:`live`) for time ``t`` [s] and ``state``; returns the
-        reference used."""
-        for i, (model, data, frame, fill_lower, M, nle, g_arm, J, Jdot, hand_t, q_i, qd_i) in (
-            enumerate(self._arm_views)
-        ):  # fmt: skip
-            q = np.asarray(state.q[i], dtype=float)
-            qd = np.asarray(state.qd[i], dtype=float)
-            pin.computeAllTerms(model, data, q, qd)
-            pin.updateFramePlacement(model, data, frame)
-            M[...] = np.triu(data.M) + np.triu(data.M, 1).T if fill_lower else data.M
-            nle[...] = data.nle
-            g_arm[...] = data.g
-            J[...] = pin.getFrameJacobian(model, data, frame, _LWA)
-            Jdot[...] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-            hand_t[...] = data.oMf[frame].translation
-            q_i[...] = q
-            qd_i[...] = qd
-            if i == 0:
-                self.hand0_twist[:] = pin.getFrameVelocity(model, data, frame, _LWA).vector
-                pose = data.oMf[frame] * self.grasp_inv0
-        for posture, target in zip(self._posture_views, q_posture, strict=True):
-            posture[...] = target
+        reference used, or None for a state of the wrong shape (the reference code then
+        runs, and raises its clear error)."""
+        hands = self.arms.load(state.q, state.qd, q_posture)
+        if hands is None:
+            return None
+        pose = hands[0] * self.grasp_inv0
         ref = self.trajectory(t)
         R = pose.rotation
         rot_error = pin.log3(ref.pose.rotation @ R.T)
         w_track, w_effort, w_posture = self.w
         kp, kd, eps = self.posture_gains
+        a = self.arms
         build_qp(
-            self.dofs, self.M, self.nle, self.g_arm, self.J, self.Jdot, self.hand_t,
-            self.q, self.qd, self.posture, self.damping, self.taubar, self.vmax, self.qlo,
-            self.qhi, self.hand0_twist, self.hand_t[0], R, pose.translation, self.point,
+            a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.t, a.q, a.qd, a.posture, self.damping,
+            self.taubar, self.vmax, self.qlo, self.qhi, a.twist[0], a.t[0], R,
+            pose.translation, self.point,
             self.mass, self.gravity, G0, self.com, self.inertia, ref.pose.rotation,
             ref.pose.translation, ref.twist, ref.acceleration, rot_error, self.Kp, self.Kd,
             self.P_body, self.keep, self.bound_scales, self.horizon, w_track, w_effort,
@@ -257,15 +220,16 @@ class FastQP:
     def decode(self, x: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray, float]:
         """Clipped torques per arm [N m], the internal wrench (N, 6) [N; N m] and the peak
         ``|tau|/taubar`` of a solution ``x``."""
+        a = self.arms
         peak = decode_torques(
-            self.dofs, self.M, self.J, self.bias, self.taubar, self.P, x, self.tau, self.internal
+            a.dofs, a.M, a.J, self.bias, self.taubar, self.P, x, self.tau, self.internal
         )
-        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.team.dofs))
+        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(a.dofs_list))
         return torques, self.internal.copy(), float(peak)
 
     def fallback_base(self) -> tuple[np.ndarray, ...]:
         """Gravity plus compensation torques of the last state [N m] (nothing solved yet)."""
+        a = self.arms
         return tuple(
-            self.g_arm[i, :n] + self.damping[i, :n] * self.qd[i, :n]
-            for i, n in enumerate(self.team.dofs)
+            a.g[i, :n] + self.damping[i, :n] * a.qd[i, :n] for i, n in enumerate(a.dofs_list)
         )

@@ -315,7 +315,9 @@ class QPController(Controller):
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
         if self.fast is not None:
-            return self._compute_fast(t, state)
+            out = self._compute_fast(t, state)
+            if out is not None:
+                return out
         tick = self.tick(t, state)
         offset = self._update_offset(t, state)
         problem = build_problem(self.layout, tick, self.settings, offset)
@@ -344,11 +346,14 @@ class QPController(Controller):
         )
         return self._output(t, result, torques, internal, planned, ratio, tick.reference, offset)
 
-    def _compute_fast(self, t: float, state: TeamState) -> ControlOutput:
-        """:meth:`compute` by the compiled path (same QP, same solver, same outputs)."""
+    def _compute_fast(self, t: float, state: TeamState) -> ControlOutput | None:
+        """:meth:`compute` by the compiled path (same QP, same solver, same outputs), or
+        None for a state it does not take (nothing has changed: the reference runs)."""
         fast = self.fast
         assert fast is not None
         reference = fast.problem(t, state, self.q_posture)
+        if reference is None:
+            return None
         problem = fast.live
         if self.recorder is not None:
             self.recorder.append(fast.snapshot())

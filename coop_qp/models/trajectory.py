@@ -14,7 +14,11 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from coop_qp.kernels import JIT
+from coop_qp.kernels.sines import sines_reference
 from coop_qp.spatial import cross
+
+_STEP = 1e-6  # [s] of the central difference that gives SumOfSines' omega_dot
 
 
 @dataclass(frozen=True)
@@ -124,9 +128,7 @@ class SumOfSines(Trajectory):
                 f"{self.amplitudes.shape} and {self.frequencies.shape}."
             )
         self.ramp = float(ramp)
-        self._w: np.ndarray | None = None
-        self._aw: np.ndarray | None = None
-        self._aww: np.ndarray | None = None
+        self._products_: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def _coords(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = 2 * np.pi * self.frequencies
@@ -143,18 +145,23 @@ class SumOfSines(Trajectory):
         s, ds, _ = self._coords(t)
         return pin.Jexp3(-s[3:]) @ ds[3:]  # J_l(theta) = J_r(-theta)
 
+    def _products(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(w, a w, a w^2)`` with ``w = 2 pi f``: the same products as :meth:`_coords`,
+        formed once."""
+        if self._products_ is None:
+            w = 2 * np.pi * self.frequencies
+            self._products_ = (w, self.amplitudes * w, self.amplitudes * w * w)
+        return self._products_
+
     def _coords_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`_coords` at several times at once, (T, 6) each: the same elementwise
         operations and the same reductions (bit for bit, tested), one numpy call each."""
-        if self._w is None:  # the same products as _coords, formed once
-            w = 2 * np.pi * self.frequencies
-            self._w, self._aw, self._aww = w, self.amplitudes * w, self.amplitudes * w * w
-        w = self._w
+        w, aw, aww = self._products()
         wt = w[None] * times[:, None, None]
         sin, cos = np.sin(wt), np.cos(wt)
         s = (self.amplitudes * sin).sum(axis=2)
-        ds = (self._aw * cos).sum(axis=2)
-        dds = -(self._aww * sin).sum(axis=2)
+        ds = (aw * cos).sum(axis=2)
+        dds = -(aww * sin).sum(axis=2)
         # After the fade-in (x = 1, dx = ddx = 0) the products below change nothing.
         if self.ramp > 0 and float(times.min()) < self.ramp:
             prof = np.array([min_jerk_profile(float(x) / self.ramp) for x in times])
@@ -163,7 +170,22 @@ class SumOfSines(Trajectory):
         return s, ds, dds
 
     def __call__(self, t: float) -> Reference:
-        h = 1e-6
+        if JIT:
+            return self._compiled(t)
+        return self._numpy(t)
+
+    def _compiled(self, t: float) -> Reference:
+        """:meth:`_numpy` in one compiled call (:mod:`coop_qp.kernels.sines`)."""
+        w, _, _ = self._products()
+        out = np.empty((3, 6))
+        sines_reference(self.amplitudes, w, self.ramp, float(t), _STEP, out)
+        R = pin.exp3(out[0, 3:]) @ self.start_pose.rotation
+        pose = pin.SE3(R, self.start_pose.translation + out[0, :3])
+        return Reference(pose, out[1], out[2])
+
+    def _numpy(self, t: float) -> Reference:
+        """The reference by numpy (the readable version; without the compiled kernels)."""
+        h = _STEP
         # t, t + h, t - h in one pass (omega_dot is omega's central difference).
         s3, ds3, dds3 = self._coords_at(np.array([t, t + h, t - h]))
         s, ds, dds = s3[0], ds3[0], dds3[0]

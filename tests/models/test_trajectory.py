@@ -67,8 +67,8 @@ def test_sines_start_at_rest_and_hold_is_still():
 
 
 def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
-    """``SumOfSines`` evaluates t, t + h, t - h in one vectorised pass: the reference equals,
-    bit for bit, the one built from ``_coords`` and ``_omega`` time by time."""
+    """``SumOfSines`` (numpy) evaluates t, t + h, t - h in one vectorised pass: the reference
+    equals, bit for bit, the one built from ``_coords`` and ``_omega`` time by time."""
     traj = SumOfSines(
         pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, 0.0, 0.3])),
         np.array([[0.05, 0.01], [0.04, 0.0], [0.03, 0.02], [0.1, 0.0], [0.0, 0.05], [0.2, 0.1]]),
@@ -77,7 +77,7 @@ def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
     )
     h = 1e-6
     for t in np.linspace(-0.1, 2.5, 131):
-        ref = traj(t)
+        ref = traj._numpy(t)
         s, ds, dds = traj._coords(t)
         omega_dot = (traj._omega(t + h) - traj._omega(t - h)) / (2 * h)
         R = pin.exp3(s[3:]) @ traj.start_pose.rotation
@@ -85,3 +85,29 @@ def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
         assert np.array_equal(ref.pose.translation, traj.start_pose.translation + s[:3])
         assert np.array_equal(ref.twist, np.concatenate([ds[:3], traj._omega(t)]))
         assert np.array_equal(ref.acceleration, np.concatenate([dds[:3], omega_dot]))
+
+
+@pytest.mark.parametrize("ramp", [1.0, 0.0])
+def test_compiled_sines_equal_numpy(ramp: float) -> None:
+    """The compiled reference (what ``SumOfSines`` returns with the kernels) equals the numpy
+    one: poses and twists to 1e-14, accelerations to 1e-9 (the central difference divides
+    the last bits of omega by 2e-6), through the fade-in, near theta = 0 (the Jacobian's
+    series) and after."""
+    from coop_qp.kernels.sines import sines_reference
+
+    traj = SumOfSines(
+        pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, 0.0, 0.3])),
+        np.array([[0.05, 0.01], [0.04, 0.0], [0.03, 0.02], [0.1, 0.0], [0.0, 0.05], [0.2, 0.1]]),
+        np.array([[0.37, 1.1], [0.53, 0.2], [0.71, 0.9], [0.29, 0.4], [0.41, 0.6], [0.6, 1.3]]),
+        ramp=ramp,
+    )
+    for t in np.r_[np.linspace(-0.1, 2.5, 261), 1e-3, 2e-5]:
+        a, b = traj._compiled(t), traj._numpy(t)
+        np.testing.assert_allclose(a.pose.rotation, b.pose.rotation, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(a.pose.translation, b.pose.translation, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(a.twist, b.twist, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(a.acceleration, b.acceleration, rtol=0, atol=1e-9)
+    out, py = np.empty((3, 6)), np.empty((3, 6))
+    sines_reference(traj.amplitudes, traj._products()[0], traj.ramp, 0.7, 1e-6, out)
+    sines_reference.py_func(traj.amplitudes, traj._products()[0], traj.ramp, 0.7, 1e-6, py)
+    np.testing.assert_allclose(out, py, rtol=0, atol=1e-9)
