@@ -206,11 +206,16 @@ def test_interpreted_build_kernel_equals_compiled(rng):
 
 
 @pytest.mark.slow
-def test_time_budget_bounds_a_hostile_task():
+@pytest.mark.parametrize("solver", [Backend.PROXQP, Backend.AUTO])
+def test_time_budget_bounds_a_hostile_task(solver: Backend):
     """A tiny internal-force bound with a squeeze equality (relaxation every tick, tens of
     ms per tick without a budget): with a 1 ms budget every tick is counted in
-    budget_exceeded_ticks and the solves stay within a few budgets."""
-    r = run(str(DATA / "hostile_squeeze.toml"), duration=0.06)
+    budget_exceeded_ticks and the solves stay within about the budget, with ProxQP for
+    every stage (the file's choice) and with the default (DAQP, then ProxQP stages)."""
+    sc = load_scenario(DATA / "hostile_squeeze.toml")
+    params = dataclasses.replace(sc.controller.params, solver=solver)
+    sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, params=params))
+    r = run(sc, duration=0.06)
     m = r.metrics
     # A tick the budget cut before any relaxation level solved commands the fallback and
     # counts as a failed QP tick: the status says so (controller_failed), the run goes on.
@@ -220,6 +225,7 @@ def test_time_budget_bounds_a_hostile_task():
     )
     assert m.extra["budget_exceeded_ticks"] >= 0.9 * m.ticks
     solve = r.log.extra["qp_solve_time_us"].reshape(-1)[1:]
-    # Unbudgeted, this task takes 60-90 ms per tick; the caps hold it to a few budgets
-    # (generous: the machine running the tests may be shared).
-    assert np.median(solve) < 5000.0
+    # Unbudgeted, this task takes 60-90 ms per tick; the caps hold it to about the budget
+    # (measured: median 0.5-0.9 ms, max 1.3 ms; generous here: the machine running the
+    # tests may be shared).
+    assert np.median(solve) < 2000.0
