@@ -15,7 +15,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from coop_qp.kernels import JIT
-from coop_qp.kernels.sines import sines_reference
+from coop_qp.kernels.sines import MAX_SINES, sines_coords
 from coop_qp.spatial import cross
 
 _STEP = 1e-6  # [s] of the central difference that gives SumOfSines' omega_dot
@@ -155,8 +155,13 @@ class SumOfSines(Trajectory):
 
     def _coords_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`_coords` at several times at once, (T, 6) each: the same elementwise
-        operations and the same reductions (bit for bit, tested), one numpy call each."""
+        operations and the same reductions (bit for bit, tested), one numpy call each, or
+        all in one compiled call (:mod:`coop_qp.kernels.sines`, also bit for bit)."""
         w, aw, aww = self._products()
+        if JIT and w.shape[1] <= MAX_SINES:
+            out = np.empty((3, times.shape[0], 6))
+            sines_coords(self.amplitudes, w, aw, aww, self.ramp, times, out[0], out[1], out[2])
+            return out[0], out[1], out[2]
         wt = w[None] * times[:, None, None]
         sin, cos = np.sin(wt), np.cos(wt)
         s = (self.amplitudes * sin).sum(axis=2)
@@ -170,21 +175,6 @@ class SumOfSines(Trajectory):
         return s, ds, dds
 
     def __call__(self, t: float) -> Reference:
-        if JIT:
-            return self._compiled(t)
-        return self._numpy(t)
-
-    def _compiled(self, t: float) -> Reference:
-        """:meth:`_numpy` in one compiled call (:mod:`coop_qp.kernels.sines`)."""
-        w, _, _ = self._products()
-        out = np.empty((3, 6))
-        sines_reference(self.amplitudes, w, self.ramp, float(t), _STEP, out)
-        R = pin.exp3(out[0, 3:]) @ self.start_pose.rotation
-        pose = pin.SE3(R, self.start_pose.translation + out[0, :3])
-        return Reference(pose, out[1], out[2])
-
-    def _numpy(self, t: float) -> Reference:
-        """The reference by numpy (the readable version; without the compiled kernels)."""
         h = _STEP
         # t, t + h, t - h in one pass (omega_dot is omega's central difference).
         s3, ds3, dds3 = self._coords_at(np.array([t, t + h, t - h]))

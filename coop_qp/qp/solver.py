@@ -166,19 +166,25 @@ class ProxQPSolver(QPSolver):
         """(outer, inner) iteration caps for the time left before :attr:`deadline`
         (ProxQP's own ``max_iter`` and ``max_iter_in`` without one).
 
-        ProxQP counts every inner iteration, and runs up to ``inner + 1`` of them per outer
-        one (measured: ``max_iter_in = 1`` gives ``iter = 2 iter_ext - 1``). With ``k``
-        iterations fitting in the time left (measured time per iteration), the outer cap is
-        ``k / 2`` (at least :data:`MIN_BUDGET_ITERATIONS`) and the inner one
-        ``k / outer - 1`` (at least 1), so that a solve runs at most about ``k``. A
-        warm-started tick (2-6 iterations) is not changed by the budget; a near-infeasible
-        QP that would run hundreds of inner iterations stops at about the budget."""
+        With ``k`` iterations fitting in the time left (measured time per iteration), the
+        outer cap is ``k`` (at least :data:`MIN_BUDGET_ITERATIONS`) and the inner one
+        ``k / 8`` (at least 1): a warm-started tick (2-6 iterations, 1-2 per outer one) is
+        not changed by the budget, and a stage that cannot converge stops after about the
+        budget (the relaxation stages run about one inner iteration per outer one).
+
+        Not a bound on the wall time: ProxQP cannot be interrupted, and a near-infeasible
+        hard QP runs tens of inner iterations per outer one (a hostile task at a 1 ms
+        budget: 7 ms median, 16 ms at most over 300 ticks). Caps on the product (outer x
+        inner within ``k``) fix that but starve ``qp_minimax``'s relaxed ticks, and learning
+        the ratio per solver cut some of them too (measured, docs/performance.md); the
+        default ``solver = "auto"`` solves the ``qp`` controller's hard QP with DAQP, whose
+        cap does bound it."""
         tol = self.tolerances
         if self.deadline is None:
             return tol.max_iter, tol.max_iter_in
         fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
-        outer = min(tol.max_iter, max(fits // 2, MIN_BUDGET_ITERATIONS))
-        return outer, min(tol.max_iter_in, max(fits // outer - 1, 1))
+        least = MIN_BUDGET_ITERATIONS
+        return min(tol.max_iter, max(fits, least)), min(tol.max_iter_in, max(fits // 8, 1))
 
     def _budgeted_run(self) -> tuple[bool, str, int]:
         """One solve within the deadline: (candidate, status, iterations)."""

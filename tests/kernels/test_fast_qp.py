@@ -210,8 +210,9 @@ def test_interpreted_build_kernel_equals_compiled(rng):
 def test_time_budget_bounds_a_hostile_task(solver: Backend):
     """A tiny internal-force bound with a squeeze equality (relaxation every tick, tens of
     ms per tick without a budget): with a 1 ms budget every tick is counted in
-    budget_exceeded_ticks and the solves stay within about the budget, with ProxQP for
-    every stage (the file's choice) and with the default (DAQP, then ProxQP stages)."""
+    budget_exceeded_ticks and the solves stay bounded: within a few budgets with ProxQP for
+    every stage (the file's choice: ProxQP cannot be interrupted), within about the budget
+    with the default (DAQP, then ProxQP stages)."""
     sc = load_scenario(DATA / "hostile_squeeze.toml")
     params = dataclasses.replace(sc.controller.params, solver=solver)
     sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, params=params))
@@ -225,7 +226,7 @@ def test_time_budget_bounds_a_hostile_task(solver: Backend):
     )
     assert m.extra["budget_exceeded_ticks"] >= 0.9 * m.ticks
     solve = r.log.extra["qp_solve_time_us"].reshape(-1)[1:]
-    # Unbudgeted, this task takes 60-90 ms per tick; the caps hold it to about the budget
-    # (measured: median 0.5-0.9 ms, max 1.3 ms; generous here: the machine running the
-    # tests may be shared).
-    assert np.median(solve) < 2000.0
+    # Unbudgeted, this task takes 60-90 ms per tick; the caps hold it to a few budgets with
+    # ProxQP, to about the budget with DAQP (measured over these 60 ticks: medians 0.7 and
+    # 0.5 ms; generous here: the machine running the tests may be shared).
+    assert np.median(solve) < (5000.0 if solver is Backend.PROXQP else 2000.0)

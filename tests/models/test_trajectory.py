@@ -67,8 +67,9 @@ def test_sines_start_at_rest_and_hold_is_still():
 
 
 def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
-    """``SumOfSines`` (numpy) evaluates t, t + h, t - h in one vectorised pass: the reference
-    equals, bit for bit, the one built from ``_coords`` and ``_omega`` time by time."""
+    """``SumOfSines`` evaluates t, t + h, t - h in one pass (vectorised numpy, or compiled):
+    the reference equals, bit for bit, the one built from ``_coords`` and ``_omega`` time by
+    time."""
     traj = SumOfSines(
         pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, 0.0, 0.3])),
         np.array([[0.05, 0.01], [0.04, 0.0], [0.03, 0.02], [0.1, 0.0], [0.0, 0.05], [0.2, 0.1]]),
@@ -77,7 +78,7 @@ def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
     )
     h = 1e-6
     for t in np.linspace(-0.1, 2.5, 131):
-        ref = traj._numpy(t)
+        ref = traj(t)
         s, ds, dds = traj._coords(t)
         omega_dot = (traj._omega(t + h) - traj._omega(t - h)) / (2 * h)
         R = pin.exp3(s[3:]) @ traj.start_pose.rotation
@@ -87,27 +88,19 @@ def test_sines_one_pass_is_bit_identical_to_per_time_coordinates() -> None:
         assert np.array_equal(ref.acceleration, np.concatenate([dds[:3], omega_dot]))
 
 
+@pytest.mark.parametrize("sines", [1, 2, 3, 5])
 @pytest.mark.parametrize("ramp", [1.0, 0.0])
-def test_compiled_sines_equal_numpy(ramp: float) -> None:
-    """The compiled reference (what ``SumOfSines`` returns with the kernels) equals the numpy
-    one: poses and twists to 1e-14, accelerations to 1e-9 (the central difference divides
-    the last bits of omega by 2e-6), through the fade-in, near theta = 0 (the Jacobian's
-    series) and after."""
-    from coop_qp.kernels.sines import sines_reference
+def test_compiled_sine_coordinates_are_bit_identical_to_numpy(monkeypatch, sines, ramp) -> None:
+    """The compiled coordinates (kernels/sines.py) equal numpy's bit for bit, through the
+    fade-in and after, for 1 to 5 sines per coordinate."""
+    import coop_qp.models.trajectory as trajectory
 
-    traj = SumOfSines(
-        pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, 0.0, 0.3])),
-        np.array([[0.05, 0.01], [0.04, 0.0], [0.03, 0.02], [0.1, 0.0], [0.0, 0.05], [0.2, 0.1]]),
-        np.array([[0.37, 1.1], [0.53, 0.2], [0.71, 0.9], [0.29, 0.4], [0.41, 0.6], [0.6, 1.3]]),
-        ramp=ramp,
-    )
-    for t in np.r_[np.linspace(-0.1, 2.5, 261), 1e-3, 2e-5]:
-        a, b = traj._compiled(t), traj._numpy(t)
-        np.testing.assert_allclose(a.pose.rotation, b.pose.rotation, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(a.pose.translation, b.pose.translation, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(a.twist, b.twist, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(a.acceleration, b.acceleration, rtol=0, atol=1e-9)
-    out, py = np.empty((3, 6)), np.empty((3, 6))
-    sines_reference(traj.amplitudes, traj._products()[0], traj.ramp, 0.7, 1e-6, out)
-    sines_reference.py_func(traj.amplitudes, traj._products()[0], traj.ramp, 0.7, 1e-6, py)
-    np.testing.assert_allclose(out, py, rtol=0, atol=1e-9)
+    rng = np.random.default_rng(sines)
+    traj = SumOfSines(START, rng.uniform(-0.1, 0.1, (6, sines)), rng.uniform(0.1, 1.5, (6, sines)),
+                      ramp=ramp)  # fmt: skip
+    times = [np.array([t, t + 1e-6, t - 1e-6]) for t in np.linspace(-0.1, 2.5, 131)]
+    compiled = [traj._coords_at(x) for x in times]
+    monkeypatch.setattr(trajectory, "JIT", False)
+    for x, got in zip(times, compiled, strict=True):
+        for a, b in zip(got, traj._coords_at(x), strict=True):
+            assert np.array_equal(a, b)
