@@ -24,6 +24,10 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 class ArmBuffers:
     """Stacked, zero-padded arm terms at the hand frames (world-aligned axes).
 
+    Args:
+        arms: the team's arms.
+        every_twist: fill ``twist`` for every arm (False: arm 0's only, all the QP needs).
+
     Attributes (N arms, m the most joints of any arm):
         dofs: (N,) int64 joints per arm; ``dofs_list`` the same as a list.
         M: (N, m, m) joint-space inertia [kg m^2].
@@ -34,8 +38,9 @@ class ArmBuffers:
         q, qd, posture: (N, m) joint positions, velocities, posture targets.
     """
 
-    def __init__(self, arms: Sequence[Robot]) -> None:
+    def __init__(self, arms: Sequence[Robot], every_twist: bool = True) -> None:
         N, m = len(arms), max(a.nv for a in arms)
+        self.every_twist = every_twist
         self.dofs_list = [a.nv for a in arms]
         self.dofs = np.array(self.dofs_list, dtype=np.int64)
         self.M = np.zeros((N, m, m))
@@ -72,12 +77,14 @@ class ArmBuffers:
         posture: Sequence[npt.ArrayLike],
     ) -> list[pin.SE3] | None:
         """Fill every array from the joint state ``(q, qd)`` and the posture targets, one
-        arm at a time; returns the hand placements (copies), or None if the number of arms
-        or a vector's size is wrong (nothing is then trusted: the caller runs its
-        reference code, which raises the clear error)."""
+        arm at a time; returns the hand placements (Pinocchio's own, valid until the next
+        call: copy one to keep it), or None if the number of arms or a vector's size is
+        wrong (nothing is then trusted: the caller runs its reference code, which raises
+        the clear error)."""
         if len(q) != len(self._arms) or len(qd) != len(self._arms):
             return None
         hands = []
+        every_twist = self.every_twist
         for arm, qa, qda, target in zip(self._arms, q, qd, posture, strict=True):
             nv, model, data, frame, fill_lower, pin_M, pin_nle, pin_g, pin_hand = arm[:9]
             M, nle, g, J, Jdot, twist, R, t, q_i, qd_i, posture_i = arm[9:]
@@ -92,12 +99,12 @@ class ArmBuffers:
             g[...] = pin_g
             J[...] = pin.getFrameJacobian(model, data, frame, _LWA)
             Jdot[...] = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector
-            twist[...] = pin.getFrameVelocity(model, data, frame, _LWA).vector
-            hand = pin_hand.copy()
-            R[...] = hand.rotation
-            t[...] = hand.translation
+            if every_twist or not hands:
+                twist[...] = pin.getFrameVelocity(model, data, frame, _LWA).vector
+            R[...] = pin_hand.rotation
+            t[...] = pin_hand.translation
             q_i[...] = qa
             qd_i[...] = qda
             posture_i[...] = target
-            hands.append(hand)
+            hands.append(pin_hand)
         return hands

@@ -79,7 +79,7 @@ class FastQP:
         self.team = team
         self.trajectory = trajectory
         N = team.n_arms
-        self.arms = buf = ArmBuffers(team.arms)
+        self.arms = buf = ArmBuffers(team.arms, every_twist=False)
         self.point = np.array(point, dtype=float)
         self.Kp, self.Kd = np.array(Kp, dtype=float), np.array(Kd, dtype=float)
         obj = team.object.inertial
