@@ -16,6 +16,10 @@ ratios are taken within one run. Per row:
   project's runner (its logging and checks included), controller with its defaults; the
   median of 3 runs after a warm-up run.
 
+Every row's ticks are measured in 10 interleaved rounds (and the closed-loop runs in
+interleaved rounds too), so that load from elsewhere on the machine falls on every row
+alike and the ratios within one run stay fair.
+
 ``path`` says which implementation ran: ``fast`` (compiled, where it covers the
 configuration) or ``reference`` (the readable code). Not a test: numbers depend on the
 machine; run it on a quiet one.
@@ -118,52 +122,91 @@ def record(sc: Scenario, ticks: int) -> tuple[list[float], list[TeamState], floa
     return [float(x) for x in log.t], states, duration / wall
 
 
-def realtime_factor(sc: Scenario, duration: float, repeats: int = 3) -> float:
-    """Simulated time / wall time of closed-loop runs of ``duration`` [s]: the median of
-    ``repeats`` runs after one warm-up run (the first run in a process pays one-off costs:
-    MuJoCo's first steps, the caches)."""
-    factors = []
+def realtime_factors(scenarios: list[Scenario], duration: float, repeats: int = 3) -> list[float]:
+    """Simulated time / wall time of closed-loop runs of ``duration`` [s] per scenario: the
+    median of ``repeats`` rounds (each round runs every scenario once, interleaved like
+    the ticks) after one warm-up round (the first run in a process pays one-off costs)."""
+    factors: list[list[float]] = [[] for _ in scenarios]
     for k in range(repeats + 1):
-        a = assemble(sc)
-        scene = make_scene(a)
-        start = time.perf_counter()
-        log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
-        wall = time.perf_counter() - start
-        if k > 0:
-            factors.append(log.t.size * sc.dt / wall)
-    return float(np.median(factors))
+        for i, sc in enumerate(scenarios):
+            a = assemble(sc)
+            scene = make_scene(a)
+            start = time.perf_counter()
+            log = run_closed_loop(scene, a.controller, a.q0, LoopSettings(duration))
+            wall = time.perf_counter() - start
+            if k > 0:
+                factors[i].append(log.t.size * sc.dt / wall)
+    return [float(np.median(f)) for f in factors]
 
 
-def replay(
-    fn: Callable[[float, TeamState], object], times: list[float], states: list[TeamState], n: int
-) -> np.ndarray:
-    """Per-tick wall times [us] of ``fn`` over ``n`` recorded states after 200 warm-up ticks."""
-    for k in range(200):
-        fn(times[k], states[k])
-    out = np.empty(n)
-    for j in range(n):
-        k = 200 + j % (len(states) - 200)
-        start = time.perf_counter()
-        fn(times[k], states[k])
-        out[j] = time.perf_counter() - start
-    return out * 1e6
+ROUNDS = 10  # every row's ticks are measured in this many interleaved rounds
 
 
-def pinocchio_floor(sc: Scenario, states: list[TeamState], n: int) -> float:
-    """Median [us] of the Pinocchio calls of all arms (terms, frame kinematics) per tick."""
+@dataclasses.dataclass
+class Timed:
+    """One row to time: ``fn(t, state)`` over recorded states, and what it reports.
+
+    ``timer`` (a :class:`SolveTimer`) is entered around each round of this row only."""
+
+    fn: Callable[[float, TeamState], object]
+    times: list[float]
+    states: list[TeamState]
+    meta: dict[str, Any]
+    timer: SolveTimer | None = None
+    naive: Timed | None = None
+    samples: list[np.ndarray] = dataclasses.field(default_factory=list)
+
+    def warm_up(self) -> None:
+        for k in range(200):
+            self.fn(self.times[k], self.states[k])
+
+    def round(self, start: int, n: int) -> None:
+        """Time ticks ``start .. start + n`` of the replay (cycling over the recording)."""
+        out = np.empty(n)
+        span = len(self.states) - 200
+        fn, times, states = self.fn, self.times, self.states
+        for j in range(n):
+            k = 200 + (start + j) % span
+            t0 = time.perf_counter()
+            fn(times[k], states[k])
+            out[j] = time.perf_counter() - t0
+        self.samples.append(out * 1e6)
+
+    @property
+    def us(self) -> np.ndarray:
+        return np.concatenate(self.samples)
+
+
+def measure(rows: list[Timed], ticks: int) -> None:
+    """Every row's ``ticks`` in :data:`ROUNDS` interleaved rounds (row 1's first round, row
+    2's first round, ...), so that a few seconds of load from elsewhere on the machine
+    falls on every row alike instead of on the rows that happened to run then."""
+    every = [r for row in rows for r in (row, row.naive) if r is not None]
+    for r in every:
+        r.warm_up()
+    per = max(ticks // ROUNDS, 1)
+    for k in range(ROUNDS):
+        for r in every:
+            if r.timer is None:
+                r.round(k * per, per)
+            else:
+                with r.timer:
+                    r.round(k * per, per)
+
+
+def pinocchio_calls(sc: Scenario) -> Callable[[float, TeamState], object]:
+    """The Pinocchio calls of all arms (terms, frame kinematics) of one tick: the floor."""
     arms = assemble(sc).arms
-    out = np.empty(n)
-    for j in range(n):
-        s = states[200 + j % (len(states) - 200)]
-        start = time.perf_counter()
+
+    def tick(t: float, s: TeamState) -> None:
         for a, q, qd in zip(arms, s.q, s.qd, strict=True):
             pin.computeAllTerms(a.model, a.data, q, qd)
             pin.updateFramePlacement(a.model, a.data, a.ee_frame)
             pin.getFrameClassicalAcceleration(a.model, a.data, a.ee_frame, _LWA)
             pin.getFrameVelocity(a.model, a.data, a.ee_frame, _LWA)
             pin.getFrameJacobian(a.model, a.data, a.ee_frame, _LWA)
-        out[j] = time.perf_counter() - start
-    return float(np.median(out) * 1e6)
+
+    return tick
 
 
 class SolveTimer:
@@ -244,11 +287,9 @@ def row(controller: str, allocator: str | None, arms: int, us: np.ndarray, **kw:
 
 
 def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list[dict]:
-    rows: list[dict] = []
     sc = scenario_for(n_arms, tmp)
     times, states, _ = record(with_controller(sc, "qp"), ticks)
-    pin_floor = pinocchio_floor(sc, states, ticks)
-    rows.append(row("pinocchio", None, n_arms, np.array([pin_floor]), path="floor"))
+    timed: list[Timed] = [Timed(pinocchio_calls(sc), times, states, {"controller": "pinocchio"})]
     # QP controller (its default solver = "auto": DAQP for the QP, ProxQP for the
     # relaxation): fast path (where it applies), reference path, naive implementation;
     # then the fast path with ProxQP for every stage (solver = "proxqp").
@@ -260,6 +301,7 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
             params=dataclasses.replace(qp_sc.controller.params, solver=Backend.PROXQP),
         ),
     )
+    closed_loop: dict[int, Scenario] = {}  # row index -> the closed-loop run it reports
     for name, path, s in (("qp", "fast", qp_sc), ("qp", "reference", qp_sc),
                           ("qp (proxqp)", "fast", proxqp_sc)):  # fmt: skip
         ctrl = assemble(s).controller
@@ -269,46 +311,35 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         elif ctrl.fast is None:
             continue
         ctrl.reset(states[0])
-        with SolveTimer() as timer:
-            us = replay(ctrl.compute, times, states, ticks)
-        solve_us = timer.seconds / (ticks + 200) * 1e6
-        kw: dict[str, Any] = {"floor_us": pin_floor + solve_us, "path": path, "solver_us": solve_us}
+        qp_row = Timed(ctrl.compute, times, states, {"controller": name, "path": path},
+                       timer=SolveTimer())  # fmt: skip
         if path == "fast" or ctrl.fast_refusal is not None:
             ref = assemble(s).controller
             assert isinstance(ref, QPController)
             ref.reset(states[0])
-            kw["naive_median_us"] = float(np.median(replay(naive_qp(ref), times, states, ticks)))
-            kw["realtime_factor"] = realtime_factor(s, closed_loop_s)
-        rows.append(row(name, None, n_arms, us, **kw))
+            qp_row.naive = Timed(naive_qp(ref), times, states, {})
+            closed_loop[len(timed)] = s
+        timed.append(qp_row)
     # The augmented-object controller with every allocator.
     for alloc, path in [(a, "fast") for a in CLOSED_FORM + QP_ALLOCATORS] + [
         ("alpha", "reference")
     ]:
-        ctrl = assemble(with_controller(sc, "augmented_object", alloc)).controller
+        s = with_controller(sc, "augmented_object", alloc)
+        ctrl = assemble(s).controller
         if path == "reference":
             ctrl.fast = None  # type: ignore[attr-defined]
         ctrl.reset(states[0])
-        us = replay(ctrl.compute, times, states, ticks)
         fast = getattr(ctrl, "fast", None) is not None
-        kw = {"floor_us": pin_floor, "path": "fast" if fast else "reference"}
         if alloc == "alpha" and fast:
-            kw["realtime_factor"] = realtime_factor(
-                with_controller(sc, "augmented_object", alloc), closed_loop_s
-            )
-        rows.append(row("augmented_object", alloc, n_arms, us, **kw))
+            closed_loop[len(timed)] = s
+        meta = {"controller": "augmented_object", "allocator": alloc,
+                "path": "fast" if fast else "reference"}  # fmt: skip
+        timed.append(Timed(ctrl.compute, times, states, meta))
     if n_arms == 2:
         ctrl = assemble(with_controller(sc, "qp_minimax")).controller
         ctrl.reset(states[0])
-        rows.append(
-            row(
-                "qp_minimax",
-                None,
-                2,
-                replay(ctrl.compute, times, states, ticks),
-                floor_us=pin_floor,
-                path="reference",
-            )  # fmt: skip
-        )
+        meta = {"controller": "qp_minimax", "path": "reference"}
+        timed.append(Timed(ctrl.compute, times, states, meta))
         ad = load_scenario("adaptive_two_panda")
         a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
         for path in ("fast", "reference"):
@@ -318,17 +349,25 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
             elif getattr(ctrl, "fast", None) is None:
                 continue
             ctrl.reset(a_states[0])
-            rows.append(
-                row(
-                    "adaptive",
-                    None,
-                    2,
-                    replay(ctrl.compute, a_times, a_states, ticks),
-                    floor_us=pin_floor,
-                    path=path,
-                    realtime_factor=realtime_factor(ad, closed_loop_s) if path == "fast" else None,
-                )  # fmt: skip
-            )
+            if path == "fast":
+                closed_loop[len(timed)] = ad
+            meta = {"controller": "adaptive", "path": path}
+            timed.append(Timed(ctrl.compute, a_times, a_states, meta))
+    measure(timed, ticks)
+    factors = realtime_factors(list(closed_loop.values()), closed_loop_s)
+    pin_floor = float(np.median(timed[0].us))
+    rows = [row("pinocchio", None, n_arms, timed[0].us, path="floor")]
+    for k, t in enumerate(timed[1:], start=1):
+        m = t.meta
+        kw: dict[str, Any] = {"floor_us": pin_floor, "path": m["path"]}
+        if t.timer is not None:
+            solve_us = t.timer.seconds / t.us.size * 1e6
+            kw.update(floor_us=pin_floor + solve_us, solver_us=solve_us)
+        if t.naive is not None:
+            kw["naive_median_us"] = float(np.median(t.naive.us))
+        if k in closed_loop:
+            kw["realtime_factor"] = factors[list(closed_loop).index(k)]
+        rows.append(row(m["controller"], m.get("allocator"), n_arms, t.us, **kw))
     return rows
 
 
