@@ -83,7 +83,7 @@ class ArmBuffers:
         the clear error)."""
         if len(q) != len(self._arms) or len(qd) != len(self._arms):
             return None
-        hands = []
+        hands: list[pin.SE3] = []
         every_twist = self.every_twist
         for arm, qa, qda, target in zip(self._arms, q, qd, posture, strict=True):
             nv, model, data, frame, fill_lower, pin_M, pin_nle, pin_g, pin_hand = arm[:9]

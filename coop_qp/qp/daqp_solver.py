@@ -10,12 +10,12 @@ back in the same order, ``H x + g + A^T y + C^T z + z_box = 0`` (ProxQP's conven
 Every answer still goes through the KKT acceptance check (:func:`coop_qp.qp.problem.kkt_residuals`).
 
 Time budget: DAQP's iteration cap is set to the iterations that fit in the time left before
-the deadline (from its measured time per iteration, never below
-:data:`~coop_qp.qp.solver.MIN_BUDGET_ITERATIONS`), as for ProxQP, not its wall-clock
-``time_limit``: a solve preempted by the operating system is then not cut (a tick of
-tens of microseconds, with a millisecond left, that loses the processor for a millisecond
-would otherwise fail on a loaded machine). A solve that starts past the deadline is not
-tried (``cut``).
+the deadline (from its measured time per iteration), never below
+:data:`MIN_ITERATIONS`, as ProxQP's caps are, not its wall-clock ``time_limit``; a solve
+that starts past the deadline still gets those iterations. So the operating system taking
+the processor away for a millisecond, before or during a tick's solve of tens of
+microseconds, does not fail the tick on a loaded machine (measured: skipping such a solve
+failed 1 tick in 2500 of a closed-loop run, intermittently).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from coop_qp.exceptions import SolverError
 from coop_qp.qp.problem import QPProblem, QPSolution
 from coop_qp.qp.solver import (
     BACKEND_SETTINGS,
-    MIN_BUDGET_ITERATIONS,
     Backend,
     QPSolver,
     Tolerances,
@@ -39,6 +38,7 @@ from coop_qp.qp.solver import (
 DAQP_INF = 1e30  # DAQP's own infinity: larger bounds are dropped
 EQUALITY = 5  # DAQP sense: active and immutable
 ITERATION_LIMIT = 1000  # DAQP's default iteration cap
+MIN_ITERATIONS = 50  # a started solve always gets these (~1 us each on two arms)
 _SOLVED = (1, 2)  # optimal, soft optimal
 _ITERATION_LIMIT_REACHED = -4
 
@@ -65,11 +65,11 @@ class DaqpSolver(QPSolver):
 
     def _iteration_cap(self, now: float) -> int:
         """The iterations that fit before :attr:`deadline` (at least
-        :data:`MIN_BUDGET_ITERATIONS`), DAQP's default without one."""
+        :data:`MIN_ITERATIONS`), DAQP's default without one."""
         if self.deadline is None:
             return ITERATION_LIMIT
         fits = int((self.deadline - now) / self._sec_per_iter)
-        return min(ITERATION_LIMIT, max(fits, MIN_BUDGET_ITERATIONS))
+        return min(ITERATION_LIMIT, max(fits, MIN_ITERATIONS))
 
     def _layout(self, p: QPProblem) -> None:
         """Preallocate the stacked rows for ``p``'s dimensions (the senses never change)."""
@@ -86,12 +86,7 @@ class DaqpSolver(QPSolver):
     def solve(self, problem: QPProblem) -> QPSolution:
         p = problem
         start = time.perf_counter()
-        self.cut = self.deadline is not None and start >= self.deadline
         n, n_eq, n_in = p.n, p.n_eq, p.n_in
-        if self.cut:
-            z0 = np.zeros(n)
-            return _checked(p, z0, np.zeros(n_eq), np.zeros(n_in), z0, False,
-                            "time budget exhausted", 0, 0.0, self.tolerances)  # fmt: skip
         if self._dims != (n, n_eq, n_in, p.has_box):
             self._layout(p)
         k = self._k

@@ -113,10 +113,12 @@ class QPSolver(ABC):
 
     Attributes:
         deadline: ``time.perf_counter()`` value by which the next solve should return, or
-            None (no time budget). ProxQP bounds its iterations from its measured time per
-            iteration (never below :data:`MIN_BUDGET_ITERATIONS`); a qpsolvers backend
-            past the deadline returns at once, not found. :attr:`cut` says whether the
-            last solve was cut short or skipped.
+            None (no time budget). ProxQP and DAQP bound their iterations from their
+            measured time per iteration (never below a minimum: a solve that starts past
+            the deadline, the process having lost the processor, is still tried); a
+            qpsolvers backend cannot be capped and runs to its end. The relaxing solver
+            starts no stage after the deadline. :attr:`cut` says whether the last solve
+            was cut short.
     """
 
     backend: Backend
@@ -414,21 +416,7 @@ class QpsolversSolver(QPSolver):
 
         p = problem
         start = time.perf_counter()
-        self.cut = self.deadline is not None and start >= self.deadline
-        if self.cut:  # no time left: not even a try (the caller falls back)
-            z0 = np.zeros(p.n)
-            return _checked(
-                p,
-                z0,
-                np.zeros(p.n_eq),
-                np.zeros(p.n_in),
-                z0,
-                False,
-                "time budget exhausted",
-                0,
-                0.0,
-                self.tolerances,
-            )
+        self.cut = False  # runs to its own end: a qpsolvers backend cannot be capped
         rows = one_sided(p)
         P, G, A = p.H, rows.G, p.A
         if self.backend in SPARSE_BACKENDS:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_qp_solver import SETS, _infeasible_qp, load_set
 
-from coop_qp.qp.daqp_solver import DaqpSolver, make_direct_solver
+from coop_qp.qp.daqp_solver import MIN_ITERATIONS, DaqpSolver, make_direct_solver
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.solver import Backend, ProxQPSolver, QpsolversSolver, make_solver
 
@@ -31,14 +31,18 @@ def test_direct_daqp_agrees_with_proxqp_and_qpsolvers(name: str) -> None:
     assert worst < 1e-6
 
 
-def test_direct_daqp_box_and_infeasible() -> None:
-    """Box bounds are honoured (their multipliers pass the KKT check); an infeasible QP is
-    reported, not raised."""
-    p = QPProblem(
+def _qp_with_box() -> QPProblem:
+    return QPProblem(
         H=np.eye(2), g=np.array([1.0, 1.0]), A=np.zeros((0, 2)), b=np.zeros(0),
         C=np.array([[1.0, 1.0]]), l=np.array([-10.0]), u=np.array([10.0]),
         lb=np.array([0.2, -np.inf]), ub=np.array([np.inf, -0.5]),
     )  # fmt: skip
+
+
+def test_direct_daqp_box_and_infeasible() -> None:
+    """Box bounds are honoured (their multipliers pass the KKT check); an infeasible QP is
+    reported, not raised."""
+    p = _qp_with_box()
     s = DaqpSolver().solve(p)
     assert s.found, s.status
     np.testing.assert_allclose(s.x, [0.2, -1.0], atol=1e-12)
@@ -47,12 +51,16 @@ def test_direct_daqp_box_and_infeasible() -> None:
     assert not bad.found and bad.status
 
 
-def test_direct_daqp_past_deadline_is_cut() -> None:
-    """A solve that starts past the deadline is not tried and says so."""
+def test_direct_daqp_past_deadline_still_solves_within_its_minimum() -> None:
+    """A solve that starts past the deadline (the process lost the processor) still gets
+    MIN_ITERATIONS: a tick's QP (a few iterations) is solved, a longer one is cut."""
     solver = DaqpSolver()
     solver.deadline = time.perf_counter() - 1.0
-    s = solver.solve(_infeasible_qp())
-    assert solver.cut and not s.found and s.status == "time budget exhausted"
+    ok = solver.solve(_qp_with_box())
+    assert ok.found and not solver.cut, ok.status
+    solver.deadline = time.perf_counter() - 1.0
+    long = solver.solve(_many_active_qp())
+    assert solver.cut and not long.found and long.iterations == MIN_ITERATIONS
 
 
 def _many_active_qp() -> QPProblem:
@@ -76,7 +84,7 @@ def test_direct_daqp_budget_caps_iterations_not_wall_time() -> None:
     solver._sec_per_iter = 1e-4  # as measured on a slow machine: 10 iterations fit in 1 ms
     solver.deadline = time.perf_counter() + 1e-3
     s = solver.solve(p)
-    assert solver.cut and not s.found and s.iterations <= 10, s.status
+    assert solver.cut and not s.found and s.iterations == MIN_ITERATIONS, s.status
     roomy = DaqpSolver()
     roomy.deadline = time.perf_counter() + 1e-3  # ~1000 iterations fit at ~1 us each
     r = roomy.solve(p)
