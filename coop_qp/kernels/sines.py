@@ -1,4 +1,4 @@
-"""The coordinates of the sum-of-sines reference motion
+"""The minimum-jerk profile, and the coordinates of the sum-of-sines reference motion
 (:meth:`coop_qp.models.trajectory.SumOfSines._coords_at`), compiled.
 
 ``p(t) = w(t) sum_k a_k sin(2 pi f_k t)`` faded in by a minimum-jerk ``w``, with its first
@@ -19,14 +19,18 @@ MAX_SINES = 8  # beyond this numpy's pairwise summation may regroup the terms
 
 
 @jit
-def _min_jerk(s: float) -> tuple[float, float, float]:
-    """:func:`coop_qp.models.trajectory.min_jerk_profile`, the same expressions."""
+def min_jerk(s: float, two: float = 2.0, three: float = 3.0) -> tuple[float, float, float]:
+    """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside.
+
+    The exponents are arguments so that the compiled code calls libm's ``pow`` at run time,
+    as Python's float power does: with constants LLVM turns ``y ** 2.0`` into ``y * y``,
+    which differs from ``pow`` in the last bit for about 1 value in 2000."""
     if s <= 0.0:
         return 0.0, 0.0, 0.0
     if s >= 1.0:
         return 1.0, 0.0, 0.0
-    x = s**3.0 * (10 - 15 * s + 6 * s * s)
-    dx = 30 * s * s * (1 - s) ** 2.0
+    x = s**three * (10 - 15 * s + 6 * s * s)
+    dx = 30 * s * s * (1 - s) ** two
     ddx = 60 * s * (1 - s) * (1 - 2 * s)
     return x, dx, ddx
 
@@ -42,9 +46,12 @@ def sines_coords(
     s: np.ndarray,
     ds: np.ndarray,
     dds: np.ndarray,
+    two: float = 2.0,
+    three: float = 3.0,
 ) -> None:
     """``s, ds, dds`` (T, 6) <- the coordinates and their derivatives at ``times`` (T,);
-    ``w = 2 pi f``, ``aw = a w``, ``aww = a w w`` (6, K), as ``SumOfSines`` forms them."""
+    ``w = 2 pi f``, ``aw = a w``, ``aww = a w w`` (6, K), as ``SumOfSines`` forms them
+    (``two``, ``three``: :func:`min_jerk`'s exponents, run-time values)."""
     K = amplitudes.shape[1]
     for it in range(times.shape[0]):
         t = times[it]
@@ -65,8 +72,8 @@ def sines_coords(
             dds[it, i] = -dd0
     if ramp > 0 and np.min(times) < ramp:  # after the fade-in numpy skips these products
         for it in range(times.shape[0]):
-            x, dx, ddx = _min_jerk(times[it] / ramp)
-            dx, ddx = dx / ramp, ddx / ramp**2.0
+            x, dx, ddx = min_jerk(times[it] / ramp, two, three)
+            dx, ddx = dx / ramp, ddx / ramp**two
             for i in range(6):
                 a, b, c = s[it, i], ds[it, i], dds[it, i]
                 s[it, i] = x * a

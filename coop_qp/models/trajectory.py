@@ -15,10 +15,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from coop_qp.kernels import JIT
-from coop_qp.kernels.sines import MAX_SINES, sines_coords
+from coop_qp.kernels.sines import MAX_SINES, min_jerk, sines_coords
 from coop_qp.spatial import cross
 
 _STEP = 1e-6  # [s] of the central difference that gives SumOfSines' omega_dot
+_TWO, _THREE = 2.0, 3.0  # the profile's exponents, passed at run time (kernels/sines.py)
 
 
 @dataclass(frozen=True)
@@ -39,15 +40,10 @@ class Trajectory(ABC):
 
 
 def min_jerk_profile(s: float) -> tuple[float, float, float]:
-    """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside."""
-    if s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    x = s**3 * (10 - 15 * s + 6 * s * s)
-    dx = 30 * s * s * (1 - s) ** 2
-    ddx = 60 * s * (1 - s) * (1 - 2 * s)
-    return x, dx, ddx
+    """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside
+    (:func:`coop_qp.kernels.sines.min_jerk`, run as plain Python here: the compiled sines
+    share it)."""
+    return min_jerk.py_func(float(s), 2.0, 3.0)
 
 
 class Hold(Trajectory):
@@ -160,7 +156,8 @@ class SumOfSines(Trajectory):
         w, aw, aww = self._products()
         if JIT and w.shape[1] <= MAX_SINES:
             out = np.empty((3, times.shape[0], 6))
-            sines_coords(self.amplitudes, w, aw, aww, self.ramp, times, out[0], out[1], out[2])
+            sines_coords(self.amplitudes, w, aw, aww, self.ramp, times, out[0], out[1], out[2],
+                         _TWO, _THREE)  # fmt: skip
             return out[0], out[1], out[2]
         wt = w[None] * times[:, None, None]
         sin, cos = np.sin(wt), np.cos(wt)
