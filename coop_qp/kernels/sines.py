@@ -18,7 +18,6 @@ from coop_qp.kernels import jit
 MAX_SINES = 8  # beyond this numpy's pairwise summation may regroup the terms
 
 
-@jit
 def min_jerk(s: float, two: float = 2.0, three: float = 3.0) -> tuple[float, float, float]:
     """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside.
 
@@ -33,6 +32,9 @@ def min_jerk(s: float, two: float = 2.0, three: float = 3.0) -> tuple[float, flo
     dx = 30 * s * s * (1 - s) ** two
     ddx = 60 * s * (1 - s) * (1 - 2 * s)
     return x, dx, ddx
+
+
+_min_jerk = jit(min_jerk)  # the compiled one, for the kernel below (Python calls min_jerk)
 
 
 @jit
@@ -72,7 +74,7 @@ def sines_coords(
             dds[it, i] = -dd0
     if ramp > 0 and np.min(times) < ramp:  # after the fade-in numpy skips these products
         for it in range(times.shape[0]):
-            x, dx, ddx = min_jerk(times[it] / ramp, two, three)
+            x, dx, ddx = _min_jerk(times[it] / ramp, two, three)
             dx, ddx = dx / ramp, ddx / ramp**two
             for i in range(6):
                 a, b, c = s[it, i], ds[it, i], dds[it, i]

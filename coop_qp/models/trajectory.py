@@ -41,9 +41,8 @@ class Trajectory(ABC):
 
 def min_jerk_profile(s: float) -> tuple[float, float, float]:
     """``(x, dx/ds, d2x/ds2)`` of ``x = 10 s^3 - 15 s^4 + 6 s^5`` on [0, 1], clamped outside
-    (:func:`coop_qp.kernels.sines.min_jerk`, run as plain Python here: the compiled sines
-    share it)."""
-    return min_jerk.py_func(float(s), 2.0, 3.0)
+    (:func:`coop_qp.kernels.sines.min_jerk`, plain Python; the compiled sines share it)."""
+    return min_jerk(float(s), 2.0, 3.0)
 
 
 class Hold(Trajectory):

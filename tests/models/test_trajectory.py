@@ -109,7 +109,7 @@ def test_compiled_sine_coordinates_are_bit_identical_to_numpy(monkeypatch, sines
 def test_compiled_min_jerk_is_bit_identical_to_python() -> None:
     """The compiled profile (the sines kernel's) equals Python's float arithmetic bit for
     bit: its exponents are run-time values, so libm's pow runs in both."""
-    from coop_qp.kernels.sines import min_jerk
+    from coop_qp.kernels.sines import _min_jerk
 
     for s in np.random.default_rng(0).uniform(-0.2, 1.2, 20000):
-        assert min_jerk(float(s), 2.0, 3.0) == min_jerk_profile(float(s))
+        assert _min_jerk(float(s), 2.0, 3.0) == min_jerk_profile(float(s))
