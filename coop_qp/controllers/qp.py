@@ -213,6 +213,7 @@ class QPController(Controller):
         params: weights, bounds, solver.
 
     Attributes:
+        backends: ``(hard stage, relaxation stages)``, what ``params.solver`` resolved to.
         recorder: set to a list to append every tick's :class:`QPProblem` (tests, benchmarks).
         relaxations: ``(t, level, relaxed block names)`` of every relaxed or failed tick.
     """
