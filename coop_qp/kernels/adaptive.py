@@ -19,7 +19,7 @@ import numpy as np
 
 from coop_qp.kernels import jit
 from coop_qp.kernels.augmented import NOT_FINITE, OK, SINGULAR, add_passive
-from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv
+from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv, spd_inverse
 
 EDGE_CASE = 2
 MIN_NORM, TORQUE_WEIGHTED = 0, 1
@@ -182,21 +182,8 @@ def adaptive_tick(
                 for k in range(n):
                     s += arm_J[i, a, k] * X[i, k, c]
                 Li[a, c] = s
-        if not chol(Li, 6, Lc):
+        if not spd_inverse(Li, 6, Lc, max_condition, Lam[i]):
             return SINGULAR
-        dmax = 0.0
-        dmin = np.inf
-        for a in range(6):
-            dmax = max(dmax, Lc[a, a])
-            dmin = min(dmin, Lc[a, a])
-        cond = (dmax / dmin) ** 2
-        if not (np.isfinite(cond) and cond <= max_condition):
-            return SINGULAR
-        Yi = np.eye(6)
-        cho_solve(Lc, 6, Yi)
-        for a in range(6):
-            for c in range(6):
-                Lam[i, a, c] = 0.5 * (Yi[a, c] + Yi[c, a])
         bb = np.zeros((n, 1))
         for a in range(n):
             bb[a, 0] = arm_nle[i, a] - arm_g[i, a]

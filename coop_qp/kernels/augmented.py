@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from coop_qp.kernels import jit
-from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv
+from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv, spd_inverse
 
 ALPHA, EQUAL, ALPHA_LOAD, NON_SQUEEZING, MIN_TORQUE, PINV = 0, 1, 2, 3, 4, 5
 """Allocator codes of :func:`augmented_tick`."""
@@ -199,21 +199,8 @@ def augmented_tick(
                 s = 0.5 * (Li[a, c] + Li[c, a])
                 Li[a, c] = s
                 Li[c, a] = s
-        if not chol(Li, 6, Lc):
+        if not spd_inverse(Li, 6, Lc, max_condition, Lam[i]):
             return SINGULAR
-        dmax = 0.0
-        dmin = np.inf
-        for a in range(6):
-            dmax = max(dmax, Lc[a, a])
-            dmin = min(dmin, Lc[a, a])
-        cond = (dmax / dmin) ** 2
-        if not (np.isfinite(cond) and cond <= max_condition):
-            return SINGULAR
-        Y = np.eye(6)
-        cho_solve(Lc, 6, Y)
-        for a in range(6):
-            for c in range(6):
-                Lam[i, a, c] = 0.5 * (Y[a, c] + Y[c, a])
         # Jbar = A^-1 J^T Lambda
         for a in range(n):
             for c in range(6):

@@ -93,3 +93,29 @@ def cross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@jit
+def spd_inverse(
+    A: np.ndarray, n: int, L: np.ndarray, max_condition: float, out: np.ndarray
+) -> bool:
+    """``out[:n, :n] <- A[:n, :n]^-1`` (symmetrized) for a symmetric positive definite ``A``
+    (its lower triangle is read), by Cholesky into the work array ``L``; False, and ``out``
+    untouched, if ``A`` is not positive definite or its condition number (estimated from the
+    factor's diagonal) exceeds ``max_condition``."""
+    if not chol(A, n, L):
+        return False
+    dmax = 0.0
+    dmin = np.inf
+    for a in range(n):
+        dmax = max(dmax, L[a, a])
+        dmin = min(dmin, L[a, a])
+    cond = (dmax / dmin) ** 2
+    if not (np.isfinite(cond) and cond <= max_condition):
+        return False
+    Y = np.eye(n)
+    cho_solve(L, n, Y)
+    for a in range(n):
+        for c in range(n):
+            out[a, c] = 0.5 * (Y[a, c] + Y[c, a])
+    return True
