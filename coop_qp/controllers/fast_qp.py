@@ -175,8 +175,8 @@ class FastQP:
         self, t: float, state: TeamState, q_posture: Sequence[np.ndarray]
     ) -> Reference | None:
         """Fill the QP arrays (:attr:`live`) for time ``t`` [s] and ``state``; returns the
-        reference used, or None for a state of the wrong shape (the reference code then
-        runs, and raises its clear error)."""
+        reference used, or None for a state of the wrong shape or not finite (the reference
+        code then runs, and raises its clear error)."""
         hands = self.arms.load(state.q, state.qd, q_posture)
         if hands is None:
             return None
@@ -187,7 +187,7 @@ class FastQP:
         w_track, w_effort, w_posture = self.w
         kp, kd, eps = self.posture_gains
         a = self.arms
-        build_qp(
+        ok = build_qp(
             a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.t, a.q, a.qd, a.posture, self.damping,
             self.taubar, self.vmax, self.qlo, self.qhi, a.twist[0], a.t[0], R,
             pose.translation, self.point,
@@ -197,7 +197,7 @@ class FastQP:
             w_posture, kp, kd, eps, self.H, self.g, self.A, self.b, self.C, self.l, self.u,
             self.bias, self.P, self.a_star,
         )  # fmt: skip
-        return ref
+        return ref if ok else None
 
     def snapshot(self) -> QPProblem:
         """The last :meth:`problem` as a :class:`QPProblem` that owns its arrays (copies: for

@@ -73,9 +73,11 @@ def build_qp(
     bias: np.ndarray,
     P: np.ndarray,
     a_star: np.ndarray,
-) -> None:
+) -> bool:
     """Fill ``H, g, A, b, C, lo, hi`` (and ``bias`` (N, nmax) ``b + g + D qd``, ``P`` the
-    world internal-wrench projector, ``a_star`` the desired acceleration) in place.
+    world internal-wrench projector, ``a_star`` the desired acceleration) in place; False
+    for a non-finite joint state or hand Jacobian (the arrays then hold nothing to use: the
+    caller runs the reference code, which names the bad state).
 
     Arm arrays are stacked per arm and padded to the largest arm: ``arm_M`` (N, m, m) joint
     inertia, ``arm_nle``/``arm_g`` (N, m) [N m], ``arm_J`` (N, 6, m) hand Jacobians (world
@@ -88,6 +90,9 @@ def build_qp(
     nJ = 0
     for i in range(N):
         nJ += dofs[i]
+        for j in range(dofs[i]):
+            if not (np.isfinite(arm_q[i, j]) and np.isfinite(arm_qd[i, j])):
+                return False
     iF = nJ
     ia = nJ + 6 * N
     n = ia + 6
@@ -253,10 +258,9 @@ def build_qp(
             JJt = mm(J, J.T) + 1e-9 * np.eye(6)
             L6 = np.empty((6, 6))
             X = J.copy()
-            if chol(JJt, 6, L6):
-                cho_solve(L6, 6, X)
-            else:  # not positive (a NaN state): keep LU's answer (NaN propagates alike)
-                X = np.linalg.solve(JJt, J)
+            if not chol(JJt, 6, L6):  # J J^T + 1e-9 I: only a non-finite J fails
+                return False
+            cho_solve(L6, 6, X)
             Nm = np.eye(ni) - mm(J.T, X)
             target = np.empty(ni)
             for j in range(ni):
@@ -309,6 +313,7 @@ def build_qp(
             s = 0.5 * (H[r1, r2] + H[r2, r1])
             H[r1, r2] = s
             H[r2, r1] = s
+    return True
 
 
 @jit

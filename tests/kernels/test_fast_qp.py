@@ -12,6 +12,7 @@ import pytest
 
 from coop_qp.api import run
 from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
+from coop_qp.exceptions import StateError
 from coop_qp.kernels import JIT
 from coop_qp.kernels.kkt import kkt
 from coop_qp.kernels.qp_build import build_qp
@@ -138,6 +139,22 @@ def test_fast_path_declines_what_it_does_not_cover(panda_task, three_arm_task):
         assert xarm.fast is None and "dry friction" in (xarm.fast_refusal or "")
     else:
         assert QPController(team, traj).fast_refusal is not None
+
+
+@needs_jit
+def test_fast_path_hands_bad_states_to_the_reference():
+    """A state of the wrong size or with a NaN makes the fast path decline: the controller
+    raises the reference's StateError naming the arm, not a numba or LinAlg error."""
+    fast, _ = _pair("heavy_two_panda")
+    assert fast.fast is not None
+    q0 = [a.home for a in fast.team.arms]
+    fast.reset(TeamState(tuple(q0), tuple(np.zeros_like(q) for q in q0)))
+    short = TeamState((q0[0][:6], q0[1]), (np.zeros(6), np.zeros(7)))
+    nan = TeamState((np.full(7, np.nan), q0[1]), (np.zeros(7), np.zeros(7)))
+    for bad in (short, nan):
+        with pytest.raises(StateError, match="left: q must be 7 finite values"):
+            fast.compute(0.1, bad)
+    assert fast.compute(0.1, TeamState(tuple(q0), tuple(np.zeros(7) for _ in q0))).torques
 
 
 def test_compiled_kkt_equals_numpy(rng):
