@@ -228,3 +228,12 @@ def test_problem_shapes_are_checked() -> None:
             H=p.H, g=p.g, A=p.A, b=p.b, C=p.C, l=p.l, u=p.u, lb=p.lb, ub=p.ub,
             in_blocks=(Block("x", 0, 2),),
         )  # fmt: skip
+
+
+def test_auto_is_not_a_solver() -> None:
+    """'auto' is resolved per stage by the QP controllers; asked of make_solver it is a
+    clear error naming the real backends."""
+    from coop_qp.exceptions import SolverError
+
+    with pytest.raises(SolverError, match="only the qp and qp_minimax controllers.*proxqp, daqp"):
+        make_solver("auto")
