@@ -6,31 +6,35 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+_I3 = np.eye(3)
+_I3.setflags(write=False)
+
 
 def skew(v: npt.ArrayLike) -> np.ndarray:
-    """The 3x3 matrix ``[v x]`` such that ``skew(v) @ w == cross(v, w)``."""
-    x, y, z = np.asarray(v, dtype=float)
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    """The 3x3 matrix ``[v x]`` such that ``skew(v) @ w == cross(v, w)`` (``pinocchio.skew``).
+
+    Compiled kernels (``coop_qp/kernels``) write their own ``_skew``: numba cannot call
+    Pinocchio.
+    """
+    return pin.skew(np.asarray(v, dtype=float))
 
 
 def twist_shift(r: npt.ArrayLike) -> np.ndarray:
     """6x6 map from a twist at point A to the twist at point B = A + r (world axes).
 
-    ``v_B = v_A + omega x r = v_A - [r x] omega``.
+    ``v_B = v_A + omega x r = v_A - [r x] omega``: the action matrix of the pure translation
+    ``-r`` (``pin.SE3(I, -r).action``; Pinocchio orders twists ``[v; omega]`` too).
     """
-    X = np.eye(6)
-    X[:3, 3:] = -skew(r)
-    return X
+    return pin.SE3(_I3, -np.asarray(r, dtype=float)).action
 
 
 def wrench_shift(r: npt.ArrayLike) -> np.ndarray:
     """6x6 map from a wrench applied at point A to the same wrench at B = A - r.
 
-    A force ``f`` at A has moment ``r x f`` about B. ``wrench_shift(r) == twist_shift(r).T``.
+    A force ``f`` at A has moment ``r x f`` about B: the dual action matrix of the pure
+    translation ``r`` (``pin.SE3(I, r).dualAction``). ``wrench_shift(r) == twist_shift(r).T``.
     """
-    X = np.eye(6)
-    X[3:, :3] = skew(r)
-    return X
+    return pin.SE3(_I3, np.asarray(r, dtype=float)).dualAction
 
 
 def se3(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> pin.SE3:

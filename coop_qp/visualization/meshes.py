@@ -4,9 +4,9 @@ The viewer draws the collision ``GeometryModel`` Pinocchio builds from the robot
 (:func:`coop_qp.arms.packages.collision_geometry`): the same links, placements, mesh files
 and scales the MuJoCo scene loads, so the views cannot disagree (the ``.dae`` visuals are
 large and MuJoCo cannot read them; non-STL collision meshes arrive converted). STL files
-are read with numpy into an indexed triangle mesh (vertices shared between faces), about
-four times smaller than the STL itself, and cached per (file, scale): two arms of one model
-share one copy.
+(binary or ASCII) are read with trimesh and indexed here (vertices shared between faces),
+about four times smaller than the STL itself, and cached per (file, scale): two arms of one
+model share one copy.
 """
 
 from __future__ import annotations
@@ -21,9 +21,6 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.exceptions import RobotDataError
-
-_STL_HEADER = 80
-_STL_RECORD = 50  # normal (3 float32), 3 vertices (9 float32), attribute (uint16)
 
 
 class ShapeKind(enum.Enum):
@@ -122,27 +119,27 @@ def geometry_shapes(model: pin.Model, geometry: pin.GeometryModel) -> list[Colli
     return shapes
 
 
-def _stl_triangles(data: bytes, path: Path) -> np.ndarray:
-    """(F, 3, 3) float32 triangle corners of a binary or ASCII STL file."""
-    if len(data) >= _STL_HEADER + 4:
-        count = int(np.frombuffer(data, dtype="<u4", count=1, offset=_STL_HEADER)[0])
-        if len(data) == _STL_HEADER + 4 + _STL_RECORD * count:
-            record = np.dtype(
-                [("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attribute", "<u2")]
-            )
-            records = np.frombuffer(data, dtype=record, count=count, offset=_STL_HEADER + 4)
-            return np.array(records["corners"], dtype=np.float32)
-    text = data.decode("ascii", errors="replace")
-    if not text.lstrip().startswith("solid"):
-        raise RobotDataError(f"{path} is neither a binary nor an ASCII STL file.")
-    numbers = [line.split()[1:4] for line in text.splitlines() if line.strip().startswith("vertex")]
+def _stl_triangles(path: Path) -> np.ndarray:
+    """(F, 3, 3) float32 triangle corners of a binary or ASCII STL file, read by trimesh.
+
+    ``process=False`` keeps the file's triangles as they are (no merging, no repair): the
+    indexing below is ours, so the mesh does not depend on trimesh's processing defaults.
+    """
+    import trimesh
+
     try:
-        corners = np.array(numbers, dtype=np.float32)
-    except ValueError as exc:
-        raise RobotDataError(f"{path}: malformed ASCII STL vertex line.") from exc
-    if corners.ndim != 2 or corners.shape[0] % 3:
-        raise RobotDataError(f"{path}: ASCII STL vertex count is not a multiple of three.")
-    return corners.reshape(-1, 3, 3)
+        mesh = trimesh.load_mesh(str(path), file_type="stl", process=False)
+    except OSError as exc:
+        raise RobotDataError(f"cannot read mesh {path}: {exc}") from exc
+    except Exception as exc:  # trimesh raises many types; this is the library boundary
+        raise RobotDataError(
+            f"{path} is neither a binary nor an ASCII STL file ({type(exc).__name__}: {exc})."
+        ) from exc
+    vertices = np.asarray(getattr(mesh, "vertices", ()), dtype=np.float32)
+    faces = np.asarray(getattr(mesh, "faces", ()), dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
+        raise RobotDataError(f"{path} is neither a binary nor an ASCII STL file (no triangles).")
+    return vertices[faces]
 
 
 @functools.lru_cache(maxsize=64)
@@ -153,11 +150,7 @@ def load_stl(path: Path, scale: tuple[float, ...] = (1.0, 1.0, 1.0)) -> Triangle
         path: the STL file (binary or ASCII).
         scale: per-axis scale applied to the vertices (URDF ``<mesh scale>``).
     """
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise RobotDataError(f"cannot read mesh {path}: {exc}") from exc
-    corners = _stl_triangles(data, Path(path)) * np.asarray(scale, dtype=np.float32)
+    corners = _stl_triangles(Path(path)) * np.asarray(scale, dtype=np.float32)
     vertices, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
     faces = inverse.reshape(-1, 3)
     keep = (
