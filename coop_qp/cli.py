@@ -84,7 +84,10 @@ def _run_outputs(args: argparse.Namespace) -> dict[str, Path]:
     if args.json:
         out["json"] = check_output_path(args.json, "--json")
     if args.save:
+        from coop_qp.simulation.log_formats import check_save_format
+
         out["save"] = check_output_path(RunLog.save_path(args.save), "--save")
+        check_save_format(out["save"])
     if args.plot:
         out["plot"] = check_output_path(args.plot, "--plot", folder=True)
     if args.html:
@@ -450,7 +453,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="override the task's duration [s] (positive, at least one step)",
     )
     p.add_argument("--json", help="write the metrics to this JSON file")
-    p.add_argument("--save", help="write the full run log to this .npz file (for replay)")
+    p.add_argument(
+        "--save",
+        help="write the run log to this file: RUN.npz (the full log, for replay), RUN.parquet "
+        "(one row per tick) or RUN.mcap (Foxglove); the last two need coop_qp[logs]",
+    )
     p.add_argument("--plot", help="write PNG plots of the run into this folder")
     p.add_argument("--html", help="write a self-contained HTML replay of the run")
     p.add_argument("--view", action="store_true", help="stream the run to a Meshcat page")

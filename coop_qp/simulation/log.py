@@ -1,7 +1,9 @@
 """The record of one closed-loop run: what was commanded and what MuJoCo did.
 
 A :class:`RunLog` is what metrics, plots, the replay viewer and ``coop-qp replay`` read.
-It is saved as one ``.npz`` file (arrays) with a JSON header (names and settings).
+It is saved as one ``.npz`` file (arrays) with a JSON header (names and settings), the one
+format :meth:`RunLog.load` reads back; :meth:`RunLog.save` also writes the per-tick table as
+Parquet and the run as MCAP (Foxglove) for other tools (:mod:`coop_qp.simulation.log_formats`).
 """
 
 from __future__ import annotations
@@ -119,19 +121,56 @@ class RunLog:
             out.append(robot)
         return out
 
+    def to_frame(self) -> Any:
+        """The per-tick series as a pandas DataFrame, one row per tick.
+
+        Columns (see :mod:`coop_qp.simulation.log_formats`): ``t`` [s]; per arm
+        ``left.q3`` [rad], ``left.qd3`` [rad/s], ``left.tau3`` [N m] (joint index from 0);
+        ``object.x`` ... [m] and ``object.qw`` ... (quaternion), world frame, and the same
+        for ``desired``; per arm the grasp wrench on the object ``left.fx`` ... [N],
+        ``left.mx`` ... [N m] (world axes, about the grasp point) and its internal part
+        ``left.internal.fx`` ...; ``tick_time_s`` [s]; the controller's series
+        ``extra.<name>[.<k>]``.
+
+        Raises:
+            OptionalDependencyError: pandas is not installed (``pip install "coop_qp[frames]"``).
+        """
+        from coop_qp.simulation.log_formats import log_columns
+        from coop_qp.studies.workers import import_pandas
+
+        return import_pandas().DataFrame(log_columns(self))
+
     @staticmethod
     def save_path(path: str | Path) -> Path:
-        """The file :meth:`save` writes for ``path`` (its suffix made ``.npz``)."""
+        """The file :meth:`save` writes for ``path``: ``.parquet`` and ``.mcap`` kept, any
+        other suffix made ``.npz``."""
+        from coop_qp.simulation.log_formats import SAVE_FORMATS
+
         path = Path(path)
-        return path if path.suffix == ".npz" else path.with_suffix(".npz")
+        return path if path.suffix in SAVE_FORMATS else path.with_suffix(".npz")
 
     def save(self, path: str | Path) -> Path:
-        """Write the log to ``path`` (suffix made ``.npz``); returns the path written.
+        """Write the log to ``path``; returns the path written (see :meth:`save_path`).
 
-        The file is written beside under a temporary name and renamed into place, so an
-        interrupted save leaves the previous file (or none), never a truncated one.
+        ``.npz`` is the full log, read back by :meth:`load` and ``coop-qp replay``;
+        ``.parquet`` the table of :meth:`to_frame` (the header, provenance included, as JSON
+        in the schema metadata ``coop_qp``); ``.mcap`` the poses, joint states and wrenches
+        with Foxglove's schemas (:mod:`coop_qp.simulation.log_formats`). The file is written
+        beside under a temporary name and renamed into place, so an interrupted save leaves
+        the previous file (or none), never a truncated one.
+
+        Raises:
+            OptionalDependencyError: ``.parquet`` or ``.mcap`` without their libraries
+                (``pip install "coop_qp[logs]"``).
         """
         path = self.save_path(path)
+        if path.suffix in (".parquet", ".mcap"):
+            from coop_qp.simulation import log_formats
+
+            write = (
+                log_formats.write_parquet if path.suffix == ".parquet" else log_formats.write_mcap
+            )
+            return write(self, path)
         header: dict[str, Any] = {
             "task": self.task,
             "controller": self.controller,
