@@ -40,6 +40,34 @@ class RunResult:
         out["provenance"] = json_safe(self.log.provenance)
         return out
 
+    def __repr__(self) -> str:
+        """Task, strategy, status and key figures (the log is in ``result.log``)."""
+        from coop_qp.display import key_figures, shorten, strategy_name
+
+        m = self.metrics
+        status = m.status + (f": {shorten(m.status_detail, 60)}" if m.status_detail else "")
+        return (
+            f"RunResult(task={m.task!r}, strategy={strategy_name(m.controller, m.allocator)!r}, "
+            f"status={status!r}, ticks={m.ticks}, {key_figures(m.to_dict())})"
+        )
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the status and the metrics, per arm the torque ratios."""
+        from coop_qp.display import html_table, metrics_rows_html, strategy_name
+
+        m = self.metrics
+        caption = f"{m.task}: {strategy_name(m.controller, m.allocator)}, {m.ticks} ticks"
+        if m.status_detail:
+            caption += f" ({m.status}: {m.status_detail})"
+        arms = html_table(
+            ["arm", "peak |tau|/limit", "joint", "rms |tau|/limit"],
+            [
+                [name, f"{a.peak_torque_ratio:.3f}", a.peak_joint, f"{a.rms_torque_ratio:.3f}"]
+                for name, a in m.arms.items()
+            ],
+        )
+        return metrics_rows_html([m.to_dict()], caption) + arms
+
 
 def check_overrides(
     scenario: Scenario,

@@ -139,9 +139,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     else:
         if "plot" in outputs:
-            from coop_qp.plotting import plot_run
+            from coop_qp.plotting import run_figures, write_figures
 
-            for path in plot_run(result.log, outputs["plot"]):
+            for path in write_figures(run_figures(result.log), outputs["plot"]):
                 _say(f"plot written to {path}")
         if "html" in outputs:
             from coop_qp.visualization import write_html
@@ -252,9 +252,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, result.to_dicts(), out)
     if args.plot:
-        from coop_qp.plotting import plot_compare
+        from coop_qp.plotting import compare_figures, write_figures
 
-        for path in plot_compare(result, Path(args.plot)):
+        for path in write_figures(compare_figures(result), Path(args.plot)):
             print(f"plot written to {path}", file=out)
     return 0 if result.all_ok else 1
 
@@ -341,9 +341,9 @@ def _cmd_stress(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, result.to_dict(), out)
     if args.plot:
-        from coop_qp.plotting import plot_stress
+        from coop_qp.plotting import stress_figures, write_figures
 
-        for path in plot_stress(result, Path(args.plot)):
+        for path in write_figures(stress_figures(result), Path(args.plot)):
             print(f"plot written to {path}", file=out)
     return 0
 

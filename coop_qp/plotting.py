@@ -1,24 +1,34 @@
 """Plots of a closed-loop run: tracking error, internal force and, for the adaptive
 controller, the parameter estimates against the truth.
 
-``coop-qp run TASK --plot DIR`` calls :func:`plot_run`. Everything comes from the
-:class:`~coop_qp.simulation.log.RunLog`: the object poses and weld wrenches measured in
-MuJoCo, the commanded torques, and the controller's per-tick ``info`` series
-(``theta_hat``, ``theta_true``, ``f_d`` for the adaptive controller). Matplotlib is imported
-inside :func:`plot_run` with the Agg backend, so importing this module costs nothing.
+``coop-qp run TASK --plot DIR`` writes the figures of :func:`run_figures`. Everything comes
+from the :class:`~coop_qp.simulation.log.RunLog`: the object poses and weld wrenches measured
+in MuJoCo, the commanded torques, and the controller's per-tick ``info`` series
+(``theta_hat``, ``theta_true``, ``f_d`` for the adaptive controller).
+
+The figures are :class:`matplotlib.figure.Figure` objects made without pyplot: no backend is
+selected or switched and no figure is registered with pyplot, so a script or a notebook keeps
+its own matplotlib settings, a notebook shows a returned figure in its cell, and nothing has
+to be closed. Files are written only when a folder is given. Matplotlib is imported inside the
+functions (an optional dependency), so importing this module costs nothing.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from coop_qp.exceptions import OptionalDependencyError
 from coop_qp.metrics import WINDOW, tracking_errors
 from coop_qp.models.grasp import internal_magnitudes, paper_projector
 from coop_qp.outputs import atomic_path
 from coop_qp.simulation.log import RunLog
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
@@ -95,8 +105,56 @@ def _windows(ax: Any, t: np.ndarray) -> None:
         ax.axvspan(t[-1] - WINDOW, t[-1], color="0.9", zorder=0)
 
 
-def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> list[Path]:
-    """Write a PNG summary of a run into ``directory`` and return its path(s).
+def _figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches that pyplot does not know about."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise OptionalDependencyError(
+            "plots need matplotlib: pip install matplotlib (or the package's plots extra)"
+        ) from exc
+    return Figure(figsize=(width, height))
+
+
+def write_figures(figures: Mapping[str, Figure], directory: str | Path) -> list[Path]:
+    """Write each figure as ``<directory>/<name>.png``, atomically; return the paths.
+
+    Args:
+        figures: the figures by file name (without ``.png``), as :func:`run_figures`,
+            :func:`compare_figures` and :func:`stress_figures` return them.
+        directory: where to write (created if needed).
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in figures.items():
+        path = directory / f"{_file_name(name)}.png"
+        _save(fig, path)
+        paths.append(path)
+    return paths
+
+
+def plot_run(
+    result_or_log: Any, directory: str | Path | None = None, name: str | None = None
+) -> list[Figure]:
+    """The summary figure of a run (a list of one), written as PNG into ``directory`` if given.
+
+    See :func:`run_figures` for the panels; in a notebook, ``plot_run(result)[0]`` shows it.
+
+    Args:
+        result_or_log: a :class:`~coop_qp.api.RunResult` or a
+            :class:`~coop_qp.simulation.log.RunLog`.
+        directory: where to write ``<name>.png`` (created if needed); None writes nothing.
+        name: the file's name without ``.png`` (default: task, controller and allocator).
+    """
+    figures = run_figures(result_or_log, name)
+    if directory is not None:
+        write_figures(figures, directory)
+    return list(figures.values())
+
+
+def run_figures(result_or_log: Any, name: str | None = None) -> dict[str, Figure]:
+    """The summary figure of a run, by file name (default: task, controller and allocator).
 
     Panels: the object's tracking error (position [mm], orientation [mrad], log scale,
     RMS over the first and last 2 s shaded); the internal force measured from MuJoCo's
@@ -107,22 +165,14 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
     Args:
         result_or_log: a :class:`~coop_qp.api.RunResult` or a
             :class:`~coop_qp.simulation.log.RunLog`.
-        directory: where to write (created if needed); each PNG is written under a
-            temporary name and renamed into place.
-        name: the file's name without ``.png`` (default: task, controller and allocator).
+        name: the file's name without ``.png``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     log = _as_log(result_or_log)
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
     theta = log.extra.get("theta_hat")
     adaptive = theta is not None and theta.ndim == 2 and theta.shape[1] == 10
     n_panels = 5 if adaptive else 3
-    fig, axes = plt.subplots(n_panels, 1, figsize=(10, 2.3 * n_panels + 0.8), sharex=True)
+    fig = _figure(10, 2.3 * n_panels + 0.8)
+    axes = fig.subplots(n_panels, 1, sharex=True)
     title = f"{log.task}: controller {log.controller}"
     if log.allocator:
         title += f", allocator {log.allocator}"
@@ -146,10 +196,7 @@ def plot_run(result_or_log: Any, directory: Path, name: str | None = None) -> li
         name = f"{log.task or 'run'}_{log.controller}" + (
             f"_{log.allocator}" if log.allocator else ""
         )
-    path = directory / f"{_file_name(name)}.png"
-    _save(fig, path)
-    plt.close(fig)
-    return [path]
+    return {_file_name(name): fig}
 
 
 def _tracking_panel(ax: Any, log: RunLog) -> None:
@@ -277,8 +324,21 @@ def internal_force_series(log: RunLog) -> np.ndarray:
     return np.sqrt(np.mean(np.sum(log.internal_wrenches[:, :, :3] ** 2, axis=2), axis=1))
 
 
-def plot_compare(result: Any, directory: Path) -> list[Path]:
-    """The figures of ``coop-qp compare --plot``: one line per strategy, one file each.
+def plot_compare(result: Any, directory: str | Path | None = None) -> list[Figure]:
+    """The figures of :func:`compare_figures`, written as PNGs into ``directory`` if given.
+
+    Args:
+        result: a :class:`~coop_qp.studies.compare.CompareResult`.
+        directory: where to write (created if needed); None writes nothing.
+    """
+    figures = compare_figures(result)
+    if directory is not None:
+        write_figures(figures, directory)
+    return list(figures.values())
+
+
+def compare_figures(result: Any) -> dict[str, Figure]:
+    """The figures of ``coop-qp compare --plot`` by file name: one line per strategy.
 
     ``<task>_compare_torque.png``: per arm, the commanded ``|tau_j| / limit_j`` of its most
     loaded joint at each tick (1 = the limit); ``<task>_compare_internal_force.png``: the
@@ -289,22 +349,14 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
 
     Args:
         result: a :class:`~coop_qp.studies.compare.CompareResult`.
-        directory: where to write (created if needed).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
     logs = {name: r.log for name, r in result.results.items() if r.log.ticks}
     if not logs:
-        return []
+        return {}
     task = _file_name(result.task)
     colours = {name: f"C{k % 10}" for k, name in enumerate(logs)}
     arm_names = [a.name for a in next(iter(logs.values())).arms]
-    paths = []
+    figures: dict[str, Figure] = {}
 
     def finish(fig: Any, axes: Any, title: str, file: str) -> None:
         fig.suptitle(f"{result.task}: {title}", fontsize=12)
@@ -312,14 +364,10 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
             ax.grid(True, alpha=0.3)
         np.atleast_1d(axes)[-1].set_xlabel("time [s]")
         fig.tight_layout()
-        path = directory / f"{task}_compare_{file}.png"
-        _save(fig, path)
-        plt.close(fig)
-        paths.append(path)
+        figures[f"{task}_compare_{file}"] = fig
 
-    fig, axes = plt.subplots(
-        len(arm_names), 1, figsize=(10, 2.4 * len(arm_names) + 0.8), sharex=True
-    )
+    fig = _figure(10, 2.4 * len(arm_names) + 0.8)
+    axes = fig.subplots(len(arm_names), 1, sharex=True)
     for ax, (i, arm) in zip(np.atleast_1d(axes), enumerate(arm_names), strict=True):
         for name, log in logs.items():
             ratio = np.abs(log.tau[i]) / log.arms[i].torque_limit
@@ -332,7 +380,8 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
         ax.legend(loc="upper left", fontsize=8, ncol=3)
     finish(fig, axes, "torque ratio of the most loaded joint, per arm", "torque")
 
-    fig, ax = plt.subplots(1, 1, figsize=(10, 3.4))
+    fig = _figure(10, 3.4)
+    ax = fig.subplots(1, 1)
     for name, log in logs.items():
         ax.plot(log.t, internal_force_series(log), lw=1, color=colours[name], label=name)
     ax.set_ylabel("internal force [N]")
@@ -344,7 +393,8 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
     ax.legend(loc="upper left", fontsize=8, ncol=3)
     finish(fig, ax, "internal (squeezing) force", "internal_force")
 
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True)
+    fig = _figure(10, 5.6)
+    axes = fig.subplots(2, 1, sharex=True)
     for name, log in logs.items():
         pos, rot = tracking_errors(log)
         axes[0].plot(log.t, pos * 1e3, lw=1, color=colours[name], label=name)
@@ -358,9 +408,8 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
 
     shared = {n: log for n, log in logs.items() if "alpha" in log.extra}
     if shared:
-        fig, axes = plt.subplots(
-            len(arm_names), 1, figsize=(10, 2.2 * len(arm_names) + 0.8), sharex=True
-        )
+        fig = _figure(10, 2.2 * len(arm_names) + 0.8)
+        axes = fig.subplots(len(arm_names), 1, sharex=True)
         for ax, (i, arm) in zip(np.atleast_1d(axes), enumerate(arm_names), strict=True):
             for name, log in shared.items():
                 ax.plot(log.t, log.extra["alpha"][:, i], lw=1, color=colours[name], label=name)
@@ -372,12 +421,26 @@ def plot_compare(result: Any, directory: Path) -> list[Path]:
         finish(fig, axes, "load shares alpha_i(t)", "shares")
 
     for name, r in result.results.items():
-        paths += plot_run(r.log, directory, name=f"{result.task}_{name}")
-    return paths
+        figures.update(run_figures(r.log, name=f"{result.task}_{name}"))
+    return figures
 
 
-def plot_stress(result: Any, directory: Path) -> list[Path]:
-    """The figure of ``coop-qp stress --plot``: ``<task>_stress_<field>.png``.
+def plot_stress(result: Any, directory: str | Path | None = None) -> list[Figure]:
+    """The figure of :func:`stress_figures` (a list of one), written into ``directory`` if
+    given.
+
+    Args:
+        result: a :class:`~coop_qp.studies.stress.StressResult`.
+        directory: where to write (created if needed); None writes nothing.
+    """
+    figures = stress_figures(result)
+    if directory is not None:
+        write_figures(figures, directory)
+    return list(figures.values())
+
+
+def stress_figures(result: Any) -> dict[str, Figure]:
+    """The figure of ``coop-qp stress --plot``, named ``<task>_stress_<field>``.
 
     Against the varied value, one line per strategy: the run's peak commanded ``|tau|/limit``
     and its largest object position and orientation errors, with the thresholds of the run
@@ -385,16 +448,9 @@ def plot_stress(result: Any, directory: Path) -> list[Path]:
 
     Args:
         result: a :class:`~coop_qp.studies.stress.StressResult`.
-        directory: where to write (created if needed).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8.4), sharex=True)
+    fig = _figure(10, 8.4)
+    axes = fig.subplots(3, 1, sharex=True)
     limits = result.status_limits
     for k, name in enumerate(result.limits):
         colour = f"C{k % 10}"
@@ -441,7 +497,4 @@ def plot_stress(result: Any, directory: Path) -> list[Path]:
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"{result.task}: stress along {result.field}", fontsize=12)
     fig.tight_layout()
-    path = directory / f"{_file_name(result.task)}_stress_{_file_name(result.field)}.png"
-    _save(fig, path)
-    plt.close(fig)
-    return [path]
+    return {f"{_file_name(result.task)}_stress_{_file_name(result.field)}": fig}

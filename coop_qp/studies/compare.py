@@ -45,6 +45,21 @@ class CompareResult:
     def all_ok(self) -> bool:
         return all(r["status"] == RunStatus.OK.value for r in self.rows)
 
+    def __repr__(self) -> str:
+        """The task and each strategy's status (the table is :meth:`table`)."""
+        from coop_qp.display import shorten
+
+        runs = ", ".join(f"{r['strategy']} {r['status']}" for r in self.rows)
+        return shorten(
+            f"CompareResult(task={self.task!r}, {len(self.rows)} strategies: {runs})", 400
+        )
+
+    def _repr_html_(self) -> str:
+        """The comparison table, one row per strategy."""
+        from coop_qp.display import metrics_rows_html
+
+        return metrics_rows_html(self.rows, f"{self.task}: {len(self.rows)} strategies")
+
     def table(self) -> str:
         """The comparison table for the terminal."""
         header = (

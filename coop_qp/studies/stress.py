@@ -134,6 +134,34 @@ class StressResult:
     def _easy(self) -> float:
         return self.lo if self.direction is Direction.UP else self.hi
 
+    def __repr__(self) -> str:
+        """The field, its range and each strategy's limit (the runs are in ``runs``)."""
+        from coop_qp.display import shorten
+
+        found = ", ".join(
+            f"{name} {'-' if v is None else f'{v:.4g}'} ({self.bound_by[name]})"
+            for name, v in self.limits.items()
+        )
+        return shorten(
+            f"StressResult(task={self.task!r}, field={self.field!r}, range=[{self.lo:g}, "
+            f"{self.hi:g}] {self.direction.value}, {len(self.runs)} runs, limits: {found})",
+            400,
+        )
+
+    def _repr_html_(self) -> str:
+        """The summary table: per strategy the limit and what bound it."""
+        from coop_qp.display import html_table
+
+        hard = "largest" if self.direction is Direction.UP else "smallest"
+        rows = [
+            [name, "-" if v is None else f"{v:.4g}", self.bound_by[name]]
+            for name, v in self.limits.items()
+        ]
+        caption = (
+            f"{self.task}: {self.field} over [{self.lo:g}, {self.hi:g}], {len(self.runs)} runs"
+        )
+        return html_table(["strategy", f"{hard} ok {self.field}", "bound by"], rows, caption)
+
 
 def _value(lo: float, hi: float, direction: Direction, s: float) -> float:
     easy, hard = (lo, hi) if direction is Direction.UP else (hi, lo)

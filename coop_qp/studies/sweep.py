@@ -388,6 +388,27 @@ class SweepResult:
     new: int
     cached: int
 
+    def __repr__(self) -> str:
+        """The field, how many runs and their statuses (the rows are in ``records``)."""
+        statuses: dict[str, int] = {}
+        for r in self.records:
+            statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
+        counts = ", ".join(f"{n} {s}" for s, n in statuses.items())
+        return (
+            f"SweepResult(field={self.field!r}, {len(self.records)} runs ({self.new} new, "
+            f"{self.cached} cached): {counts or 'none'})"
+        )
+
+    def _repr_html_(self) -> str:
+        """One row per run: the value, the strategy, the status and the key metrics."""
+        from coop_qp.display import metrics_rows_html
+
+        rows = [
+            {**r, "strategy": f"{r.get('strategy', '')} @ {r.get('sweep_value')}"}
+            for r in self.records
+        ]
+        return metrics_rows_html(rows, f"sweep of {self.field}: {len(self.records)} runs")
+
 
 def run_sweep(
     task: str | Path,

@@ -1,7 +1,10 @@
-"""plot_run writes a readable PNG for the adaptive and for other controllers."""
+"""plot_run returns matplotlib figures (PNG files only when asked) for the adaptive and for
+other controllers, without touching the caller's backend or pyplot."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +19,42 @@ from coop_qp.plotting import estimates_series, plot_run
     ("task", "controller"), [("adaptive_two_ur5", None), ("two_ur5_box", None)]
 )
 def test_plot_run_writes_a_png(task: str, controller: str | None, tmp_path: Path) -> None:
-    """A short run gives one PNG (from the RunLog and from the RunResult alike)."""
+    """A short run gives one Figure; with a folder also one PNG (from the RunLog and from the
+    RunResult alike), without one no file."""
+    from matplotlib.figure import Figure
+
     result = run(task, controller=controller, duration=0.2)
-    paths = plot_run(result.log, tmp_path / "plots")
+    figures = plot_run(result.log)
+    assert len(figures) == 1 and isinstance(figures[0], Figure)
+    assert len(figures[0].axes) == (5 if task.startswith("adaptive") else 3)
+    assert list(tmp_path.iterdir()) == []
+    plot_run(result.log, tmp_path / "plots")
+    paths = list((tmp_path / "plots").iterdir())
     assert len(paths) == 1 and paths[0].suffix == ".png"
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert paths[0].stat().st_size > 20_000
-    assert plot_run(result, tmp_path / "again")[0].name == paths[0].name
+    plot_run(result, tmp_path / "again")
+    assert [p.name for p in (tmp_path / "again").iterdir()] == [paths[0].name]
+
+
+def test_plot_run_leaves_the_backend_and_pyplot_alone(tmp_path: Path) -> None:
+    """In a fresh process whose backend is svg, plot_run neither switches it nor imports
+    pyplot, and the figure still renders to PNG."""
+    log_path = run("two_ur5_box", duration=0.05).log.save(tmp_path / "run.npz")
+    script = f"""
+import sys, io, matplotlib
+matplotlib.use("svg")
+from coop_qp.plotting import plot_run
+from coop_qp.simulation.log import RunLog
+(fig,) = plot_run(RunLog.load({str(log_path)!r}))
+buffer = io.BytesIO()
+fig.savefig(buffer, format="png")
+print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules, buffer.getvalue()[:4])
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=300
+    )
+    assert out.stdout.split() == ["svg", "False", "b'\\x89PNG'"]
 
 
 def test_plot_run_rejects_other_objects(tmp_path: Path) -> None:
