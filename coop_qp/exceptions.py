@@ -42,7 +42,8 @@ class MeshNotFoundError(RobotDataError):
         super().__init__(
             f"{self.urdf}: link {link!r} names mesh {uri!r}, which is not a file. Package "
             f"folders searched: {', '.join(self.searched) or '(none)'}. Add the folder that "
-            f"holds the package to 'package_dirs' in the robot file or to ROS_PACKAGE_PATH."
+            f"holds the package to 'package_dirs' in the robot file or to ROS_PACKAGE_PATH, "
+            f"or its install prefix to AMENT_PREFIX_PATH."
         )
 
 

@@ -59,6 +59,7 @@ class RobotDefinition:
     limits: LimitOverrides = field(default_factory=LimitOverrides)
     source: Path | None = None
     package_dirs: tuple[Path, ...] = ()  # absolute folders that hold ROS packages
+    xacro_args: dict[str, str] = field(default_factory=dict)  # when urdf is a .xacro file
 
 
 _FIELDS = {
@@ -71,6 +72,7 @@ _FIELDS = {
     "locked_joints",
     "limits",
     "package_dirs",
+    "xacro_args",
 }
 _LIMIT_FIELDS = {"torque", "velocity", "position_lower", "position_upper"}
 
@@ -169,18 +171,40 @@ def parse_definition(path: Path) -> RobotDefinition:
                 f"entry {given!r} is not a folder (resolved to {folder}); paths are relative "
                 f"to the robot file.",
             )
+    xacro_args = raw.get("xacro_args", {})
+    if not isinstance(xacro_args, dict) or not all(
+        isinstance(v, str | int | float) for v in xacro_args.values()
+    ):
+        raise _fail(
+            path,
+            "xacro_args",
+            f"must be a table of xacro arguments name = value, got {xacro_args!r}.",
+        )
+    urdf = _string(path, raw, "urdf")
+    if xacro_args and not urdf.endswith(".xacro"):
+        raise _fail(
+            path, "xacro_args", f"applies to a .xacro file only; 'urdf' = {urdf!r} is not one."
+        )
     return RobotDefinition(
         name=_string(path, raw, "name", path.stem),
         description=_string(path, raw, "description", ""),
         maker=_string(path, raw, "maker", ""),
-        urdf=_string(path, raw, "urdf"),
+        urdf=urdf,
         end_effector=_string(path, raw, "end_effector"),
         home=home,
         locked_joints={str(k): float(v) for k, v in locked.items()},
         limits=limits,
         source=path,
         package_dirs=package_dirs,
+        xacro_args={str(k): _xacro_value(v) for k, v in xacro_args.items()},
     )
+
+
+def _xacro_value(value: str | int | float) -> str:
+    """A xacro argument as the command line writes it (``true``, ``0.5``, ``ur5``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
 
 
 @functools.cache

@@ -6,8 +6,13 @@ file, a ``package://NAME/...`` URI, or (the shipped robots) a path inside
 ``DIR/NAME/rest`` for the first folder ``DIR`` of the package search path that has it:
 
 1. the definition's ``package_dirs`` (folders that hold ROS packages, or packages themselves),
-2. the folders of ``ROS_PACKAGE_PATH`` (``os.pathsep``-separated),
-3. the share folder of ``example-robot-data`` (it holds the package ``example-robot-data``).
+2. the folders of ``ROS_PACKAGE_PATH`` (``os.pathsep``-separated; ROS 1),
+3. ``PREFIX/share`` for each ``PREFIX`` of ``AMENT_PREFIX_PATH`` (ROS 2: an installed package
+   ``NAME`` lives in ``PREFIX/share/NAME``),
+4. the share folder of ``example-robot-data`` (it holds the package ``example-robot-data``).
+
+The URDF may be a ``.xacro`` file, expanded with the definition's ``xacro_args``
+(:mod:`coop_qp.arms.xacro_files`; its ``$(find PKG)`` uses the same search path).
 
 :func:`prepare_urdf` resolves every mesh of the URDF once and writes two texts with absolute
 mesh paths: one for Pinocchio (dynamics and the collision ``GeometryModel`` the viewer
@@ -54,6 +59,8 @@ def package_search_path(definition: RobotDefinition) -> tuple[Path, ...]:
     """Folders searched for ``package://`` URIs, first match wins (see module docstring)."""
     paths = list(definition.package_dirs)
     paths += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    ament = os.environ.get("AMENT_PREFIX_PATH", "")
+    paths += [Path(p) / "share" for p in ament.split(os.pathsep) if p]
     with contextlib.suppress(RobotDataError):  # a robot of the user's own needs none
         paths.append(robots_directory().parent.parent)  # .../share, holds example-robot-data/
     unique: list[Path] = []
@@ -202,16 +209,29 @@ def prepare_urdf(definition: RobotDefinition) -> PreparedUrdf:
     path = locate_urdf(definition)
     search = package_search_path(definition)
     locked = tuple(sorted(definition.locked_joints))
-    return _prepare(path, path.stat().st_mtime_ns, search, locked, str(definition.source))
+    xacro_args = tuple(sorted(definition.xacro_args.items()))
+    return _prepare(
+        path, path.stat().st_mtime_ns, search, locked, str(definition.source), xacro_args
+    )
 
 
 @functools.lru_cache(maxsize=32)
 def _prepare(
-    path: Path, mtime: int, search: tuple[Path, ...], locked: tuple[str, ...], source: str
+    path: Path,
+    mtime: int,
+    search: tuple[Path, ...],
+    locked: tuple[str, ...],
+    source: str,
+    xacro_args: tuple[tuple[str, str], ...] = (),
 ) -> PreparedUrdf:
     del mtime  # part of the cache key only: an edited URDF is read again
     try:
-        root = ET.parse(path).getroot()
+        if path.suffix == ".xacro":
+            from coop_qp.arms.xacro_files import expand_xacro
+
+            root = ET.fromstring(expand_xacro(path, dict(xacro_args), search, source))
+        else:
+            root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
         raise RobotDefinitionError(f"{source}: cannot read URDF {path}: {exc}") from exc
     if root.tag != "robot":

@@ -198,7 +198,7 @@ def test_unresolved_mesh_names_urdf_link_path_and_folders(my_arm: Path, tmp_path
     )
     assert str(error).endswith(
         "Add the folder that holds the package to 'package_dirs' in the robot file or to "
-        "ROS_PACKAGE_PATH."
+        "ROS_PACKAGE_PATH, or its install prefix to AMENT_PREFIX_PATH."
     )
 
 
