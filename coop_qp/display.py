@@ -15,9 +15,9 @@ from typing import Any
 
 # (key in a metrics row, column title, scale, format)
 _COLUMNS: tuple[tuple[str, str, float, str], ...] = (
-    ("position_error_max_m", "pos max [mm]", 1e3, ".3f"),
-    ("orientation_error_max_rad", "rot max [mrad]", 1e3, ".3f"),
-    ("internal_force_rms_N", "f_int rms [N]", 1.0, ".2f"),
+    ("position_error_max_m", "pos max [mm]", 1e3, ".3g"),
+    ("orientation_error_max_rad", "rot max [mrad]", 1e3, ".3g"),
+    ("internal_force_rms_N", "f_int rms [N]", 1.0, ".3g"),
     ("peak_torque_ratio", "peak |tau|/limit", 1.0, ".3f"),
     ("saturated_ticks", "saturated ticks", 1.0, "d"),
     ("tick_time_median_us", "tick median [us]", 1.0, ".0f"),

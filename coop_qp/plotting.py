@@ -15,6 +15,8 @@ functions (an optional dependency), so importing this module costs nothing.
 
 from __future__ import annotations
 
+import functools
+import io
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -105,15 +107,29 @@ def _windows(ax: Any, t: np.ndarray) -> None:
         ax.axvspan(t[-1] - WINDOW, t[-1], color="0.9", zorder=0)
 
 
-def _figure(width: float, height: float) -> Figure:
-    """A figure of ``width`` x ``height`` inches that pyplot does not know about."""
+@functools.cache
+def _figure_class() -> type[Figure]:
+    """:class:`matplotlib.figure.Figure` with ``_repr_png_``: a notebook shows it as an image
+    without pyplot's inline backend being set up (made once, matplotlib imported then)."""
     try:
         from matplotlib.figure import Figure
     except ImportError as exc:
         raise OptionalDependencyError(
             "plots need matplotlib: pip install matplotlib (or the package's plots extra)"
         ) from exc
-    return Figure(figsize=(width, height))
+
+    class NotebookFigure(Figure):
+        def _repr_png_(self) -> bytes:
+            buffer = io.BytesIO()
+            self.savefig(buffer, format="png", dpi=80)
+            return buffer.getvalue()
+
+    return NotebookFigure
+
+
+def _figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches that pyplot does not know about."""
+    return _figure_class()(figsize=(width, height))
 
 
 def write_figures(figures: Mapping[str, Figure], directory: str | Path) -> list[Path]:

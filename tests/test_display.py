@@ -56,7 +56,7 @@ def test_run_result_repr_is_short_and_names_the_run(result: RunResult) -> None:
         "RunResult(task='two_panda_box', strategy='augmented_object/alpha', status='ok', "
         "ticks=50, pos max "
     )
-    assert f"pos max {m.position_error_max_m * 1e3:.3f} mm" in text
+    assert f"pos max {m.position_error_max_m * 1e3:.3g} mm" in text
     assert f"peak |tau|/limit {m.peak_torque_ratio:.3f}" in text
 
 
@@ -65,7 +65,7 @@ def test_run_result_html_has_the_metrics_and_the_arms(result: RunResult) -> None
     parsed = _cells(result._repr_html_())
     assert parsed.tags.count("table") == 2
     assert "ok" in parsed.cells and "left" in parsed.cells and "right" in parsed.cells
-    assert f"{result.metrics.position_error_max_m * 1e3:.3f}" in parsed.cells
+    assert f"{result.metrics.position_error_max_m * 1e3:.3g}" in parsed.cells
     peak = result.metrics.arms["left"].peak_torque_ratio
     assert f"{peak:.3f}" in parsed.cells
 

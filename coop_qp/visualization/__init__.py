@@ -5,7 +5,9 @@ Importing this package does not import meshcat; the viewers do, and raise
 
 * :class:`LiveViewer` streams a run to a meshcat page (pass it to the runner as an observer).
 * :func:`write_html` / :func:`render_html` turn a :class:`~coop_qp.simulation.log.RunLog`
-  into one HTML file with the whole run as an animation, no server and no network needed.
+  into one HTML file with the whole run as an animation, no server and no network needed;
+  :func:`replay_cell` shows that page in a notebook cell, and a :class:`LiveViewer` shows its
+  live page in a cell (``viewer.jupyter_cell()``, or the viewer as a cell's last line).
 * :class:`TeamScene` is the scene itself (meshcat commands), for scripts and notebooks;
   :func:`demo_log` is a synthetic run to try them on.
 
@@ -19,12 +21,13 @@ from coop_qp.visualization.colors import torque_ratio_colours
 from coop_qp.visualization.demo import demo_log
 from coop_qp.visualization.live import LiveViewer
 from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
-from coop_qp.visualization.replay import render_html, write_html
+from coop_qp.visualization.replay import ReplayCell, render_html, replay_cell, write_html
 
 __all__ = [
     "DEFAULT_FPS",
     "ArrowShape",
     "LiveViewer",
+    "ReplayCell",
     "RunObserver",
     "SceneFrame",
     "SceneStyle",
@@ -37,6 +40,7 @@ __all__ = [
     "log_frames",
     "nice_force_scale",
     "render_html",
+    "replay_cell",
     "torque_ratio_colours",
     "write_html",
 ]

@@ -129,6 +129,22 @@ class LiveViewer:
         """The page to open in a browser."""
         return str(self.visualizer.url())
 
+    def jupyter_cell(self, height: int = 400) -> Any:
+        """The live page in a notebook cell (meshcat's ``Visualizer.jupyter_cell``).
+
+        An ``IPython.display.HTML`` iframe of the page on this machine's meshcat server: the
+        cell follows the run while it goes on, and the page keeps the last scene (or the
+        animation of :meth:`play`). Make it the last expression of a cell, or ``display`` it.
+        Showing the viewer object itself does the same.
+
+        Args:
+            height: the cell's height [px].
+        """
+        return self.visualizer.jupyter_cell(height=height)
+
+    def _repr_html_(self) -> str:
+        return f'<div class="coop-qp-live">{self.jupyter_cell().data}</div>'
+
     def send(self, commands: Sequence[dict[str, Any]]) -> None:
         """Send meshcat commands (plain dicts, see :mod:`coop_qp.visualization.threejs`)."""
         window = self.visualizer.window

@@ -18,6 +18,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -203,6 +204,44 @@ def render_html(
         "</script>\n"
         f"<script>{_LOADER}</script>\n</body>\n</html>\n"
     )
+
+
+@dataclass(frozen=True)
+class ReplayCell:
+    """A run's replay page for a notebook cell: an iframe holding the whole page.
+
+    Unlike the live view, it needs no server: the notebook file carries the page (a few MB:
+    the meshcat viewer and the arm meshes), so it plays offline and in a saved notebook.
+
+    Attributes:
+        page: the page of :func:`render_html`.
+        height: the cell's height [px].
+    """
+
+    page: str
+    height: int = 480
+
+    def __repr__(self) -> str:
+        return f"ReplayCell(page of {len(self.page):,} characters, height={self.height})"
+
+    def _repr_html_(self) -> str:
+        return (
+            f'<iframe srcdoc="{html.escape(self.page, quote=True)}" '
+            f'style="width: 100%; height: {int(self.height)}px; border: none"></iframe>'
+        )
+
+
+def replay_cell(
+    log: RunLog, height: int = 480, fps: float = DEFAULT_FPS, style: SceneStyle | None = None
+) -> ReplayCell:
+    """The replay page of ``log`` to show in a notebook cell (make it the cell's last line).
+
+    Args:
+        log: the run.
+        height: the cell's height [px].
+        fps, style: as for :func:`render_html`.
+    """
+    return ReplayCell(render_html(log, fps=fps, style=style), height)
 
 
 def write_html(
