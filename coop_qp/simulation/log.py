@@ -135,10 +135,51 @@ class RunLog:
         Raises:
             OptionalDependencyError: pandas is not installed (``pip install "coop_qp[frames]"``).
         """
-        from coop_qp.simulation.log_formats import log_columns
-        from coop_qp.studies.workers import import_pandas
+        from coop_qp.simulation.log_formats import import_pandas
 
-        return import_pandas().DataFrame(log_columns(self))
+        return import_pandas().DataFrame(self.columns())
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The per-tick columns of :meth:`to_frame`, in order; each (T,) float64."""
+        from coop_qp.simulation.log_formats import WRENCH_AXES, pose_columns
+
+        cols: dict[str, np.ndarray] = {"t": self.t}
+        for arm, q, qd, tau in zip(self.arms, self.q, self.qd, self.tau, strict=True):
+            for name, series in (("q", q), ("qd", qd), ("tau", tau)):
+                cols.update({f"{arm.name}.{name}{j}": series[:, j] for j in range(series.shape[1])})
+        cols.update(pose_columns("object", self.object_pose))
+        cols.update(pose_columns("desired", self.desired_pose))
+        for i, arm in enumerate(self.arms):
+            for part, wrenches in (
+                ("", self.grasp_wrenches),
+                ("internal.", self.internal_wrenches),
+            ):
+                cols.update(
+                    {f"{arm.name}.{part}{c}": wrenches[:, i, k] for k, c in enumerate(WRENCH_AXES)}
+                )
+        cols["tick_time_s"] = self.tick_time
+        for name, series in sorted(self.extra.items()):
+            arr = np.asarray(series)
+            if arr.dtype.kind not in "fiub":
+                continue  # not a number per tick: it has no column
+            if arr.ndim == 1:
+                cols[f"extra.{name}"] = arr
+            else:
+                flat = arr.reshape(arr.shape[0], -1)
+                cols.update({f"extra.{name}.{k}": flat[:, k] for k in range(flat.shape[1])})
+        return {k: np.ascontiguousarray(v, dtype=float) for k, v in cols.items()}
+
+    def _export_header(self) -> dict[str, Any]:
+        """What a Parquet or MCAP file stores beside the series: names, status, provenance."""
+        return {
+            "task": self.task,
+            "controller": self.controller,
+            "allocator": self.allocator,
+            "status": self.status,
+            "arms": [{"name": a.name, "model": a.model} for a in self.arms],
+            "object_mass": self.object_mass,
+            "provenance": self.provenance,
+        }
 
     @staticmethod
     def save_path(path: str | Path) -> Path:
@@ -162,15 +203,26 @@ class RunLog:
         Raises:
             OptionalDependencyError: ``.parquet`` or ``.mcap`` without their libraries
                 (``pip install "coop_qp[logs]"``).
+            RunLogError: ``.mcap``, whose joint names come from the robot files, and a robot
+                file that no longer matches the log.
         """
         path = self.save_path(path)
-        if path.suffix in (".parquet", ".mcap"):
-            from coop_qp.simulation import log_formats
+        if path.suffix == ".parquet":
+            from coop_qp.simulation.log_formats import write_parquet
 
-            write = (
-                log_formats.write_parquet if path.suffix == ".parquet" else log_formats.write_mcap
-            )
-            return write(self, path)
+            return write_parquet(self.columns(), self._export_header(), path)
+        if path.suffix == ".mcap":
+            from coop_qp.simulation.log_formats import McapArm, check_save_format, write_mcap
+
+            check_save_format(path)
+            arms = [
+                McapArm(a.name, robot.joint_names, a.grasp, q, qd, tau, self.grasp_wrenches[:, i])
+                for i, (a, robot, q, qd, tau) in enumerate(
+                    zip(self.arms, self.robots(), self.q, self.qd, self.tau, strict=True)
+                )
+            ]
+            meta = self._export_header()
+            return write_mcap(path, self.t, self.object_pose, self.desired_pose, arms, meta)
         header: dict[str, Any] = {
             "task": self.task,
             "controller": self.controller,

@@ -1,7 +1,9 @@
 """A run log in the formats other tools read: a per-tick table, Parquet and MCAP.
 
-:func:`log_columns` is the one place that names the per-tick columns; ``RunLog.to_frame()``
-(pandas), ``--save RUN.parquet`` and, for its values, ``--save RUN.mcap`` all read it.
+``RunLog.columns()`` names the per-tick columns; ``RunLog.to_frame()`` (pandas) and
+``--save RUN.parquet`` (:func:`write_parquet`) write them, ``--save RUN.mcap``
+(:func:`write_mcap`) the same poses, joint states and wrenches as messages. This module
+encodes arrays and knows nothing of the run log (which imports it).
 
 Columns, one row per control tick (``j`` is the joint's index in the arm, from 0; ``arm`` is
 the arm's name in the task file, e.g. ``left``):
@@ -36,9 +38,10 @@ provenance (JSON). Message times are the simulation time (``t`` [s] as nanosecon
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -46,15 +49,14 @@ from scipy.spatial.transform import Rotation
 from coop_qp.exceptions import OptionalDependencyError
 from coop_qp.outputs import atomic_path
 
-if TYPE_CHECKING:
-    from coop_qp.simulation.log import RunLog
-
 SAVE_FORMATS = (".npz", ".parquet", ".mcap")
-_WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
 _LOGS_EXTRA = 'pip install "coop_qp[logs]"'
 
 
-def _pose_columns(prefix: str, poses: np.ndarray) -> dict[str, np.ndarray]:
+WRENCH_AXES = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+def pose_columns(prefix: str, poses: np.ndarray) -> dict[str, np.ndarray]:
     """Position [m] and unit quaternion (w, x, y, z) of (T, 4, 4) placements."""
     xyzw = Rotation.from_matrix(poses[:, :3, :3]).as_quat() if len(poses) else np.zeros((0, 4))
     cols = {f"{prefix}.{a}": poses[:, k, 3] for k, a in enumerate("xyz")}
@@ -62,46 +64,19 @@ def _pose_columns(prefix: str, poses: np.ndarray) -> dict[str, np.ndarray]:
     return cols
 
 
-def log_columns(log: RunLog) -> dict[str, np.ndarray]:
-    """The per-tick columns of a log (module docstring), in order; each (T,) float64."""
-    cols: dict[str, np.ndarray] = {"t": log.t}
-    for arm, q, qd, tau in zip(log.arms, log.q, log.qd, log.tau, strict=True):
-        for name, series in (("q", q), ("qd", qd), ("tau", tau)):
-            cols.update({f"{arm.name}.{name}{j}": series[:, j] for j in range(series.shape[1])})
-    cols.update(_pose_columns("object", log.object_pose))
-    cols.update(_pose_columns("desired", log.desired_pose))
-    for i, arm in enumerate(log.arms):
-        cols.update({f"{arm.name}.{c}": log.grasp_wrenches[:, i, k] for k, c in enumerate(_WRENCH)})
-        cols.update(
-            {
-                f"{arm.name}.internal.{c}": log.internal_wrenches[:, i, k]
-                for k, c in enumerate(_WRENCH)
-            }
-        )
-    cols["tick_time_s"] = log.tick_time
-    for name, series in sorted(log.extra.items()):
-        arr = np.asarray(series)
-        if arr.dtype.kind not in "fiub":
-            continue  # not a number per tick: it has no column
-        flat = arr.reshape(arr.shape[0], -1)
-        if flat.shape[1] == 1 and arr.ndim == 1:
-            cols[f"extra.{name}"] = flat[:, 0]
-        else:
-            cols.update({f"extra.{name}.{k}": flat[:, k] for k in range(flat.shape[1])})
-    return {k: np.ascontiguousarray(v, dtype=float) for k, v in cols.items()}
+def import_pandas() -> Any:
+    """pandas, for ``to_frame()`` (imported only when asked for).
 
-
-def header(log: RunLog) -> dict[str, Any]:
-    """What a Parquet or MCAP file stores beside the series: names, status, provenance."""
-    return {
-        "task": log.task,
-        "controller": log.controller,
-        "allocator": log.allocator,
-        "status": log.status,
-        "arms": [{"name": a.name, "model": a.model} for a in log.arms],
-        "object_mass": log.object_mass,
-        "provenance": log.provenance,
-    }
+    Raises:
+        OptionalDependencyError: pandas is not installed; names the ``frames`` extra.
+    """
+    try:
+        import pandas
+    except ImportError as exc:
+        raise OptionalDependencyError(
+            'to_frame() needs pandas: pip install "coop_qp[frames]"'
+        ) from exc
+    return pandas
 
 
 def check_save_format(path: str | Path) -> None:
@@ -123,8 +98,8 @@ def check_save_format(path: str | Path) -> None:
         ) from exc
 
 
-def write_parquet(log: RunLog, path: Path) -> Path:
-    """Write the per-tick table to a Parquet file (atomically); the header is in its schema
+def write_parquet(columns: dict[str, np.ndarray], header: dict[str, Any], path: Path) -> Path:
+    """Write a per-tick table to a Parquet file (atomically); ``header`` goes to its schema
     metadata under ``coop_qp`` (JSON).
 
     Raises:
@@ -134,8 +109,8 @@ def write_parquet(log: RunLog, path: Path) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table(log_columns(log))
-    meta = {b"coop_qp": json.dumps(header(log), allow_nan=True).encode("utf-8")}
+    table = pa.table(columns)
+    meta = {b"coop_qp": json.dumps(header, allow_nan=True).encode("utf-8")}
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
@@ -204,19 +179,39 @@ SCHEMAS: dict[str, bytes] = {
 }
 
 
-def _mcap_messages(log: RunLog) -> Iterator[tuple[str, int, dict[str, Any]]]:
+@dataclass(frozen=True)
+class McapArm:
+    """One arm's series for :func:`write_mcap`.
+
+    Attributes:
+        name: the arm's name (its topics are ``/<name>/...``).
+        joint_names: the URDF's names of its actuated joints.
+        grasp: (4, 4) its grasp (hand) frame in the object frame.
+        q, qd, tau: (T, n) [rad], [rad/s], [N m].
+        wrench: (T, 6) the wrench its grasp applies to the object [N; N m], world axes,
+            moments about the grasp point.
+    """
+
+    name: str
+    joint_names: list[str]
+    grasp: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    wrench: np.ndarray
+
+
+def _messages(
+    t: np.ndarray, object_pose: np.ndarray, desired_pose: np.ndarray, arms: Sequence[McapArm]
+) -> Iterator[tuple[str, int, dict[str, Any]]]:
     """(topic, time [ns], message) of every channel, tick by tick."""
-    robots = log.robots()
-    names = [r.joint_names for r in robots]
-    obj_q = Rotation.from_matrix(log.object_pose[:, :3, :3]).as_quat()
-    des_q = Rotation.from_matrix(log.desired_pose[:, :3, :3]).as_quat()
-    grasp_q = [Rotation.from_matrix(a.grasp[:3, :3]).as_quat() for a in log.arms]
-    points = [
-        log.object_pose[:, :3, 3] + log.object_pose[:, :3, :3] @ a.grasp[:3, 3] for a in log.arms
-    ]
-    for k, t in enumerate(log.t):
-        ns = int(round(float(t) * 1e9))
-        stamp = _time(float(t))
+    obj_q = Rotation.from_matrix(object_pose[:, :3, :3]).as_quat()
+    des_q = Rotation.from_matrix(desired_pose[:, :3, :3]).as_quat()
+    grasp_q = [Rotation.from_matrix(a.grasp[:3, :3]).as_quat() for a in arms]
+    points = [object_pose[:, :3, 3] + object_pose[:, :3, :3] @ a.grasp[:3, 3] for a in arms]
+    for k, time in enumerate(t):
+        ns = int(round(float(time) * 1e9))
+        stamp = _time(float(time))
         transforms = [
             {
                 "timestamp": stamp,
@@ -226,8 +221,8 @@ def _mcap_messages(log: RunLog) -> Iterator[tuple[str, int, dict[str, Any]]]:
                 "rotation": _quat(quat[k]),
             }
             for child, pose, quat in (
-                ("object", log.object_pose, obj_q),
-                ("object_desired", log.desired_pose, des_q),
+                ("object", object_pose, obj_q),
+                ("object_desired", desired_pose, des_q),
             )
         ]
         transforms += [
@@ -238,12 +233,12 @@ def _mcap_messages(log: RunLog) -> Iterator[tuple[str, int, dict[str, Any]]]:
                 "translation": _vec(a.grasp[:3, 3]),
                 "rotation": _quat(grasp_q[i]),
             }
-            for i, a in enumerate(log.arms)
+            for i, a in enumerate(arms)
         ]
         yield "/tf", ns, {"transforms": transforms}
         for topic, pose, quat in (
-            ("/object/pose", log.object_pose, obj_q),
-            ("/object/desired_pose", log.desired_pose, des_q),
+            ("/object/pose", object_pose, obj_q),
+            ("/object/desired_pose", desired_pose, des_q),
         ):
             yield (
                 topic,
@@ -254,19 +249,19 @@ def _mcap_messages(log: RunLog) -> Iterator[tuple[str, int, dict[str, Any]]]:
                     "pose": {"position": _vec(pose[k, :3, 3]), "orientation": _quat(quat[k])},
                 },
             )
-        for i, a in enumerate(log.arms):
+        for i, a in enumerate(arms):
             yield (
                 f"/{a.name}/joint_states",
                 ns,
                 {
                     "timestamp": stamp,
-                    "name": names[i],
-                    "position": log.q[i][k].tolist(),
-                    "velocity": log.qd[i][k].tolist(),
-                    "effort": log.tau[i][k].tolist(),
+                    "name": a.joint_names,
+                    "position": a.q[k].tolist(),
+                    "velocity": a.qd[k].tolist(),
+                    "effort": a.tau[k].tolist(),
                 },
             )
-            w = log.grasp_wrenches[k, i]
+            w = a.wrench[k]
             yield (
                 f"/{a.name}/wrench",
                 ns,
@@ -280,33 +275,44 @@ def _mcap_messages(log: RunLog) -> Iterator[tuple[str, int, dict[str, Any]]]:
             )
 
 
-def topic_schemas(log: RunLog) -> dict[str, str]:
-    """The MCAP channels of a log and their schema names (module docstring)."""
+def topic_schemas(arm_names: Sequence[str]) -> dict[str, str]:
+    """The MCAP channels of a run with these arms and their schema names (module docstring)."""
     topics = {
         "/tf": "foxglove.FrameTransforms",
         "/object/pose": "foxglove.PoseInFrame",
         "/object/desired_pose": "foxglove.PoseInFrame",
     }
-    for a in log.arms:
-        topics[f"/{a.name}/joint_states"] = "coop_qp.JointState"
-        topics[f"/{a.name}/wrench"] = "coop_qp.Wrench"
+    for name in arm_names:
+        topics[f"/{name}/joint_states"] = "coop_qp.JointState"
+        topics[f"/{name}/wrench"] = "coop_qp.Wrench"
     return topics
 
 
-def write_mcap(log: RunLog, path: Path) -> Path:
-    """Write the log as an MCAP file (atomically) with Foxglove's JSON schemas.
+def write_mcap(
+    path: Path,
+    t: np.ndarray,
+    object_pose: np.ndarray,
+    desired_pose: np.ndarray,
+    arms: Sequence[McapArm],
+    header: dict[str, Any],
+) -> Path:
+    """Write a run as an MCAP file (atomically) with Foxglove's JSON schemas.
+
+    Args:
+        path: the file.
+        t: (T,) time [s]; object_pose, desired_pose: (T, 4, 4) world placements.
+        arms: each arm's series.
+        header: stored as the metadata record ``coop_qp`` (each value as JSON).
 
     Raises:
         OptionalDependencyError: the ``mcap`` package is not installed.
-        RunLogError: an arm's robot file no longer matches the log (its joint names are
-            read from it).
     """
     check_save_format(path)
     from mcap.writer import CompressionType, Writer
 
     from coop_qp.version import __version__
 
-    messages = _mcap_messages(log)
+    messages = _messages(t, object_pose, desired_pose, arms)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library=f"coop_qp {__version__}")
@@ -318,7 +324,7 @@ def write_mcap(log: RunLog, path: Path) -> Path:
             topic: writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[schema]
             )
-            for topic, schema in topic_schemas(log).items()
+            for topic, schema in topic_schemas([a.name for a in arms]).items()
         }
         for sequence, (topic, ns, message) in enumerate(messages):
             writer.add_message(
@@ -328,6 +334,6 @@ def write_mcap(log: RunLog, path: Path) -> Path:
                 data=json.dumps(message).encode("utf-8"),
                 sequence=sequence,
             )
-        writer.add_metadata("coop_qp", {k: json.dumps(v) for k, v in header(log).items()})
+        writer.add_metadata("coop_qp", {k: json.dumps(v) for k, v in header.items()})
         writer.finish()
     return path

@@ -14,7 +14,7 @@ import pytest
 from coop_qp.api import run
 from coop_qp.exceptions import OptionalDependencyError
 from coop_qp.simulation.log import RunLog
-from coop_qp.simulation.log_formats import check_save_format, log_columns
+from coop_qp.simulation.log_formats import check_save_format
 
 pd = pytest.importorskip("pandas")
 
@@ -48,7 +48,7 @@ def test_to_frame_has_one_named_row_per_tick(log: RunLog) -> None:
         R = _quaternion_matrix(*(row[f"object.q{a}"] for a in "wxyz"))
         np.testing.assert_allclose(R, log.object_pose[k, :3, :3], atol=1e-12)
     assert not any(c.startswith("left.q7") for c in frame.columns)  # a Panda has 7 joints
-    assert frame.columns[0] == "t" and list(frame.columns) == list(log_columns(log))
+    assert frame.columns[0] == "t" and list(frame.columns) == list(log.columns())
 
 
 def test_parquet_reads_back_in_pandas_and_polars(log: RunLog, tmp_path: Path) -> None:
@@ -153,3 +153,25 @@ def test_save_path_keeps_the_three_formats() -> None:
     assert RunLog.save_path("a.mcap") == Path("a.mcap")
     assert RunLog.save_path("a.json") == Path("a.npz")
     assert RunLog.save_path("a") == Path("a.npz")
+
+
+def test_cli_save_writes_parquet_and_refuses_a_missing_writer_before_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """coop-qp run --save RUN.parquet writes the table; without mcap, --save RUN.mcap exits 2
+    with the extra named and writes nothing, before simulating."""
+    from coop_qp.cli import main
+
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "run.parquet"
+    assert main(["run", "--duration", "0.02", "--quiet", "--save", str(out)]) == 0
+    assert f"run log written to {out}" in capsys.readouterr().out
+    assert len(pd.read_parquet(out)) == 20
+    monkeypatch.setitem(sys.modules, "mcap", None)
+    monkeypatch.setattr("coop_qp.api.run", lambda *a, **k: pytest.fail("the run started"))
+    assert main(["run", "--quiet", "--save", str(tmp_path / "run.mcap")]) == 2
+    assert capsys.readouterr().err == (
+        "coop-qp: error: saving a run log as .mcap needs the package 'mcap': "
+        'pip install "coop_qp[logs]"\n'
+    )
+    assert not (tmp_path / "run.mcap").exists()
