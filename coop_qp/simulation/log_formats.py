@@ -130,30 +130,38 @@ def _quat(xyzw: np.ndarray) -> dict[str, float]:
     return {"x": float(xyzw[0]), "y": float(xyzw[1]), "z": float(xyzw[2]), "w": float(xyzw[3])}
 
 
+def _object(properties: dict[str, Any]) -> dict[str, Any]:
+    """A JSON-Schema object whose every property is required (as in Foxglove's schemas)."""
+    return {"type": "object", "properties": properties, "required": list(properties)}
+
+
 def _schema(title: str, properties: dict[str, Any]) -> bytes:
-    return json.dumps({"title": title, "type": "object", "properties": properties}).encode()
+    return json.dumps({"title": title, **_object(properties)}).encode()
 
 
+# The layouts of Foxglove's published JSON schemas (foxglove.Vector3, Quaternion, Pose, time).
 _NUM = {"type": "number"}
-_VEC = {"type": "object", "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}
-_QUAT = {"type": "object", "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM}}
+_VEC = _object({"x": _NUM, "y": _NUM, "z": _NUM})
+_QUAT = _object({"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM})
 _TIME = {
     "type": "object",
-    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
 }
-_POSE = {"type": "object", "properties": {"position": _VEC, "orientation": _QUAT}}
+_POSE = _object({"position": _VEC, "orientation": _QUAT})
 _STR = {"type": "string"}
 _NUMS = {"type": "array", "items": _NUM}
-_TRANSFORM = {
-    "type": "object",
-    "properties": {
+_TRANSFORM = _object(
+    {
         "timestamp": _TIME,
         "parent_frame_id": _STR,
         "child_frame_id": _STR,
         "translation": _VEC,
         "rotation": _QUAT,
-    },
-}
+    }
+)
 SCHEMAS: dict[str, bytes] = {
     "foxglove.FrameTransforms": _schema(
         "foxglove.FrameTransforms",

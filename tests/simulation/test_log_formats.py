@@ -97,6 +97,10 @@ def test_mcap_reads_back_with_foxglove_schemas(log: RunLog, tmp_path: Path) -> N
                 (message.log_time, json.loads(message.data))
             )
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    jsonschema = pytest.importorskip("jsonschema")
+    for topic, schema in schemas.items():  # every message fits the schema the file carries
+        for _, msg in messages[topic][:: log.ticks // 5]:
+            jsonschema.validate(msg, json.loads(schema.data))
     assert {t: len(m) for t, m in messages.items()} == dict.fromkeys(schemas, log.ticks)
     times = np.array([ns for ns, _ in messages["/object/pose"]]) * 1e-9
     np.testing.assert_allclose(times, log.t, atol=1e-9)
