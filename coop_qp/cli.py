@@ -32,7 +32,9 @@ from typing import Any
 
 from coop_qp.exceptions import CoopQPError
 from coop_qp.metrics import to_json
-from coop_qp.outputs import atomic_write_text, check_output_path
+from coop_qp.outputs import atomic_write_text, check_distinct, check_output_path
+from coop_qp.terminal import handle_sigterm, resume_hint, say, silence
+from coop_qp.text import safe_text
 
 EXIT_OK = 0  # the run ended with status ok
 EXIT_RUN_FAILED = 1  # the run ended, with a status that says what went wrong
@@ -55,40 +57,37 @@ def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, to_json(data))
 
 
-def _say(text: str) -> None:
-    """Print a line; if the reader of stdout has gone (``| head``), go on silently.
-
-    The command still writes its files: losing the terminal must not lose the outputs.
-    """
-    try:
-        print(text, flush=True)
-    except BrokenPipeError:
-        _silence_stdout()
 
 
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null so that later prints and the exit flush do not fail."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
+def _task_input(task: str | None) -> dict[str, Path]:
+    """The task file a command reads, as an input that no output may overwrite; a file in
+    the current folder that shadows a shipped task is named on stderr."""
+    from coop_qp.scenario.task_file import find_task, shipped_task
+
+    if not task:
+        return {}
+    path = find_task(task)
+    shipped = shipped_task(task)
+    if shipped is not None and shipped.resolve() != path.resolve():
+        say(f"coop-qp: task {task}: using the file {path}, not the shipped task", sys.stderr)
+    return {"TASK": path}
 
 
-def _run_outputs(args: argparse.Namespace) -> dict[str, Path]:
+def _run_outputs(args: argparse.Namespace, task: Path | None) -> dict[str, Path]:
     """Check (and create the folders of) every output path of ``run`` before simulating."""
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
-    if args.json:
-        out["json"] = check_output_path(args.json, "--json")
-    if args.save:
-        out["save"] = check_output_path(RunLog.save_path(args.save), "--save")
-    if args.plot:
+    for key, given in (("json", args.json), ("save", args.save), ("html", args.html)):
+        if given is None:
+            continue
+        path = RunLog.save_path(given) if key == "save" and given.strip() else given
+        out[key] = check_output_path(path, f"--{key}")
+    if args.plot is not None:
         out["plot"] = check_output_path(args.plot, "--plot", folder=True)
-    if args.html:
-        out["html"] = check_output_path(args.html, "--html")
+    check_distinct(
+        {f"--{k}": v for k, v in out.items() if k != "plot"}, {"TASK": task} if task else {}
+    )
     return out
 
 
@@ -98,7 +97,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.scenario.task_file import load_scenario
     from coop_qp.simulation.observer import RunObserver
 
-    scenario = load_scenario(args.task)
+    task = _task_input(args.task).get("TASK")
+    scenario = load_scenario(task if task is not None else args.task)
     check_overrides(
         scenario,
         args.controller,
@@ -106,7 +106,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.duration,
         labels=("--controller", "--allocator", "--duration"),
     )
-    outputs = _run_outputs(args)
+    outputs = _run_outputs(args, task)
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -122,29 +122,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         observers=observers,
         progress=not args.quiet,
     )
-    _say(format_summary(result.metrics))
+    say(format_summary(result.metrics))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
-        _say(f"metrics written to {outputs['json']}")
+        say(f"metrics written to {outputs['json']}")
     if "save" in outputs:
         path = result.log.save(outputs["save"])
-        _say(f"run log written to {path}")
+        say(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
-        print(
-            "coop-qp: the run stopped before its first tick: no plot or replay to write.",
-            file=sys.stderr,
-        )
+        say("coop-qp: the run stopped before its first tick: no plot or replay to write.", sys.stderr)
     else:
         if "plot" in outputs:
             from coop_qp.plotting import plot_run
 
             for path in plot_run(result.log, outputs["plot"]):
-                _say(f"plot written to {path}")
+                say(f"plot written to {path}")
         if "html" in outputs:
             from coop_qp.visualization import write_html
 
             path = write_html(result.log, outputs["html"])
-            _say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+            say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.
         viewer.play(result.log)
@@ -201,15 +198,18 @@ def _add_limit_options(p: argparse.ArgumentParser) -> None:
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Every output path is checked before the first run."""
-    from coop_qp.outputs import check_output_path
-
-    if getattr(args, "json", None) and args.json != "-":
-        check_output_path(args.json, "--json")
-    if getattr(args, "plot", None):
+    """Every output path is checked before the first run; none may be the task file, the
+    store or another output."""
+    json_path = getattr(args, "json", None)
+    if json_path is not None and json_path != "-":
+        check_output_path(json_path, "--json")
+    if getattr(args, "plot", None) is not None:
         check_output_path(args.plot, "--plot", folder=True)
-    if getattr(args, "out", None):
+    if getattr(args, "out", None) is not None:
         check_output_path(args.out, "--out")
+    check_distinct(
+        {"--out": getattr(args, "out", None), "--json": json_path}, _task_input(args.task)
+    )
 
 
 def _write_json(path: str, data: Any, out: Any) -> None:
@@ -219,7 +219,7 @@ def _write_json(path: str, data: Any, out: Any) -> None:
         sys.stdout.write(text)
         return
     atomic_write_text(path, text)
-    print(f"metrics written to {path}", file=out)
+    say(f"metrics written to {path}", out)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -234,7 +234,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     def line(k: int, n: int, strategy: Any, row: dict[str, Any]) -> None:
         if not args.quiet:
             detail = f" ({row['status_detail']})" if row.get("status_detail") else ""
-            print(f"[{k}/{n}] {strategy.name}: {row['status']}{detail}", file=out, flush=True)
+            say(f"[{k}/{n}] {strategy.name}: {row['status']}{detail}", out)
 
     result = compare(
         args.task,
@@ -245,23 +245,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         on_run=line,
     )
-    print(result.table(), file=out)
+    say(result.table(), out)
     if args.json:
         _write_json(args.json, result.to_dicts(), out)
     if args.plot:
         from coop_qp.plotting import plot_compare
 
         for path in plot_compare(result, Path(args.plot)):
-            print(f"plot written to {path}", file=out)
+            say(f"plot written to {path}", out)
     return 0 if result.all_ok else 1
 
 
 def _interrupted(store: str) -> int:
-    print(
-        f"coop-qp: interrupted; finished runs are in {store}: run the same command to resume.",
-        file=sys.stderr,
-    )
-    return 130
+    say(resume_hint(store), sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _all_invalid(records: Sequence[dict[str, Any]]) -> int | None:
+    """Exit 2 with the first reason when no point of a sweep or stress could be built."""
+    if records and all(r.get("status") == "invalid" for r in records):
+        say(
+            f"coop-qp: error: every one of the {len(records)} runs is invalid (no run could be "
+            f"built); the first: {records[0].get('status_detail')}",
+            sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    return None
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -285,23 +294,27 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)
-    print(f"{result.new} runs done, {result.cached} already in {args.out}")
-    print(
+    say(f"{result.new} runs done, {result.cached} already in {args.out}")
+    say(
         f"{args.field:>14} {'strategy':<18} {'status':<17} {'pos max mm':>10} "
         f"{'peak tau':>9} {'sat':>5}"
     )
     for row in result.records:
         if row["status"] == "invalid":
-            print(
-                f"{row['sweep_value']:14.4g} {row['strategy']:<18} invalid: {row['status_detail']}"
-            )
+            say(f"{row['sweep_value']:14.4g} {row['strategy']:<18} invalid: {row['status_detail']}")
             continue
-        print(
+        say(
             f"{row['sweep_value']:14.4g} {row['strategy']:<18} {row['status']:<17} "
-            f"{row['position_error_max_m'] * 1e3:10.3f} {row['peak_torque_ratio']:9.3f} "
-            f"{row['saturated_ticks']:5d}"
+            f"{_num(row.get('position_error_max_m'), 1e3):>10} "
+            f"{_num(row.get('peak_torque_ratio')):>9} {row.get('saturated_ticks')!s:>5}"
         )
-    return 0
+    failed = _all_invalid(result.records)
+    return EXIT_OK if failed is None else failed
+
+
+def _num(value: Any, scale: float = 1.0) -> str:
+    """A metric of a store record for a table (``-`` where it has none)."""
+    return f"{value * scale:.3f}" if isinstance(value, int | float) else "-"
 
 
 def _cmd_stress(args: argparse.Namespace) -> int:
@@ -333,26 +346,30 @@ def _cmd_stress(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return _interrupted(store)
     out = sys.stderr if args.json == "-" else sys.stdout
-    print(f"{result.new} runs done, {result.cached} already in {store}", file=out)
-    print(result.table(), file=out)
+    say(f"{result.new} runs done, {result.cached} already in {store}", out)
+    say(result.table(), out)
     if args.json:
         _write_json(args.json, result.to_dict(), out)
     if args.plot:
         from coop_qp.plotting import plot_stress
 
         for path in plot_stress(result, Path(args.plot)):
-            print(f"plot written to {path}", file=out)
-    return 0
+            say(f"plot written to {path}", out)
+    failed = _all_invalid(result.runs)
+    return EXIT_OK if failed is None else failed
 
 
 def _workers(text: str) -> int:
+    from coop_qp.studies.workers import check_workers
+
     try:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"needs at least 1 worker, got {n}")
-    return n
+    try:
+        return check_workers(n)
+    except CoopQPError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--workers: ")) from None
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -360,9 +377,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from coop_qp.visualization import write_html
 
     html = check_output_path(args.html, "--html")
+    check_distinct({"--html": html}, {"RUN": args.run})
     log = RunLog.load(args.run)
     path = write_html(log, html)
-    _say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+    say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     return EXIT_OK
 
 
@@ -372,7 +390,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         from coop_qp.simulation.model_check import check_robot
 
         check = check_robot(args.check, states=args.states, seed=args.seed)
-        print(check.report())
+        say(check.report())
         if not check.ok:
             worst = ", ".join(
                 f"{c.quantity} (max |diff| {c.max_error:.3g} at state {c.worst_state}"
@@ -388,7 +406,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     from coop_qp.arms.catalog import known_robots
     from coop_qp.arms.robot import Robot
 
-    _say(f"{'name':<10} {'joints':>6}  {'redundant':<9}  {'end effector':<16} description")
+    say(f"{'name':<10} {'joints':>6}  {'redundant':<9}  {'end effector':<16} description")
     broken = []
     for name in known_robots():
         try:
@@ -396,12 +414,12 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         except CoopQPError as exc:
             broken.append(f"{name}: {exc}")
             continue
-        _say(
-            f"{name:<10} {r.nv:>6}  {'yes' if r.is_redundant else 'no':<9}  "
-            f"{r.definition.end_effector:<16} {r.definition.description}"
+        say(
+            f"{safe_text(name):<10} {r.nv:>6}  {'yes' if r.is_redundant else 'no':<9}  "
+            f"{safe_text(r.definition.end_effector):<16} {safe_text(r.definition.description)}"
         )
     for line in broken:
-        print(f"coop-qp: broken robot file {line}", file=sys.stderr)
+        say(f"coop-qp: broken robot file {line}", sys.stderr)
     return EXIT_BAD_INPUT if broken else EXIT_OK
 
 
@@ -415,10 +433,13 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
         except CoopQPError as exc:
             broken.append(str(exc))
             continue
-        arms = ", ".join(a.model for a in sc.arms)
-        _say(f"{name:<22} {sc.duration:5.1f} s  [{arms}]  {sc.controller.type}: {sc.description}")
+        arms = ", ".join(safe_text(a.model) for a in sc.arms)
+        say(
+            f"{safe_text(name):<22} {sc.duration:5.1f} s  [{arms}]  {sc.controller.type}: "
+            f"{safe_text(sc.description)}"
+        )
     for line in broken:
-        print(f"coop-qp: broken task file {line}", file=sys.stderr)
+        say(f"coop-qp: broken task file {line}", sys.stderr)
     return EXIT_BAD_INPUT if broken else EXIT_OK
 
 
@@ -429,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coop-qp",
         description="Cooperative manipulation: several arms carrying one object, in MuJoCo.",
-        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"coop-qp {__version__}")
@@ -438,7 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="simulate one task with its controller in the loop",
-        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("task", nargs="?", default=DEFAULT_TASK, help="task name in tasks/ or a path")
@@ -571,6 +592,15 @@ def choices_help() -> str:
     return "\n".join(lines)
 
 
+def _choices_help_or_problem() -> str:
+    """:func:`choices_help`, or why it cannot be listed (a broken plugin must not break
+    ``--help`` and ``--version``: the error comes when a command needs the registry)."""
+    try:
+        return choices_help()
+    except CoopQPError as exc:
+        return f"controllers and allocators: cannot be listed: {safe_text(exc)}"
+
+
 def _internal_error(exc: BaseException) -> int:
     """Save the traceback to a file, print one line asking for a report; exit code 3."""
     text = "".join(traceback.format_exception(exc))
@@ -582,10 +612,10 @@ def _internal_error(exc: BaseException) -> int:
     except OSError:
         where = "the traceback could not be saved"
         sys.stderr.write(text)
-    print(
+    say(
         f"coop-qp: internal error ({type(exc).__name__}: {exc}); this is a bug in coop_qp, "
         f"please report it on the coop_qp issue tracker with the command line; {where}.",
-        file=sys.stderr,
+        sys.stderr,
     )
     return EXIT_INTERNAL
 
@@ -595,23 +625,31 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error of coop_qp becomes one line naming what is wrong and exit code 2; anything
     else is a bug: exit code 3, with the traceback saved to a file. argparse's own usage
-    errors also exit with 2.
+    errors also exit with 2. SIGTERM ends a command as Ctrl-C does (exit 130).
     """
+    handle_sigterm()
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        return int(args.func(args))
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit:
+            raise  # argparse: --help, --version (0) and usage errors (2)
+        try:
+            return int(args.func(args))
+        except SystemExit as exc:  # not argparse's: code run by the command called sys.exit
+            return _internal_error(
+                RuntimeError(f"code run by the command called sys.exit({exc.code!r})")
+            )
     except CoopQPError as exc:
-        print(f"coop-qp: error: {exc}", file=sys.stderr)
+        say(f"coop-qp: error: {exc}", sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("coop-qp: interrupted", file=sys.stderr)
+        say("coop-qp: interrupted", sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
-        _silence_stdout()
+        silence(sys.stdout)
         return EXIT_BROKEN_PIPE
     except SystemExit:
-        raise  # argparse: --help, --version (0) and usage errors (2)
+        raise
     except Exception as exc:
         return _internal_error(exc)
 

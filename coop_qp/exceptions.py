@@ -10,6 +10,8 @@ import difflib
 from collections.abc import Iterable
 from pathlib import Path
 
+from coop_qp.text import safe_text
+
 
 def _suggest(name: str, known: Iterable[str]) -> str:
     known = sorted(known)
@@ -142,7 +144,7 @@ class ScenarioError(CoopQPError):
         self.path = str(path)
         self.field = field
         self.problem = problem
-        where = f"{self.path}: field '{field}'" if field else self.path
+        where = f"{safe_text(self.path)}: field '{safe_text(field)}'" if field else safe_text(self.path)
         super().__init__(f"{where}: {problem}")
 
 
@@ -205,3 +207,16 @@ class SweepSpecError(CoopQPError):
         self.what = what
         self.given = given
         super().__init__(f"{what} {given!r}: {problem}")
+
+
+class StoreError(CoopQPError):
+    """A run store (``--out`` of sweep and stress) cannot be used: names the file and why."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"store {self.path}: {problem}.")
+
+
+class WorkerLostError(CoopQPError):
+    """A worker process or the cluster's scheduler went away in the middle of a study."""

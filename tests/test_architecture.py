@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "coop_qp"
 
 # Layers from the bottom up; a module may import its own layer and the layers below.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("exceptions", "spatial", "params", "plugins", "outputs", "status", "version"),
+    ("exceptions", "spatial", "params", "plugins", "outputs", "status", "version", "text", "bounds"),
     ("kernels",),
     ("arms",),
     ("models",),
@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("metrics", "reports", "plotting", "visualization"),
     ("api",),
     ("studies",),
-    ("cli", "__init__"),
+    ("cli", "terminal", "__init__"),
 )
 
 # What a strategy may never see: the simulator, the viewer, the run log, task files, fronts.

@@ -160,7 +160,10 @@ def parse_definition(path: Path) -> RobotDefinition:
     dirs = raw.get("package_dirs", [])
     if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
         raise _fail(path, "package_dirs", f"must be a list of folder names, got {dirs!r}.")
-    package_dirs = tuple((path.parent / d).resolve() for d in dirs)
+    try:
+        package_dirs = tuple((path.parent / d).resolve() for d in dirs)
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a loop of symbolic links
+        raise _fail(path, "package_dirs", f"an entry cannot be resolved: {exc}.") from exc
     for given, folder in zip(dirs, package_dirs, strict=True):
         if not folder.is_dir():
             raise _fail(

@@ -165,10 +165,16 @@ def stl_mesh(path: Path) -> Path:
         ) from exc
     if not isinstance(data, bytes) or not data:
         raise RobotDataError(f"mesh {path} holds no triangles; trimesh found nothing to convert.")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        tmp.replace(target)
+    except OSError as exc:  # COOP_QP_CACHE_DIR a file, read-only, /proc, a full disk
+        raise RobotDataError(
+            f"cannot write the converted mesh to the cache folder {target.parent} "
+            f"({exc.strerror or exc}); point COOP_QP_CACHE_DIR at a writable folder."
+        ) from exc
     return target
 
 
@@ -205,6 +211,47 @@ def prepare_urdf(definition: RobotDefinition) -> PreparedUrdf:
     return _prepare(path, path.stat().st_mtime_ns, search, locked, str(definition.source))
 
 
+def _check_tree(root: ET.Element, path: Path, source: str) -> None:
+    """Raise unless the URDF's joints make its links one tree, which Pinocchio's parser
+    assumes without checking (a kinematic cycle crashed it: a segmentation fault)."""
+    links = {link.get("name", "") for link in root.findall("link")}
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):  # not the <joint> of a <transmission>
+        name = joint.get("name", "")
+        ends = [joint.find(k) for k in ("parent", "child")]
+        parent, child = (e.get("link", "") if e is not None else "" for e in ends)
+        for kind, link in (("parent", parent), ("child", child)):
+            if link not in links:
+                raise RobotDefinitionError(
+                    f"{source}: joint {name!r} of {path.name} names {kind} link {link!r}, which "
+                    f"the URDF does not define."
+                )
+        if child in parent_of:
+            raise RobotDefinitionError(
+                f"{source}: link {child!r} of {path.name} is the child of two joints (of "
+                f"{parent_of[child]!r} and {parent!r}): a kinematic loop, which a URDF cannot "
+                f"describe. Remove one of the joints."
+            )
+        parent_of[child] = parent
+    for start in parent_of:
+        seen = {start}
+        link = start
+        while link in parent_of:
+            link = parent_of[link]
+            if link in seen:
+                raise RobotDefinitionError(
+                    f"{source}: the joints of {path.name} form a cycle through link {link!r}: "
+                    f"a URDF's links must make a tree. Remove the joint that closes it."
+                )
+            seen.add(link)
+    roots = sorted(links - set(parent_of))
+    if len(roots) != 1:
+        raise RobotDefinitionError(
+            f"{source}: {path.name} must have one root link (a link that is no joint's child); "
+            f"it has {len(roots)}: {', '.join(map(repr, roots)) or 'none'}."
+        )
+
+
 @functools.lru_cache(maxsize=32)
 def _prepare(
     path: Path, mtime: int, search: tuple[Path, ...], locked: tuple[str, ...], source: str
@@ -216,6 +263,7 @@ def _prepare(
         raise RobotDefinitionError(f"{source}: cannot read URDF {path}: {exc}") from exc
     if root.tag != "robot":
         raise RobotDefinitionError(f"{source}: {path} is not a URDF (root <{root.tag}>).")
+    _check_tree(root, path, source)
     for link in root.iter("link"):
         name = link.get("name", "")
         for kind in ("visual", "collision"):

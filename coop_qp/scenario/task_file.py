@@ -72,6 +72,19 @@ def known_tasks() -> list[str]:
     return sorted({f.stem for d in task_search_path() for f in d.glob("*.toml")})
 
 
+def shipped_task(name: str | Path) -> Path | None:
+    """The shipped task file of that name (``two_panda_box``), or None: :func:`find_task`
+    prefers a file of the same name in the current folder, and the CLI says so."""
+    text = str(name)
+    if not text or "/" in text or text.endswith(".toml"):
+        return None
+    for folder in task_search_path():
+        candidate = folder / f"{text}.toml"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
 def find_task(name_or_path: str | Path) -> Path:
     """A task file from a path, or from a name in ``tasks/``."""
     path = Path(name_or_path)

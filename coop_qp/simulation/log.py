@@ -19,7 +19,7 @@ import pinocchio as pin
 from coop_qp.arms.robot import Robot
 from coop_qp.exceptions import CoopQPError, RunLogError
 from coop_qp.models.rigid_object import InertialParameters
-from coop_qp.outputs import atomic_path
+from coop_qp.outputs import atomic_path, is_stream
 
 
 @dataclass
@@ -121,9 +121,12 @@ class RunLog:
 
     @staticmethod
     def save_path(path: str | Path) -> Path:
-        """The file :meth:`save` writes for ``path`` (its suffix made ``.npz``)."""
+        """The file :meth:`save` writes for ``path`` (its suffix made ``.npz``; a device or
+        FIFO such as ``/dev/null`` is kept as it is)."""
         path = Path(path)
-        return path if path.suffix == ".npz" else path.with_suffix(".npz")
+        if path.suffix == ".npz" or is_stream(path):
+            return path
+        return path.with_suffix(".npz")
 
     def save(self, path: str | Path) -> Path:
         """Write the log to ``path`` (suffix made ``.npz``); returns the path written.

@@ -173,6 +173,9 @@ def run_closed_loop(
         except CoopQPError as exc:
             status = f"controller failed at t = {t:.4f} s: {exc}"
             break
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plugin's code may raise anything
+            status = f"controller failed at t = {t:.4f} s: {strategy_exception(exc)}"
+            break
         rec.tick_time[k] = time.perf_counter() - start
         torques = out.torques
         if not all(np.all(np.isfinite(tau)) for tau in torques):
@@ -231,8 +234,19 @@ def _settle_grasp(
     except CoopQPError as exc:
         failure = f"controller failed while settling the grasp: {exc}"
         monitor = ContactMonitor(scene, 0)
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plugin's code may raise anything
+        failure = f"controller failed while settling the grasp: {strategy_exception(exc)}"
+        monitor = ContactMonitor(scene, 0)
     scene.data.time = 0.0
     return monitor, failure
+
+
+def strategy_exception(exc: BaseException) -> str:
+    """What a controller or allocator raised that is not an error of coop_qp (third-party
+    code, or a call of ``sys.exit``), for the ``controller_failed`` status."""
+    if isinstance(exc, SystemExit):
+        return f"the controller or its allocator called sys.exit({exc.code!r})"
+    return f"the controller or its allocator raised {type(exc).__name__}: {exc}"
 
 
 def _failure(scene: Scene, meas: StepMeasurements, settings: LoopSettings) -> str | None:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from coop_qp.api import check_overrides
+from coop_qp.bounds import MAX_VALUES, check_count
 from coop_qp.exceptions import SweepSpecError
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
@@ -39,6 +40,7 @@ from coop_qp.studies.sweep import (
 from coop_qp.studies.workers import Dispatcher, open_executor
 
 NOT_BOUND = "none"  # bound_by of a strategy that is ok over the whole range
+MIN_RELATIVE_TOL = 1e-9  # finest tolerance, relative to the range (values have 12 digits)
 OK = RunStatus.OK.value
 
 
@@ -183,14 +185,32 @@ def stress(
         UnknownNameError: a strategy name is unknown.
         SweepSpecError: a bad range, tolerance or grid.
     """
-    direction = Direction(direction)
+    try:
+        direction = Direction(direction)
+    except ValueError:
+        raise SweepSpecError("direction", str(direction), "must be 'up' or 'down'.") from None
+    for name, x in (("lo", lo), ("hi", hi)):
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            raise SweepSpecError("range", repr(x), f"{name} must be a number.")
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise SweepSpecError("range", f"{lo}:{hi}", "LO must be a finite number below HI.")
-    tol = (hi - lo) / 100 if tolerance is None else tolerance
+    if tolerance is not None and (
+        isinstance(tolerance, bool) or not isinstance(tolerance, int | float)
+    ):
+        raise SweepSpecError("--tol", repr(tolerance), "must be a positive number.")
+    tol = (hi - lo) / 100 if tolerance is None else float(tolerance)
     if not (math.isfinite(tol) and tol > 0):
         raise SweepSpecError("--tol", str(tolerance), "must be a positive number.")
-    if grid is not None and grid < 2:
-        raise SweepSpecError("--grid", str(grid), "must be a whole number >= 2.")
+    finest = (hi - lo) * MIN_RELATIVE_TOL
+    if tol < finest:
+        raise SweepSpecError(
+            "--tol",
+            f"{tol:g}",
+            f"is finer than the {finest:.3g} that values written with 12 significant digits "
+            f"resolve over {lo:g}:{hi:g} (a billionth of the range); give at least that.",
+        )
+    if grid is not None:
+        grid = check_count("--grid", grid, 2, MAX_VALUES)
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
@@ -217,6 +237,10 @@ def stress(
         specs: dict[str, tuple[str, float]] = {}
 
         def submit(search: _Search, points: list[float]) -> None:
+            values = {_value(lo, hi, direction, x) for x in search.evaluated}
+            if any(_value(lo, hi, direction, x) in values for x in points):
+                search.done = True  # the bracket is as narrow as the values can be written
+                return
             for s in points:
                 v = _value(lo, hi, direction, s)
                 spec = RunSpec(

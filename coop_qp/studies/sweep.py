@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from coop_qp.allocators.registry import allocator_entry, allocator_registry
+from coop_qp.bounds import MAX_VALUES
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
@@ -51,15 +52,38 @@ class Strategy:
 
 
 def split_names(text: str | None) -> list[str] | None:
-    """``"a,b"`` -> ``["a", "b"]``; None or empty -> None (the default)."""
+    """``"a,b"`` -> ``["a", "b"]``; None -> None (the default).
+
+    Raises:
+        SweepSpecError: an empty name (``""``, ``","``, ``"a,,b"``).
+    """
     if text is None:
         return None
     names = [n.strip() for n in text.split(",")]
-    if not any(names):
-        return None
     if not all(names):
-        raise SweepSpecError("name list", text, "has an empty name; give names separated by ','.")
+        raise SweepSpecError(
+            "name list", text, "has an empty name; give names separated by ',', e.g. alpha,equal."
+        )
     return names
+
+
+def name_list(value: object, what: str) -> list[str] | None:
+    """Strategy names given to the Python API: None, ``"a,b"`` or a sequence of strings.
+
+    Raises:
+        SweepSpecError: another type, or an empty name.
+    """
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return split_names(value)
+    if isinstance(value, list | tuple) and all(isinstance(v, str) for v in value):
+        if not value:
+            raise SweepSpecError(what, "[]", "is empty; give names or None for the default.")
+        return split_names(",".join(value))
+    raise SweepSpecError(
+        what, repr(value), "must be a list of names, a comma-separated string or None."
+    )
 
 
 def resolve_strategies(
@@ -81,6 +105,8 @@ def resolve_strategies(
         UnknownNameError: a controller or allocator name is not registered.
         SweepSpecError: allocators were given but no controller allocates.
     """
+    controllers = name_list(controllers, "controllers")
+    allocators = name_list(allocators, "allocators")
     ctrl_names = list(controllers) if controllers else [scenario.controller.type]
     entries = [controller_entry(c) for c in ctrl_names]
     if allocators:
@@ -146,12 +172,17 @@ def parse_values(text: str) -> list[float]:
             )
         a, b = _number("values", text, parts[0]), _number("values", text, parts[1])
         n = _number("values", text, parts[2])
-        if n != int(n) or n < 2:
+        if n != int(n) or not 2 <= n <= MAX_VALUES:
             raise SweepSpecError(
-                "values", text, f"the count {parts[2].strip()} must be a whole number >= 2."
+                "values",
+                text,
+                f"the count {parts[2].strip()} must be a whole number from 2 to {MAX_VALUES}.",
             )
         return [float(x) for x in np.linspace(a, b, int(n))]
-    return [_number("values", text, v) for v in text.split(",")]
+    items = text.split(",")
+    if len(items) > MAX_VALUES:
+        raise SweepSpecError("values", text[:40] + "...", f"more than {MAX_VALUES} values.")
+    return [_number("values", text, v) for v in items]
 
 
 def parse_vary(text: str) -> tuple[str, float, float]:

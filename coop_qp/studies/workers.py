@@ -13,15 +13,23 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from coop_qp.exceptions import OptionalDependencyError, OptionError
+from coop_qp.bounds import WORKERS_PER_CORE, check_count
+from coop_qp.exceptions import OptionalDependencyError, OptionError, WorkerLostError
 from coop_qp.studies.store import RunStore
 
 CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
 
 CLUSTER_TIMEOUT = 10.0  # [s] to connect to a Dask scheduler
+CLUSTER_WORKER_WAIT = 60.0  # [s] to wait for a scheduler's first worker
+PARENT_POLL = 0.5  # [s] between a worker's checks that its parent is alive
 
 
 class SerialExecutor(cf.Executor):
@@ -55,6 +63,88 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def max_workers() -> int:
+    """The most worker processes a study may start: :data:`WORKERS_PER_CORE` per core."""
+    return WORKERS_PER_CORE * default_workers()
+
+
+def check_workers(workers: object, what: str = "--workers") -> int:
+    """``workers`` as a count from 1 to :func:`max_workers`.
+
+    Raises:
+        OptionError: not a whole number, below 1, or more processes than the cores can use
+            (each worker holds its own MuJoCo and Pinocchio models).
+    """
+    return check_count(
+        what,
+        workers,
+        1,
+        max_workers(),
+        f"Each worker is a process with its own models; this machine has "
+        f"{default_workers()} usable cores. For more, use a cluster (--cluster).",
+    )
+
+
+def _watch_parent(parent: int) -> None:
+    """End this worker when its parent is gone (killed with ``kill -9`` included)."""
+    while True:
+        time.sleep(PARENT_POLL)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """In each worker process: die with the parent, leave Ctrl-C to the parent (which ends
+    the workers itself), so no worker outlives the command or prints a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the worker started
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _end_children(before: set[Any]) -> None:
+    """Terminate the worker processes started since ``before`` (then kill the stubborn)."""
+    children = [p for p in multiprocessing.active_children() if p not in before]
+    for p in children:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    deadline = time.monotonic() + 2.0
+    for p in children:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            with contextlib.suppress(Exception):
+                p.kill()
+                p.join(1.0)
+
+
+def _cluster_capacity(client: Any, cluster: str) -> int:
+    """Threads of the scheduler's workers; waits (and says so) while it has none."""
+    nthreads = sum(client.nthreads().values())
+    if nthreads:
+        return int(nthreads)
+    print(
+        f"coop-qp: the Dask scheduler at {cluster} has no workers yet; waiting up to "
+        f"{CLUSTER_WORKER_WAIT:g} s for one ('dask worker {cluster}' starts one).",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        client.wait_for_workers(1, timeout=CLUSTER_WORKER_WAIT)
+    except (TimeoutError, OSError) as exc:
+        raise OptionError(
+            "--cluster",
+            f"the Dask scheduler at {cluster!r} has had no worker for "
+            f"{CLUSTER_WORKER_WAIT:g} s. Start one with 'dask worker {cluster}'.",
+        ) from exc
+    return max(1, int(sum(client.nthreads().values())))
+
+
 @contextlib.contextmanager
 def open_executor(
     workers: int | None = None, cluster: str | None = None
@@ -79,7 +169,7 @@ def open_executor(
             ) from exc
         try:
             client = Client(cluster, timeout=CLUSTER_TIMEOUT)
-        except (OSError, TimeoutError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure to connect (ucx://, tls://)
             raise OptionError(
                 "--cluster",
                 f"cannot reach a Dask scheduler at {cluster!r} within {CLUSTER_TIMEOUT:g} s "
@@ -87,24 +177,33 @@ def open_executor(
                 f"machine) and give its address, e.g. tcp://host:8786.",
             ) from exc
         try:
-            capacity = max(1, sum(client.nthreads().values()))
-            yield client.get_executor(pure=False), capacity
+            yield client.get_executor(pure=False), _cluster_capacity(client, cluster)
         finally:
-            client.close()
+            with contextlib.suppress(Exception):  # a scheduler already gone
+                client.close()
         return
-    n = default_workers() if workers is None else workers
-    if n < 1:
-        raise ValueError(f"workers must be >= 1, got {n}")
+    n = default_workers() if workers is None else check_workers(workers, "workers")
     if n == 1:
         yield SerialExecutor(), 1
         return
     # spawn, not fork: a forked MuJoCo/OpenMP state is not safe, and the workers build
     # everything from plain data anyway.
-    pool = cf.ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+    before = set(multiprocessing.active_children())
+    pool = cf.ProcessPoolExecutor(
+        n,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
     try:
         yield pool, n
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM) or failed: the runs in flight are lost anyway, so
+        # end the workers now rather than wait for them.
+        _end_children(before)
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 class Dispatcher:
@@ -156,7 +255,7 @@ class Dispatcher:
     def _finish(self, future: cf.Future[dict[str, Any]]) -> tuple[Any, dict[str, Any]]:
         """Store a finished run as soon as it is known."""
         spec = self._pending.pop(future)
-        record = future.result()
+        record = _result(future)
         self.store.append(record)
         self._known[spec.key] = record
         self.new += 1
@@ -166,3 +265,25 @@ class Dispatcher:
     def _tick(self) -> None:
         if self.progress is not None:
             self.progress.update(1)
+
+
+def _result(future: cf.Future[dict[str, Any]]) -> dict[str, Any]:
+    """A finished run's record; a dead worker or a lost scheduler is a
+    :class:`WorkerLostError` (the finished runs are in the store: the same command resumes)."""
+    try:
+        return future.result()
+    except BrokenProcessPool as exc:
+        raise WorkerLostError(
+            "a worker process died in the middle of a run (killed, or out of memory); the "
+            "finished runs are in the store: run the same command to resume, with fewer "
+            "--workers if memory is short."
+        ) from exc
+    except Exception as exc:
+        if type(exc).__module__.split(".")[0] in {"distributed", "dask"} or isinstance(
+            exc, OSError | TimeoutError
+        ):
+            raise WorkerLostError(
+                f"the Dask cluster lost a run ({type(exc).__name__}: {exc}); the finished runs "
+                f"are in the store: run the same command to resume."
+            ) from exc
+        raise

@@ -90,7 +90,7 @@ def test_compare_writes_json_to_stdout_and_plots(tmp_path, capsys):
     ("values", "message"),
     [
         ("1:6", "values '1:6': a:b:n needs three parts (from:to:count), e.g. 1:6:6."),
-        ("1:6:2.5", "values '1:6:2.5': the count 2.5 must be a whole number >= 2."),
+        ("1:6:2.5", "values '1:6:2.5': the count 2.5 must be a whole number from 2 to 100000."),
     ],
 )
 def test_sweep_bad_values_exit_2(tmp_path, capsys, values, message):

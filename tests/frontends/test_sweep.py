@@ -140,8 +140,8 @@ def test_a_point_that_cannot_be_built_is_recorded_and_the_sweep_goes_on(tmp_path
     [
         ("1:6", "values '1:6': a:b:n needs three parts (from:to:count), e.g. 1:6:6."),
         ("a,b", "values 'a,b': 'a' is not a number."),
-        ("1:6:-2", "values '1:6:-2': the count -2 must be a whole number >= 2."),
-        ("1:6:2.5", "values '1:6:2.5': the count 2.5 must be a whole number >= 2."),
+        ("1:6:-2", "values '1:6:-2': the count -2 must be a whole number from 2 to 100000."),
+        ("1:6:2.5", "values '1:6:2.5': the count 2.5 must be a whole number from 2 to 100000."),
         (
             "",
             "values '': is empty; give a:b:n (n values from a to b, e.g. 1:6:6) or v1,v2,... "
