@@ -57,8 +57,6 @@ def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, to_json(data))
 
 
-
-
 def _task_input(task: str | None) -> dict[str, Path]:
     """The task file a command reads, as an input that no output may overwrite; a file in
     the current folder that shadows a shipped task is named on stderr."""
@@ -130,7 +128,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         path = result.log.save(outputs["save"])
         say(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
-        say("coop-qp: the run stopped before its first tick: no plot or replay to write.", sys.stderr)
+        say(
+            "coop-qp: the run stopped before its first tick: no plot or replay to write.",
+            sys.stderr,
+        )
     else:
         if "plot" in outputs:
             from coop_qp.plotting import plot_run
@@ -372,6 +373,15 @@ def _workers(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--workers: ")) from None
 
 
+def _states(text: str) -> int:
+    from coop_qp.bounds import MAX_STATES, check_count
+
+    try:
+        return check_count("--states", float(text), 1, MAX_STATES)
+    except (ValueError, CoopQPError) as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--states: ")) from None
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from coop_qp.simulation.log import RunLog
     from coop_qp.visualization import write_html
@@ -558,7 +568,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="load a robot file (or name) in Pinocchio and MuJoCo and compare their dynamics",
     )
-    p.add_argument("--states", type=int, default=20, help="random states to compare at")
+    p.add_argument(
+        "--states", type=_states, default=20, help="random states to compare at (1 to 10000)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the random states")
     p.set_defaults(func=_cmd_robots)
     sub.add_parser("tasks", help="list the shipped tasks").set_defaults(func=_cmd_tasks)

@@ -144,7 +144,9 @@ class ScenarioError(CoopQPError):
         self.path = str(path)
         self.field = field
         self.problem = problem
-        where = f"{safe_text(self.path)}: field '{safe_text(field)}'" if field else safe_text(self.path)
+        where = (
+            f"{safe_text(self.path)}: field '{safe_text(field)}'" if field else safe_text(self.path)
+        )
         super().__init__(f"{where}: {problem}")
 
 
@@ -220,3 +222,8 @@ class StoreError(CoopQPError):
 
 class WorkerLostError(CoopQPError):
     """A worker process or the cluster's scheduler went away in the middle of a study."""
+
+
+class SceneModelError(CoopQPError):
+    """MuJoCo refuses to compile the scene built from a task's values (e.g. a mass so small
+    that the inertia is not positive definite)."""

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_qp.bounds import read_toml
 from coop_qp.exceptions import RobotDefinitionError, UnknownRobotError
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
@@ -115,10 +116,10 @@ def parse_definition(path: Path) -> RobotDefinition:
             field of the wrong type or range; the message names the file and the field.
     """
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = read_toml(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise RobotDefinitionError(f"{path}: not valid TOML ({exc}).") from exc
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
         raise RobotDefinitionError(f"{path}: cannot be read ({exc}).") from exc
     unknown = set(raw) - _FIELDS
     if unknown:

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from coop_qp.allocators.registry import allocator_entry
 from coop_qp.arms.catalog import known_robots
+from coop_qp.bounds import MAX_TICKS, read_toml
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
 from coop_qp.models.contact import DEFAULT_PAD_FRICTION, DEFAULT_PAD_SIZE, ContactPad
@@ -29,9 +30,7 @@ from coop_qp.status import StatusLimits
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 DEFAULT_TASK = "two_panda_box"
-MAX_TICKS = 1_000_000
 MAX_DISTANCE = 100.0  # [m] bound on every position in a task (a typo, not a workspace)
-"""The most control ticks of one run: the log is pre-allocated, about 1 kB per tick."""
 
 
 def tick_count(duration: float, dt: float) -> int:
@@ -340,6 +339,23 @@ def _pad(r: _Reader, box: np.ndarray) -> ContactPad | None:
             f"into the box; the hand is at {pose.translation.tolist()} with z axis "
             f"{np.round(z, 3).tolist()} (box edges {box.tolist()} m).",
         )
+    # The pad lies flat on that face: its footprint must be on the face, or the contact
+    # (and the cone the controllers plan with) would be a rectangle that does not exist.
+    R, p = pose.rotation, pose.translation
+    in_face = [i for i in range(3) if i != k]
+    half = 0.5 * np.asarray(pad.size)
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            corner = p + sx * half[0] * R[:, 0] + sy * half[1] * R[:, 1]
+            if np.any(np.abs(corner[in_face]) > box[in_face] / 2 + 1e-6):
+                raise ScenarioError(
+                    r.path,
+                    g.key("size"),
+                    f"the pad ({pad.size[0]:g} x {pad.size[1]:g} m) centred at "
+                    f"{np.round(p, 4).tolist()} reaches past the edge of the box face it is on "
+                    f"({box[in_face[0]]:g} x {box[in_face[1]]:g} m); give a smaller pad or "
+                    f"move its centre.",
+                )
     return pad
 
 
@@ -512,17 +528,29 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
     return scenario
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read and validate a task file given by path or by name in ``tasks/``."""
-    path = find_task(name_or_path)
+def read_task_data(path: Path) -> dict[str, Any]:
+    """The parsed TOML of a task file (bounded: :func:`coop_qp.bounds.read_toml`).
+
+    Raises:
+        ScenarioError: the file cannot be read, is not TOML, or holds what no task may (an
+            integer beyond 64 bits, arrays nested too deeply); the message names the file.
+    """
     try:
-        data = tomllib.loads(path.read_text())
+        return read_toml(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(
             path, "", f"not valid TOML: {exc}. Fix the syntax at that line."
         ) from exc
-    except (OSError, UnicodeDecodeError) as exc:
+    except ValueError as exc:  # UnicodeDecodeError included
+        raise ScenarioError(path, "", f"cannot be read as a task: {exc}") from exc
+    except OSError as exc:
         raise ScenarioError(path, "", f"cannot read the file: {exc}.") from exc
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read and validate a task file given by path or by name in ``tasks/``."""
+    path = find_task(name_or_path)
+    data = read_task_data(path)
     try:
         return parse_scenario(data, path)
     except CoopQPError:

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.arms.robot import Robot
+from coop_qp.bounds import MAX_TICK_S, MAX_TICKS, array_too_large
 from coop_qp.exceptions import CoopQPError, RunLogError
 from coop_qp.models.rigid_object import InertialParameters
 from coop_qp.outputs import atomic_path, is_stream
@@ -205,6 +206,8 @@ class RunLog:
             AttributeError,
             zipfile.BadZipFile,
             zlib.error,
+            MemoryError,
+            RecursionError,
         ) as exc:
             raise RunLogError(
                 path,
@@ -218,10 +221,59 @@ def _bad(problem: str) -> RunLogError:
     return RunLogError("", problem)
 
 
+def _claimed_shape(z: Any, key: str) -> tuple[int, ...]:
+    """The shape an array's ``.npy`` header claims, read before the array is."""
+    with z.zip.open(f"{key}.npy") as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, _, _ = np.lib.format.read_array_header_1_0(f)
+        else:
+            shape, _, _ = np.lib.format.read_array_header_2_0(f)
+    return tuple(int(d) for d in shape)
+
+
 def _get(z: Any, key: str) -> np.ndarray:
     if key not in z.files:
         raise _bad(f"lacks the array '{key}'; it is not a complete coop_qp run log.")
+    problem = array_too_large(_claimed_shape(z, key))
+    if problem is not None:
+        raise _bad(f"'{key}' {problem}.")
     return np.asarray(z[key])
+
+
+# The pads' series (coop_qp.simulation.contact_monitor): shape after (ticks, arms).
+_CONTACT_SHAPES: dict[str, tuple[int | None, ...]] = {
+    "contact_slip_m": (),
+    "contact_slip_rad": (),
+    "contact_margin": (),
+    "contact_normal_force": (),
+    "contact_penetration": (),
+    "contact_pyramid_friction": (),
+    "contact_frame": (4, 4),
+    "contact_points": (None, 6),
+}
+
+
+def _extra(z: Any, k: str, T: int, n: int) -> np.ndarray:
+    """The extra series ``k``: numbers, one row per tick; the pads' series and ``alpha``
+    have their shapes (NaN allowed: an arm without a pad), other series are the
+    controller's own."""
+    arr = _get(z, f"extra_{k}")
+    if arr.dtype.kind not in "biuf":
+        raise _bad(f"'extra_{k}' holds {arr.dtype} values, not numbers.")
+    if arr.ndim < 1 or arr.shape[0] != T:
+        raise _bad(f"'extra_{k}' has shape {arr.shape}, expected ({T}, ...).")
+    tail = _CONTACT_SHAPES.get(k, () if k == "alpha" else None)
+    if tail is not None:
+        want = (T, n, *tail)
+        if arr.ndim != len(want) or any(
+            w is not None and m != w for m, w in zip(arr.shape, want, strict=True)
+        ):
+            shown = ", ".join("*" if w is None else str(w) for w in want)
+            raise _bad(f"'extra_{k}' has shape {arr.shape}, expected ({shown}).")
+        if np.any(np.isinf(arr)):
+            raise _bad(f"'extra_{k}' holds infinite values.")
+    return arr
 
 
 def _array(z: Any, key: str, shape: tuple[int | None, ...], finite: bool = True) -> np.ndarray:
@@ -261,8 +313,15 @@ def _read(z: Any) -> RunLog:
     T = t.shape[0]
     if T == 0:
         raise _bad(f"has no ticks (the run stopped before its first one: {header['status']}).")
+    if T > MAX_TICKS:
+        raise _bad(f"has {T:,} ticks, more than the {MAX_TICKS:,} of the longest run.")
     if np.any(np.diff(t) <= 0):
         raise _bad("its times 't' do not increase.")
+    if t[-1] - t[0] > MAX_TICK_S * T:
+        raise _bad(
+            f"its times 't' span {t[-1] - t[0]:.3g} s over {T} ticks, more than "
+            f"{MAX_TICK_S:g} s a tick: not the times of a run."
+        )
     n = len(header["arms"])
     if n < 1:
         raise _bad("has no arms.")
@@ -300,10 +359,7 @@ def _read(z: Any) -> RunLog:
     for k in header["extra"]:
         if not isinstance(k, str):
             raise _bad(f"its header names an extra series {k!r} that is not a string.")
-        arr = _get(z, f"extra_{k}")
-        if arr.ndim < 1 or arr.shape[0] != T:
-            raise _bad(f"'extra_{k}' has shape {arr.shape}, expected ({T}, ...).")
-        extra[k] = arr
+        extra[k] = _extra(z, k, T, n)
     size = _array(z, "object_size", (3,))
     if np.any(size <= 0):
         raise _bad(f"'object_size' must be positive, got {size}.")

@@ -19,6 +19,7 @@ import pinocchio as pin
 from coop_qp.arms.catalog import RobotDefinition, parse_definition, robot_definition
 from coop_qp.arms.packages import prepare_urdf
 from coop_qp.arms.robot import Robot
+from coop_qp.bounds import MAX_STATES, MAX_VALUES, check_count
 from coop_qp.exceptions import RobotDefinitionError
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.simulation.mujoco_scene import Scene
@@ -251,7 +252,11 @@ def check_robot(
     Raises:
         CoopQPError: the definition, the URDF or a mesh is bad (the message says which), or
             MuJoCo cannot load the model. A mismatch is reported, not raised.
+        OptionError: ``states`` or ``workspace_samples`` is not a count from 1 to
+            :data:`~coop_qp.bounds.MAX_STATES` (:data:`~coop_qp.bounds.MAX_VALUES`).
     """
+    states = check_count("states", states, 1, MAX_STATES, "A few tens of states suffice.")
+    workspace_samples = check_count("workspace_samples", workspace_samples, 1, MAX_VALUES)
     if isinstance(file_or_name, RobotDefinition):
         definition = file_or_name
     else:

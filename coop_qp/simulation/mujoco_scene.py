@@ -48,7 +48,7 @@ import pinocchio as pin
 
 from coop_qp.arms.packages import prepare_urdf
 from coop_qp.arms.robot import Robot
-from coop_qp.exceptions import ModelMismatchError, RobotDataError
+from coop_qp.exceptions import SceneModelError, ModelMismatchError, RobotDataError
 from coop_qp.models.contact import ContactPad
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.simulation.contacts import (
@@ -170,7 +170,15 @@ class Scene:
         self._add_object(spec, object_pose)
         self._add_grasps(spec, grasps, timestep, timeconst, welds, contacts)
         self.spec = spec
-        self.model = spec.compile()
+        try:
+            self.model = spec.compile()
+        except ValueError as exc:  # MuJoCo's compiler: the library boundary
+            raise SceneModelError(
+                "MuJoCo refuses the team's model ("
+                + " ".join(str(exc).replace("Error:", "").split())
+                + "): a value of the task (the object's mass, inertia or size, a pad, a base "
+                "pose) is outside what MuJoCo accepts; change it."
+            ) from exc
         self._index()
         self._stiffen(timeconst, welds)
         self.data = mujoco.MjData(self.model)

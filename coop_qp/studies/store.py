@@ -80,9 +80,7 @@ def is_record(row: Any) -> bool:
         return False
     if any(k in row and not isinstance(row[k], str | None) for k in _TEXT_FIELDS):
         return False
-    return not any(
-        k in row and not (row[k] is None or _is_number(row[k])) for k in _NUMBER_FIELDS
-    )
+    return not any(k in row and not (row[k] is None or _is_number(row[k])) for k in _NUMBER_FIELDS)
 
 
 def _parse(line: bytes) -> Any:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ from coop_qp.allocators.registry import allocator_entry, allocator_registry
 from coop_qp.bounds import MAX_VALUES
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
-from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
+from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario, read_task_data
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
 from coop_qp.studies.workers import Dispatcher, open_executor
@@ -317,10 +316,7 @@ def override(data: dict[str, Any], field: str, value: float, path: str | Path) -
 def load_task_data(task: str | Path) -> tuple[Path, dict[str, Any]]:
     """The path and parsed TOML of a task given by name or path."""
     path = find_task(task)
-    try:
-        return path, tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(path, "", f"cannot read the task: {exc}.") from exc
+    return path, read_task_data(path)
 
 
 # --- one run from plain data ---------------------------------------------------------------

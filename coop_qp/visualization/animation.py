@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.exceptions import InputError
 from coop_qp.simulation.log import RunLog
 from coop_qp.visualization import threejs as js
 from coop_qp.visualization.arrows import nice_force_scale
@@ -29,6 +30,7 @@ from coop_qp.visualization.contact_view import views_from_arrays
 from coop_qp.visualization.meshcat_scene import SceneFrame, SceneStyle, TeamScene, ViewState
 
 DEFAULT_FPS = 30.0
+MAX_FRAMES = 1_000_000  # frames of one replay (9 h at 30 frames a second)
 
 
 def frame_count(duration: float, fps: float) -> int:
@@ -37,7 +39,13 @@ def frame_count(duration: float, fps: float) -> int:
         raise ValueError(f"fps must be a positive frame rate [1/s], got {fps!r}.")
     if not (math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative time [s], got {duration!r}.")
-    return 1 + math.floor(duration * fps + 1e-9)
+    n = 1 + math.floor(duration * fps + 1e-9)
+    if n > MAX_FRAMES:
+        raise InputError(
+            f"a replay of {duration:.3g} s at {fps:g} frames a second has {n:.3g} frames, more "
+            f"than the {MAX_FRAMES:,} a page can hold; replay a shorter run."
+        )
+    return n
 
 
 def frame_ticks(t: np.ndarray, fps: float) -> np.ndarray:
