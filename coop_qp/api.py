@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from coop_qp.allocators.registry import allocator_entry
+from coop_qp.arguments import instance_arg, name_arg, observers_arg, path_arg
 from coop_qp.controllers.registry import check_allocator_use, controller_entry
 from coop_qp.exceptions import AllocatorNotUsedError, OptionError, UnknownNameError
 from coop_qp.metrics import Metrics, compute_metrics, json_safe
@@ -186,7 +187,11 @@ def run(
         ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
         ``metrics.status_detail`` why.
     """
-    scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    scenario = task if isinstance(task, Scenario) else load_scenario(path_arg(task, "task"))
+    name_arg(controller, "controller")
+    name_arg(allocator, "allocator")
+    observers = observers_arg(observers)
+    instance_arg(limits, (StatusLimits, type(None)), "limits", "a StatusLimits or None")
     check_overrides(scenario, controller, allocator, duration)
     assembly = assemble(scenario, controller, allocator)
     scene = make_scene(assembly)

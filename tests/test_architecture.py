@@ -15,7 +15,18 @@ PACKAGE = Path(__file__).resolve().parents[1] / "coop_qp"
 
 # Layers from the bottom up; a module may import its own layer and the layers below.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("exceptions", "spatial", "params", "plugins", "outputs", "status", "version", "text", "bounds"),
+    (
+        "exceptions",
+        "spatial",
+        "params",
+        "plugins",
+        "outputs",
+        "status",
+        "version",
+        "text",
+        "bounds",
+        "arguments",
+    ),
     ("kernels",),
     ("arms",),
     ("models",),

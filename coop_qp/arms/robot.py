@@ -14,9 +14,10 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from coop_qp.arguments import instance_arg, name_arg
 from coop_qp.arms.catalog import RobotDefinition, robot_definition
 from coop_qp.arms.packages import load_model
-from coop_qp.exceptions import RobotDefinitionError, StateError, UnknownFrameError
+from coop_qp.exceptions import OptionError, RobotDefinitionError, StateError, UnknownFrameError
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -103,7 +104,11 @@ class Robot:
         if isinstance(model_name, RobotDefinition):
             self.definition = model_name
         else:
+            if name_arg(model_name, "model_name") is None:
+                raise OptionError("model_name", "must be a robot model name, got None.")
             self.definition = robot_definition(model_name)
+        instance_arg(base, (pin.SE3, type(None)), "base", "a pinocchio.SE3 or None")
+        name_arg(name, "name")
         model_name = self.definition.name
         self.name = name or model_name
         self.base = pin.SE3.Identity() if base is None else base.copy()

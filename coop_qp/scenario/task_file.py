@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.allocators.registry import allocator_entry
+from coop_qp.arguments import path_arg
 from coop_qp.arms.catalog import known_robots
 from coop_qp.bounds import MAX_TICKS, read_toml
 from coop_qp.controllers.registry import controller_entry
@@ -86,7 +87,7 @@ def shipped_task(name: str | Path) -> Path | None:
 
 def find_task(name_or_path: str | Path) -> Path:
     """A task file from a path, or from a name in ``tasks/``."""
-    path = Path(name_or_path)
+    path = path_arg(name_or_path, "task")
     if path.is_file():
         return path
     for folder in task_search_path():

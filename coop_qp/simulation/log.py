@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.arguments import path_arg
 from coop_qp.arms.robot import Robot
 from coop_qp.bounds import MAX_TICK_S, MAX_TICKS, array_too_large
 from coop_qp.exceptions import CoopQPError, RunLogError
@@ -135,7 +136,7 @@ class RunLog:
         The file is written beside under a temporary name and renamed into place, so an
         interrupted save leaves the previous file (or none), never a truncated one.
         """
-        path = self.save_path(path)
+        path = self.save_path(path_arg(path, "path"))
         header: dict[str, Any] = {
             "task": self.task,
             "controller": self.controller,
@@ -184,7 +185,7 @@ class RunLog:
                 corrupted, another kind of file), lacks a field, or holds arrays of the
                 wrong shape or non-finite states; the message names the file and the problem.
         """
-        path = Path(path)
+        path = path_arg(path, "path")
         if not path.exists():
             raise RunLogError(path, "no such file.")
         if path.is_dir():

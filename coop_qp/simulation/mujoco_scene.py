@@ -48,7 +48,7 @@ import pinocchio as pin
 
 from coop_qp.arms.packages import prepare_urdf
 from coop_qp.arms.robot import Robot
-from coop_qp.exceptions import SceneModelError, ModelMismatchError, RobotDataError
+from coop_qp.exceptions import ModelMismatchError, RobotDataError, SceneModelError
 from coop_qp.models.contact import ContactPad
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.simulation.contacts import (

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from coop_qp.api import check_overrides
+from coop_qp.arguments import instance_arg, path_arg
 from coop_qp.bounds import MAX_VALUES, check_count
 from coop_qp.exceptions import SweepSpecError
 from coop_qp.scenario.task_file import parse_scenario
@@ -211,6 +212,8 @@ def stress(
         )
     if grid is not None:
         grid = check_count("--grid", grid, 2, MAX_VALUES)
+    field = instance_arg(field, str, "field", "a dotted field name (a str)")
+    store = path_arg(store, "store")
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)

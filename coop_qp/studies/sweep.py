@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from coop_qp.allocators.registry import allocator_entry, allocator_registry
+from coop_qp.arguments import instance_arg, numbers_arg, path_arg
 from coop_qp.bounds import MAX_VALUES
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
@@ -445,6 +446,9 @@ def run_sweep(
         progress: show a progress bar.
         run_fn: what runs a point (in this process only; for tests).
     """
+    field = instance_arg(field, str, "field", "a dotted field name (a str)")
+    values = parse_values(values) if isinstance(values, str) else numbers_arg(values, "values")
+    store = path_arg(store, "store")
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
