@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from coop_qp.simulation.log import RunLog
 from coop_qp.status import StatusLimits, judge
+from coop_qp.text import safe_text
 
 WINDOW = 2.0  # [s] for the first/last error windows
 JOINT_LIMIT_TOLERANCE = 1e-3  # [rad or m] past a position limit counts as a violation
@@ -199,8 +200,8 @@ def format_summary(m: Metrics) -> str:
     """A short, readable summary of a run for the terminal."""
     mm = 1e3
     lines = [
-        f"task {m.task}: controller {m.controller}"
-        + (f", allocator {m.allocator}" if m.allocator else "")
+        f"task {safe_text(m.task)}: controller {safe_text(m.controller)}"
+        + (f", allocator {safe_text(m.allocator)}" if m.allocator else "")
         + f" -- status {m.status}"
         + (f" ({m.status_detail})" if m.status_detail else ""),
         f"  {m.ticks} ticks ({m.duration_s:.2f} s simulated)",
@@ -218,7 +219,7 @@ def format_summary(m: Metrics) -> str:
     ]
     for name, a in m.arms.items():
         lines.append(
-            f"  {name:<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      "
+            f"  {safe_text(name):<14} {a.peak_torque_ratio:10.3f} ({a.peak_joint:>3})      "
             f"{a.rms_torque_ratio:10.3f}"
         )
     for key, value in m.extra.items():

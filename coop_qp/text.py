@@ -9,35 +9,27 @@ through :func:`terminal_text` as well, which keeps only the line breaks of the t
 
 from __future__ import annotations
 
-import unicodedata
-
-# Besides the C0/C1 controls (category Cc): the line and paragraph separators, and the
-# bidirectional overrides and isolates that reorder what a terminal shows.
-_ALSO_UNSAFE = frozenset("\u2028\u2029\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
-
 
 def _escape(c: str) -> str:
     code = ord(c)
-    return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
-
-
-def _unsafe(c: str) -> bool:
-    return unicodedata.category(c) == "Cc" or c in _ALSO_UNSAFE
+    if code < 0x100:
+        return f"\\x{code:02x}"
+    return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
 
 
 def safe_text(text: object) -> str:
-    """``str(text)`` with every control character (line breaks, tabs, ESC, BEL, DEL, C1,
-    bidirectional overrides) written as a ``\\xNN`` / ``\\uNNNN`` escape: one printable line.
-    """
+    """``str(text)`` with every character that is not printable (line breaks, tabs, ESC,
+    BEL, DEL, C1 controls, bidirectional overrides, unassigned code points) written as a
+    ``\\xNN`` / ``\\uNNNN`` escape: one printable line."""
     s = str(text)
-    if s.isprintable() and not any(c in _ALSO_UNSAFE for c in s):
+    if s.isprintable():
         return s
-    return "".join(_escape(c) if _unsafe(c) else c for c in s)
+    return "".join(c if c.isprintable() else _escape(c) for c in s)
 
 
 def terminal_text(text: object) -> str:
     """Like :func:`safe_text`, but the line feeds and tabs of a multi-line message stay."""
     s = str(text)
-    if s.isprintable() and not any(c in _ALSO_UNSAFE for c in s):
+    if s.isprintable():
         return s
-    return "".join(c if c in "\n\t" or not _unsafe(c) else _escape(c) for c in s)
+    return "".join(c if c.isprintable() or c in "\n\t" else _escape(c) for c in s)

@@ -8,7 +8,7 @@ import stat
 import pytest
 
 from coop_qp.exceptions import OutputPathError
-from coop_qp.outputs import atomic_path, atomic_write_text, check_output_path
+from coop_qp.outputs import atomic_path, atomic_write_text, check_distinct, check_output_path
 
 
 def test_failed_write_keeps_the_old_file_and_leaves_no_debris(tmp_path):
@@ -57,3 +57,63 @@ def test_bad_output_paths_are_named_before_anything_runs(tmp_path):
     ):
         check_output_path("/proc/m.json", "--json")
     assert check_output_path(tmp_path / "new" / "m.json", "--json").parent.is_dir()
+
+
+def test_a_link_keeps_being_a_link_and_its_target_is_replaced(tmp_path):
+    """Writing through a symbolic link replaces the file it points to; the link stays."""
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(real.name)
+    assert check_output_path(link, "--json") == link
+    atomic_write_text(link, "new")
+    assert link.is_symlink()
+    assert real.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "real.json"]
+
+
+def test_devices_and_fifos_are_written_into_not_replaced(tmp_path):
+    """/dev/null stays a device; a FIFO receives the bytes and stays a FIFO; no temporary
+    file is left beside either."""
+    import threading
+
+    atomic_write_text("/dev/null", "discarded")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert str(check_output_path("/dev/null", "--json")) == "/dev/null"
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_text()))
+    reader.start()
+    atomic_write_text(fifo, "through the pipe")
+    reader.join(10)
+    assert got == ["through the pipe"]
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
+
+
+def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path):
+    """The same file under two names (relative, through a link, a hard link) is refused,
+    naming both options; devices may take several outputs."""
+    task = tmp_path / "task.toml"
+    task.write_text("x")
+    (tmp_path / "alias.toml").symlink_to(task.name)
+    os.link(task, tmp_path / "hard.toml")
+    for other in ("alias.toml", "hard.toml", "task.toml"):
+        with pytest.raises(OutputPathError) as info:
+            check_distinct({"--out": tmp_path / other}, {"TASK": task})
+        assert str(info.value) == (
+            f"--out {tmp_path / other}: is the same file as TASK (an input of this command); "
+            f"writing it would destroy it. Give --out another path."
+        )
+    with pytest.raises(OutputPathError, match="is the same file as --json .another output"):
+        check_distinct({"--json": tmp_path / "x.npz", "--save": tmp_path / "." / "x.npz"})
+    check_distinct({"--json": "/dev/null", "--save": "/dev/null"})
+    check_distinct({"--json": tmp_path / "a.json", "--save": tmp_path / "a.npz"}, {"TASK": task})
+    assert task.read_text() == "x"
+
+
+def test_an_empty_output_path_is_refused():
+    """``--json ''`` is an error, not a silent no-op."""
+    with pytest.raises(OutputPathError, match=r"^--html : is empty; give a file name\.$"):
+        check_output_path("", "--html")
