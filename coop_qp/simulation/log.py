@@ -255,6 +255,15 @@ _CONTACT_SHAPES: dict[str, tuple[int | None, ...]] = {
 }
 
 
+# What the pads' metrics read (coop_qp.metrics): all four, or none.
+_PAD_METRIC_SERIES = (
+    "contact_slip_m",
+    "contact_slip_rad",
+    "contact_margin",
+    "contact_normal_force",
+)
+
+
 def _extra(z: Any, k: str, T: int, n: int) -> np.ndarray:
     """The extra series ``k``: numbers, one row per tick; the pads' series and ``alpha``
     have their shapes (NaN allowed: an arm without a pad), other series are the
@@ -361,6 +370,10 @@ def _read(z: Any) -> RunLog:
         if not isinstance(k, str):
             raise _bad(f"its header names an extra series {k!r} that is not a string.")
         extra[k] = _extra(z, k, T, n)
+    present = [k for k in _PAD_METRIC_SERIES if k in extra]
+    if present and len(present) < len(_PAD_METRIC_SERIES):
+        missing = [k for k in _PAD_METRIC_SERIES if k not in extra]
+        raise _bad(f"has the pad series {present} without {missing}; the metrics need all four.")
     size = _array(z, "object_size", (3,))
     if np.any(size <= 0):
         raise _bad(f"'object_size' must be positive, got {size}.")

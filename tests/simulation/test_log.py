@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from coop_qp.api import run
 from coop_qp.exceptions import RunLogError
@@ -167,3 +169,94 @@ def test_a_killed_save_leaves_the_old_file(saved, tmp_path):
     proc.wait()
     assert target.read_bytes() == before
     RunLog.load(target)
+
+
+def _with_extra(src: Path, dst: Path, extra: dict[str, np.ndarray]) -> Path:
+    """A copy of the log at ``src`` whose header names the series ``extra`` too."""
+    with np.load(src) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    header["extra"] = sorted(set(header["extra"]) | set(extra))
+    arrays["header"] = np.array(json.dumps(header))
+    arrays.update({f"extra_{k}": v for k, v in extra.items()})
+    np.savez(dst, **arrays)  # type: ignore[arg-type]
+    return dst
+
+
+def test_a_header_claiming_a_huge_array_is_refused_before_reading_it(saved, tmp_path):
+    """A small file whose .npy header claims 10^12 floats is a RunLogError, not a
+    MemoryError (the claim is read before the array)."""
+    import zipfile
+
+    _, good = saved
+    bad = tmp_path / "huge.npz"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "tick_time.npy":
+                header = "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000,), }"
+                header = header.ljust(117) + "\n"
+                data = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header.encode()
+            zout.writestr(item, data)
+    assert bad.stat().st_size < 100_000  # the claim is 8 TB
+    with pytest.raises(RunLogError, match=r"'tick_time' claims an array of shape \(1000000000000,\)"):
+        RunLog.load(bad)
+
+
+def test_times_spanning_more_than_a_run_are_refused(saved, tmp_path):
+    """A time vector ending at 1e9 s (a replay of 3e10 frames) is refused on load."""
+    log, good = saved
+    t = log.t.copy()
+    t[-1] = 1e9
+    with pytest.raises(RunLogError, match=r"its times 't' span 1e\+09 s over 50 ticks"):
+        RunLog.load(_rewrite(good, tmp_path / "long.npz", t=t))
+
+
+PAD_SERIES = [
+    "contact_frame",
+    "contact_normal_force",
+    "contact_margin",
+    "contact_points",
+    "contact_slip_m",
+    "contact_pyramid_friction",
+]
+
+
+@settings(
+    max_examples=30,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())
+def test_any_extra_arrays_are_refused_on_load_or_replayed(saved, tmp_path, data):
+    """Fuzzed pad series (any shape, dtype, NaN and inf) in a log: either ``load`` refuses
+    them with RunLogError, or the metrics and the HTML replay are computed from them."""
+    from coop_qp.metrics import compute_metrics
+    from coop_qp.visualization import write_html
+
+    log, good = saved
+    T, n = log.ticks, len(log.arms)
+    extra = {}
+    for key in data.draw(st.sets(st.sampled_from(PAD_SERIES), min_size=1)):
+        natural = {"contact_frame": (T, n, 4, 4), "contact_points": (T, n, 2, 6)}.get(key, (T, n))
+        shape = data.draw(
+            st.one_of(
+                st.just(natural),
+                st.lists(st.integers(0, 5), min_size=0, max_size=4).map(tuple),
+                st.just((T, n + 1, *natural[2:])),
+                st.just((T + 1, *natural[1:])),
+            )
+        )
+        fill = data.draw(st.sampled_from([0.0, 1.0, -1.0, np.nan, np.inf, 1e300]))
+        dtype = data.draw(st.sampled_from([np.float64, np.int64, np.bool_, np.str_]))
+        if dtype is np.int64 and not abs(fill) < 1e9:  # NaN, inf, 1e300 have no integer
+            dtype = np.float64
+        extra[key] = np.full(shape, fill if dtype is not np.str_ else "x").astype(dtype)
+    path = _with_extra(good, tmp_path / "fuzz.npz", extra)
+    try:
+        back = RunLog.load(path)
+    except RunLogError as exc:
+        assert str(exc).startswith(f"run log {path}: ")
+        return
+    compute_metrics(back)
+    write_html(back, tmp_path / "fuzz.html")
