@@ -227,3 +227,7 @@ class WorkerLostError(CoopQPError):
 class SceneModelError(CoopQPError):
     """MuJoCo refuses to compile the scene built from a task's values (e.g. a mass so small
     that the inertia is not positive definite)."""
+
+
+class AllocationError(CoopQPError):
+    """An allocator returned something that is not an allocation of the team's arms."""

@@ -35,6 +35,35 @@ class LeaderAllocator(Allocator):
         return Allocation(wrenches=wrenches)
 
 
+class RaisingAllocator(Allocator):
+    """A bug in third-party code: it raises."""
+
+    name = "raising"
+
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        raise ValueError("my bug")
+
+
+class WrongShapeAllocator(Allocator):
+    """Returns one wrench too many."""
+
+    name = "wrong_shape"
+
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        return Allocation(wrenches=np.zeros((len(problem.own_wrenches) + 1, 6)))
+
+
+class ExitingAllocator(Allocator):
+    """Calls sys.exit in the middle of a run."""
+
+    name = "exiting"
+
+    def allocate(self, problem: AllocationProblem) -> Allocation:
+        import sys
+
+        sys.exit(0)
+
+
 NOT_AN_ALLOCATOR = 42
 '''
 
@@ -84,3 +113,40 @@ def test_malformed_entry_point_is_named(tmp_path):
         "the 'coop_qp.allocators' entry point 'broken' of my-split (my_split:NOT_AN_ALLOCATOR): "
         "points at 42; it must be an Allocator subclass (or an AllocatorEntry)." in done.stderr
     )
+
+
+def test_a_failing_plugin_allocator_ends_its_run_not_the_others(tmp_path):
+    """An allocator that raises, returns the wrong shape or calls sys.exit ends its own run
+    with status controller_failed, saying what it did; the shipped allocator next to it
+    runs, and the command exits 1 (a run failed), not 0 or 3."""
+    env = _install(
+        tmp_path,
+        """[coop_qp.allocators]
+        raising = my_split:RaisingAllocator
+        wrong_shape = my_split:WrongShapeAllocator
+        exiting = my_split:ExitingAllocator
+        """,
+    )
+    out = tmp_path / "compare.json"
+    done = _cli(env, "compare", "two_panda_box", "--controllers", "augmented_object",
+                "--allocators", "raising,wrong_shape,exiting,equal", "--duration", "0.01",
+                "-q", "--json", str(out))  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    rows = {r["strategy"]: r for r in json.loads(out.read_text())}
+    assert rows["equal"]["status"] == "ok"
+    detail = {k: rows[k]["status_detail"] for k in ("raising", "wrong_shape", "exiting")}
+    assert all(rows[k]["status"] == "controller_failed" for k in detail)
+    assert "raised ValueError: my bug" in detail["raising"]
+    assert "returned wrenches of shape (3, 6) (float64), expected (2, 6)" in detail["wrong_shape"]
+    assert "called sys.exit(0)" in detail["exiting"]
+
+
+def test_a_broken_plugin_leaves_version_and_help_working(tmp_path):
+    """--version and --help work with a malformed entry point installed; --help says why
+    the strategies cannot be listed."""
+    env = _install(tmp_path, "[coop_qp.allocators]\nbroken = my_split:NOT_AN_ALLOCATOR\n")
+    version = _cli(env, "--version")
+    assert version.returncode == 0 and version.stdout.startswith("coop-qp ")
+    helped = _cli(env, "--help")
+    assert helped.returncode == 0
+    assert "controllers and allocators: cannot be listed: the 'coop_qp.allocators'" in helped.stdout

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coop_qp.exceptions import AllocationError
 from coop_qp.models.contact import ContactPad
 
 
@@ -91,3 +92,32 @@ class Allocator(ABC):
     @abstractmethod
     def allocate(self, problem: AllocationProblem) -> Allocation:
         """Per-arm wrenches with ``sum = problem.F_o``."""
+
+
+def checked_allocation(allocation: object, n_arms: int, name: str) -> Allocation:
+    """``allocation`` if it is an :class:`Allocation` of ``n_arms`` wrenches (and shares).
+
+    An allocator may be third-party code: what it returns is checked before the controller
+    uses it, so a wrong answer ends the run ``controller_failed`` with this message instead
+    of broadcasting silently or failing deep in the torque computation.
+
+    Raises:
+        AllocationError: not an Allocation, or wrenches not (n_arms, 6), or alpha not
+            (n_arms,).
+    """
+    if not isinstance(allocation, Allocation):
+        raise AllocationError(
+            f"allocator {name!r} returned {type(allocation).__name__}, not an Allocation."
+        )
+    wrenches = np.asarray(allocation.wrenches)
+    if wrenches.shape != (n_arms, 6) or wrenches.dtype.kind not in "fiu":
+        raise AllocationError(
+            f"allocator {name!r} returned wrenches of shape {wrenches.shape} ({wrenches.dtype}), "
+            f"expected ({n_arms}, 6) numbers: one wrench per arm."
+        )
+    if allocation.alpha is not None and np.shape(allocation.alpha) != (n_arms,):
+        raise AllocationError(
+            f"allocator {name!r} returned shares alpha of shape {np.shape(allocation.alpha)}, "
+            f"expected ({n_arms},)."
+        )
+    return allocation

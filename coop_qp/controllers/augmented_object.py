@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coop_qp.allocators import AllocationProblem, Allocator
+from coop_qp.allocators.allocator import checked_allocation
 from coop_qp.arms.friction import passive_compensation, reference_joint_velocity
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.controllers.fast_augmented import fast_augmented_path
@@ -244,7 +245,9 @@ class AugmentedObjectController(Controller):
             if out is not None:
                 return out
         cmd, ref, _ = self.object_command(t, state)
-        allocation = self.allocator.allocate(cmd.problem)
+        allocation = checked_allocation(
+            self.allocator.allocate(cmd.problem), self.team.n_arms, self.allocator.name
+        )
         wrenches = allocation.wrenches
         info: dict[str, float | np.ndarray] = {"F_o": cmd.F_o}
         if self.team.has_contacts and self.allocator.contact_squeeze:
