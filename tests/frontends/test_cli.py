@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 
@@ -243,3 +244,114 @@ def test_robots_lists_the_good_and_names_the_broken(tmp_path, monkeypatch, capsy
         "table [limits] with any of ['position_lower', 'position_upper', 'torque', "
         "'velocity'], got 5.\n"
     )
+
+
+def _hostile_task(tmp_path: Any, name: str = "evil") -> Any:
+    """The default task with a name full of terminal escapes."""
+    from pathlib import Path
+
+    from coop_qp.scenario.task_file import find_task
+
+    text = find_task("two_panda_box").read_text(encoding="utf-8")
+    hostile = "\\u001b]52;c;ZXZpbA==\\u0007\\u001b[2J\\rtask ok\\nforged"
+    assert text.startswith('name = "two_panda_box"')
+    path = Path(tmp_path) / f"{name}.toml"
+    path.write_text(text.replace("two_panda_box", hostile, 1), encoding="utf-8")
+    return path
+
+
+def test_names_from_files_are_printed_with_their_controls_escaped(tmp_path, capsys):
+    """A task whose name carries OSC 52, a screen clear, CR and LF prints them as escapes:
+    no ESC, BEL or CR reaches the terminal and no line is forged; an unknown key with an
+    escape in its name is escaped in the error too."""
+    task = _hostile_task(tmp_path)
+    assert main(["run", str(task), "--duration", "0.005", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert not set(out) & {"\x1b", "\x07", "\r"}
+    assert out.splitlines()[0].startswith(
+        "task \\x1b]52;c;ZXZpbA==\\x07\\x1b[2J\\x0dtask ok\\x0aforged: controller"
+    )
+    bad = tmp_path / "key.toml"
+    bad.write_text(task.read_text() + '\n"\\u001b[2Jx" = 1\n', encoding="utf-8")
+    assert main(["run", str(bad), "--duration", "0.005", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "field 'controller.\\x1b[2Jx': unknown field" in err
+
+
+def test_no_output_may_overwrite_an_input_or_another_output(tmp_path, capsys):
+    """--json onto the task, --out onto the task or a foreign file, the store as --json,
+    replay's --html onto its log, two outputs on one file: refused before anything runs,
+    naming both, and every file unchanged."""
+    import shutil
+
+    from coop_qp.scenario.task_file import find_task
+
+    task = tmp_path / "task.toml"
+    shutil.copy(find_task("two_panda_box"), task)
+    notes = tmp_path / "notes.txt"
+    notes.write_text("my notes\nlast line")
+    log = tmp_path / "run.npz"
+    log.write_bytes(b"not read")
+    store = tmp_path / "s.jsonl"
+    before = {p: p.read_bytes() for p in (task, notes, log)}
+    cases = [
+        (["run", str(task), "--json", str(task)], "--json"),
+        (
+            ["run", str(task), "--json", f"{tmp_path}/x.npz", "--save", f"{tmp_path}/x.npz"],
+            "--save",
+        ),
+        (["sweep", str(task), "object.mass", "1,2", "--out", str(task)], "--out"),
+        (
+            [
+                "stress",
+                str(task),
+                "--vary",
+                "object.mass=1:2",
+                "--out",
+                str(store),
+                "--json",
+                str(store),
+            ],
+            "--json",
+        ),  # fmt: skip
+        (["replay", str(log), "--html", str(log)], "--html"),
+    ]
+    for argv, option in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"coop-qp: error: {option} " in err and "is the same file as" in err, err
+    assert main(["sweep", str(task), "object.mass", "1,2", "--out", str(notes)]) == 2
+    assert "is not a run store of coop_qp" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in before} == before
+    assert not store.exists()
+
+
+def test_empty_outputs_and_empty_name_lists_are_errors(capsys):
+    """--json '' and --html '' are refused (they did nothing); --allocators , is not 'all'."""
+    for argv in (
+        ["run", "--json", "", "--duration", "0.005"],
+        ["run", "--html", "", "--duration", "0.005"],
+        ["compare", "--allocators", ",", "--duration", "0.005"],
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "is empty" in err or "has an empty name" in err, err
+
+
+def test_a_local_file_shadowing_a_shipped_task_is_named(tmp_path, monkeypatch, capsys):
+    """A file called two_panda_box in the current folder is used, and the CLI says so."""
+    from coop_qp.scenario.task_file import find_task
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two_panda_box").write_text(find_task("two_panda_box").read_text())
+    assert main(["run", "two_panda_box", "--duration", "0.005", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "task two_panda_box: using the file two_panda_box, not the shipped task" in err
+
+
+def test_a_sweep_whose_every_point_is_invalid_exits_2(tmp_path, capsys):
+    """Every point refused (masses 0 and -1): exit 2 with the first reason, not 0."""
+    out = tmp_path / "s.jsonl"
+    assert main(["sweep", "two_panda_box", "object.mass", "0,-1", "--out", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "every one of the 2 runs is invalid" in err and "object.mass" in err
