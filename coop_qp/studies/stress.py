@@ -203,7 +203,7 @@ def stress(
     if not (math.isfinite(tol) and tol > 0):
         raise SweepSpecError("--tol", str(tolerance), "must be a positive number.")
     finest = (hi - lo) * MIN_RELATIVE_TOL
-    if tol < finest:
+    if tol < finest * (1 - 1e-9):
         raise SweepSpecError(
             "--tol",
             f"{tol:g}",

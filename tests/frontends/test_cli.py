@@ -8,6 +8,8 @@ import sys
 from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from coop_qp.cli import main
 
@@ -355,3 +357,74 @@ def test_a_sweep_whose_every_point_is_invalid_exits_2(tmp_path, capsys):
     assert main(["sweep", "two_panda_box", "object.mass", "0,-1", "--out", str(out), "-q"]) == 2
     err = capsys.readouterr().err
     assert "every one of the 2 runs is invalid" in err and "object.mass" in err
+
+
+OPTION_VALUES = ["", ",", "-", "0", "-1", "1e9", "1e-15", "nan", "inf", "2.5", "x",
+                 "\x1b[2J", "alpha,,equal", "object.mass=1:2", "object.mass=2:1", "a:b:c",
+                 "1:2:1e9", "/dev/null", "ucx://host:1", "tls://host:1"]  # fmt: skip
+COMMAND_OPTIONS = {
+    "run": ["--controller", "--allocator", "--duration", "--json", "--save", "--html"],
+    "compare": [
+        "--allocators",
+        "--controllers",
+        "--duration",
+        "--json",
+        "--max-position-error",
+        "--max-torque-ratio",
+    ],  # fmt: skip
+    "sweep": ["--out", "--allocators", "--workers", "--duration", "--cluster"],
+    "stress": [
+        "--vary",
+        "--tol",
+        "--grid",
+        "--workers",
+        "--out",
+        "--json",
+        "--cluster",
+        "--direction",
+    ],  # fmt: skip
+    "replay": ["--html"],
+    "robots": ["--check", "--states", "--seed"],
+}
+
+
+@settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())
+def test_any_option_values_end_with_exit_0_1_or_2_never_3(tmp_path, monkeypatch, data):
+    """Fuzzed option values on every command: a usage error (argparse, exit 2) or the
+    package's own error; never exit 3, a traceback or a hang. Runs that would start are
+    replaced by one that raises the package's error, so only the checks are exercised."""
+    from coop_qp import api
+    from coop_qp.exceptions import OptionError
+    from coop_qp.simulation import model_check
+    from coop_qp.studies import compare as compare_module
+
+    def not_run(*args: Any, **kwargs: Any) -> Any:
+        raise OptionError("fuzz", "the run itself is not part of this test")
+
+    monkeypatch.setattr(api, "run", not_run)
+    monkeypatch.setattr(compare_module, "run", not_run)
+    monkeypatch.setattr(model_check, "check_robot", not_run)
+    monkeypatch.chdir(tmp_path)
+    command = data.draw(st.sampled_from(sorted(COMMAND_OPTIONS)))
+    argv = [command]
+    if command in ("sweep", "stress"):
+        argv.append("two_panda_box")
+    if command == "sweep":
+        argv += ["object.mass", data.draw(st.sampled_from(["1,2", "1:2:3", *OPTION_VALUES]))]
+    if command == "replay":
+        argv.append(data.draw(st.sampled_from(["run.npz", "/dev/null", ""])))
+    for option in data.draw(st.lists(st.sampled_from(COMMAND_OPTIONS[command]), max_size=3)):
+        argv += [option, data.draw(st.sampled_from(OPTION_VALUES))]
+    if command in ("run", "compare", "sweep", "stress"):
+        argv.append("-q")
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse: a usage error, or --help
+        code = exc.code if isinstance(exc.code, int) else 2
+    assert code in (0, 1, 2), argv
+    assert not (tmp_path / "two_panda_box.toml").exists()

@@ -192,3 +192,36 @@ def test_stress_through_a_local_dask_cluster(tmp_path):
         assert serial.limits[name] is not None
     assert [r["status"] for r in sorted(real.runs, key=lambda r: r["sweep_value"])] == ["ok", "ok"]
     assert all(r["ticks"] == 50 for r in real.runs)
+
+
+def test_a_tolerance_finer_than_the_values_resolve_is_refused_and_the_finest_ends(tmp_path):
+    """--tol 1e-15 looped forever (points written with 12 digits collide and the store served
+    them again): refused with the finest tolerance; at that finest tolerance the search ends,
+    and a threshold no 12-digit value separates still ends."""
+    from coop_qp.exceptions import SweepSpecError
+
+    with pytest.raises(SweepSpecError) as info:
+        _fake_stress(tmp_path, tolerance=1e-15)
+    assert str(info.value) == (
+        "--tol '1e-15': is finer than the 9e-09 that values written with 12 significant digits "
+        "resolve over 1:10 (a billionth of the range); give at least that."
+    )
+    result = _fake_stress(tmp_path, tolerance=9e-9, allocators=["alpha"])
+    assert result.limits["alpha"] is not None and 3.7 - 1e-8 <= result.limits["alpha"] <= 3.7
+    assert len(result.runs) < 40
+    THRESHOLD["narrow"] = 1.0 + 3e-13  # between two 12-digit values near 1
+    try:
+        tight = stress(
+            "two_panda_box", "object.mass", 1.0, 1.0 + 1e-3, tmp_path / "t.jsonl",
+            allocators=["alpha"], workers=1, progress=False, tolerance=1e-12,
+            run_fn=_narrow_run,
+        )  # fmt: skip
+    finally:
+        del THRESHOLD["narrow"]
+    assert len(tight.runs) < 60 and tight.bound_by == {"alpha": "saturated"}
+
+
+def _narrow_run(spec: RunSpec) -> dict[str, Any]:
+    ok = spec.value <= THRESHOLD.get("narrow", 1.0 + 3e-13)
+    return {"store_key": spec.key, "strategy": spec.strategy, "sweep_value": spec.value,
+            "status": "ok" if ok else "saturated"}  # fmt: skip

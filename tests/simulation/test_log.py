@@ -199,7 +199,9 @@ def test_a_header_claiming_a_huge_array_is_refused_before_reading_it(saved, tmp_
                 data = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header.encode()
             zout.writestr(item, data)
     assert bad.stat().st_size < 100_000  # the claim is 8 TB
-    with pytest.raises(RunLogError, match=r"'tick_time' claims an array of shape \(1000000000000,\)"):
+    with pytest.raises(
+        RunLogError, match=r"'tick_time' claims an array of shape \(1000000000000,\)"
+    ):
         RunLog.load(bad)
 
 

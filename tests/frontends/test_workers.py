@@ -1,0 +1,122 @@
+"""Worker processes end with their parent: after SIGTERM, and after ``kill -9`` of the
+command, no worker and no resource tracker is left. Real processes, bounded in time."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from coop_qp.exceptions import OptionError
+from coop_qp.studies.workers import check_workers, max_workers
+
+CLI = [sys.executable, "-m", "coop_qp.cli"]
+
+
+def _children(pid: int) -> set[int]:
+    """Every living descendant of ``pid`` (read from /proc)."""
+    parent: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            parent[int(entry.name)] = int(fields[1])
+    out: set[int] = set()
+    frontier = {pid}
+    while frontier:
+        frontier = {p for p, pp in parent.items() if pp in frontier} - out
+        out |= frontier
+    return out
+
+
+RUNNING_CPU_S = 6.0  # [s] of CPU after which a worker is in a run (its imports take ~2 s)
+
+
+def _cpu_seconds(pid: int) -> float:
+    """CPU time [s] a process has used (user + system, from /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.add(p)
+    return alive
+
+
+def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen[str], set[int]]:
+    """A two-worker sweep, once both workers exist; its descendants."""
+    command = [*CLI, "sweep", "two_panda_box", "object.mass", "1,2,3,4", "--out",
+               str(tmp_path / "s.jsonl"), "--workers", "2", "--duration", "60", "-q"]  # fmt: skip
+    proc = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    kids: set[int] = set()
+    # Two workers and the resource tracker, the workers well into their first runs (an
+    # idle worker ended when its queue closed; one in a run outlived the command by it).
+    while len(kids) < 3 or sorted(map(_cpu_seconds, kids))[-2] < RUNNING_CPU_S:
+        if time.monotonic() > deadline or proc.poll() is not None:
+            proc.kill()
+            raise AssertionError(f"the workers did not start: {proc.communicate()[1]}")
+        time.sleep(0.2)
+        kids = _children(proc.pid)
+    return proc, kids
+
+
+def _gone_within(pids: set[int], seconds: float) -> set[int]:
+    deadline = time.monotonic() + seconds
+    while _alive(pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _alive(pids)
+    for p in left:  # never leave them to the next test
+        subprocess.run(["kill", "-9", str(p)], check=False)
+    return left
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_workers_with_exit_130(tmp_path):
+    """SIGTERM to a two-worker sweep: exit 130 with the resume hint, no process left."""
+    proc, kids = _start_sweep(tmp_path)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "To resume, run the same command" in err and "Traceback" not in err
+    assert _gone_within(kids, 10) == set()
+
+
+@pytest.mark.slow
+def test_kill_9_of_the_command_ends_its_workers(tmp_path):
+    """kill -9 of the command (no handler runs): its workers and resource tracker end too."""
+    proc, kids = _start_sweep(tmp_path)
+    proc.kill()
+    proc.wait(30)
+    assert _gone_within(kids, 10) == set()  # (they outlived it by the run in flight)
+    proc.communicate(timeout=30)
+
+
+def test_worker_counts_are_bounded_by_the_cores():
+    """--workers 1000 is refused with the bound and the cluster as the way to more."""
+    assert check_workers(max_workers()) == max_workers()
+    with pytest.raises(OptionError) as info:
+        check_workers(1000)
+    assert str(info.value).startswith(f"--workers: must be from 1 to {max_workers()}, got 1000.")
+    assert "use a cluster (--cluster)" in str(info.value)
