@@ -8,6 +8,7 @@ dynamics must equal the installed UR5's, in Pinocchio and in MuJoCo.
 from __future__ import annotations
 
 import hashlib
+import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -311,3 +312,77 @@ def test_task_with_the_package_arm_runs_and_replays(
         page = write_html(result.log, tmp_path / "replay.html").read_text()
         for arm in ("left", "right"):
             assert f"/meshcat/coop_qp/arms/{arm}/wrist_3_link" in page
+
+
+def test_a_urdf_whose_links_are_no_tree_is_refused_before_pinocchio(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A kinematic cycle (Pinocchio's parser crashed on one), a link with two parent joints
+    and a joint to an undefined link are named with the fix; ``coop-qp robots`` lists the
+    good robots and names the broken file."""
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>'
+    )
+    links = "".join(f'<link name="{n}">{inertial}</link>' for n in "abc")
+
+    def joint(name: str, parent: str, child: str) -> str:
+        return (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child '
+            f'link="{child}"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" '
+            f'velocity="1"/></joint>'
+        )
+
+    cases = {
+        "cycle": (
+            [("j1", "a", "b"), ("j2", "b", "c"), ("j3", "c", "a")],
+            "the joints of cycle.urdf form a cycle through link",
+        ),
+        "two_parents": (
+            [("j1", "a", "b"), ("j2", "b", "c"), ("j3", "a", "c")],
+            "link 'c' of two_parents.urdf is the child of two joints",
+        ),
+        "dangling": (
+            [("j1", "a", "b"), ("j2", "b", "z")],
+            "joint 'j2' of dangling.urdf names child link 'z', which the URDF does not define",
+        ),
+    }
+    for name, (joints, message) in cases.items():
+        body = links + "".join(joint(*j) for j in joints)
+        (tmp_path / f"{name}.urdf").write_text(f'<robot name="{name}">{body}</robot>')
+        robot_file = tmp_path / f"{name}.toml"
+        robot_file.write_text(f'urdf = "{name}.urdf"\nend_effector = "c"\nhome = [0.0, 0.0, 0.0]\n')
+        with pytest.raises(RobotDefinitionError, match=re.escape(message)):
+            prepare_urdf(parse_definition(robot_file))
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(tmp_path))
+    assert main(["robots"]) == 2
+    captured = capsys.readouterr()
+    assert "panda" in captured.out
+    assert "coop-qp: broken robot file cycle:" in captured.err
+
+
+def test_a_symlink_loop_in_package_dirs_is_named(tmp_path: Path) -> None:
+    """package_dirs naming a loop of links is a RobotDefinitionError, not a RuntimeError."""
+    (tmp_path / "loop").symlink_to("loop")
+    robot_file = tmp_path / "arm.toml"
+    robot_file.write_text(
+        'urdf = "x.urdf"\nend_effector = "e"\nhome = [0.0]\npackage_dirs = ["loop"]\n'
+    )
+    with pytest.raises(RobotDefinitionError, match="field 'package_dirs': an entry cannot be"):
+        parse_definition(robot_file)
+
+
+def test_an_unwritable_mesh_cache_is_named(
+    my_arm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """COOP_QP_CACHE_DIR a file, or under /proc: a RobotDataError naming the variable."""
+    from coop_qp.exceptions import RobotDataError
+
+    dae = (
+        my_arm.parent.parent / "pkgs" / "my_arm_description" / "meshes" / "collision" / "wrist3.dae"
+    )
+    (tmp_path / "a_file").write_text("")
+    for cache in (tmp_path / "a_file", Path("/proc/coop_qp_cache")):
+        monkeypatch.setenv("COOP_QP_CACHE_DIR", str(cache))
+        with pytest.raises(RobotDataError, match="point COOP_QP_CACHE_DIR at a writable folder"):
+            stl_mesh(dae)

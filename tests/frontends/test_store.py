@@ -157,3 +157,20 @@ def test_any_store_content_is_read_or_refused_never_a_crash(tmp_path, lines, tor
         return
     assert key in store.records()
     assert set(rows) <= set(store.records())
+
+
+def test_a_full_disk_is_a_store_error_and_leaves_the_store_as_it_was(tmp_path, monkeypatch):
+    """ENOSPC while appending: StoreError naming the store, no half line left behind."""
+    import errno
+
+    path = tmp_path / "s.jsonl"
+    RunStore(path).append(dict(RECORD))
+    before = path.read_bytes()
+
+    def full(fd: int) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(store_module.os, "fsync", full)
+    with pytest.raises(StoreError, match=r"cannot be written \(No space left on device\)"):
+        RunStore(path).append({"store_key": "m" * 24, "status": "ok"})
+    assert path.read_bytes() == before

@@ -122,11 +122,16 @@ def test_two_processes_appending_to_one_store_write_each_key_once(tmp_path):
 
 
 def test_a_point_that_cannot_be_built_is_recorded_and_the_sweep_goes_on(tmp_path):
-    """A negative mass is recorded as 'invalid' with the task's message; the next value runs."""
+    """A negative mass (refused by the task's checks) and a mass MuJoCo refuses are recorded
+    as 'invalid' with the message; the next value runs."""
     path, data = load_task_data("two_panda_box")
     bad = execute(RunSpec(data, str(path), "object.mass", -1.0, "augmented_object", "alpha"))
     assert bad["status"] == "invalid"
     assert bad["status_detail"].endswith("field 'object.mass': must be positive [kg], got -1.0.")
+    # Validation passes a mass of 1e-12 kg; MuJoCo refuses its inertia: invalid too.
+    tiny = execute(RunSpec(data, str(path), "object.mass", 1e-12, "augmented_object", "alpha"))
+    assert tiny["status"] == "invalid"
+    assert tiny["status_detail"].startswith("MuJoCo refuses the team's model (")
     out = tmp_path / "s.jsonl"
     result = run_sweep(
         "two_panda_box", "object.mass", [-1.0, 2.0], out, duration=0.02, progress=False

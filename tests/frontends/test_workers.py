@@ -3,6 +3,7 @@ command, no worker and no resource tracker is left. Real processes, bounded in t
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import subprocess
@@ -120,3 +121,38 @@ def test_worker_counts_are_bounded_by_the_cores():
         check_workers(1000)
     assert str(info.value).startswith(f"--workers: must be from 1 to {max_workers()}, got 1000.")
     assert "use a cluster (--cluster)" in str(info.value)
+
+
+def _die(spec: object) -> dict[str, object]:
+    """A run whose worker process dies (module level: picklable)."""
+    os._exit(7)
+
+
+def test_a_worker_that_dies_is_a_package_error_naming_the_resume(tmp_path):
+    """A killed worker (BrokenProcessPool) ends the study with WorkerLostError, not exit 3."""
+    from coop_qp.exceptions import WorkerLostError
+    from coop_qp.studies.sweep import run_sweep
+
+    with pytest.raises(WorkerLostError, match="a worker process died in the middle of a run"):
+        run_sweep(
+            "two_panda_box", "object.mass", [1.0, 2.0], tmp_path / "s.jsonl", workers=2,
+            progress=False, run_fn=_die,
+        )  # fmt: skip
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("distributed") is None, reason="needs the cluster extra"
+)
+def test_a_scheduler_without_workers_is_announced_then_refused(monkeypatch, capsys):
+    """A Dask scheduler with no worker: a line says what the study waits for, then an
+    OptionError with the fix (it waited silently forever)."""
+    from distributed import LocalCluster
+
+    from coop_qp.studies import workers
+
+    monkeypatch.setattr(workers, "CLUSTER_WORKER_WAIT", 1.0)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(OptionError, match="has had no worker for 1 s"):
+            with workers.open_executor(cluster=cluster.scheduler_address):
+                pass
+    assert "has no workers yet; waiting up to 1 s" in capsys.readouterr().err

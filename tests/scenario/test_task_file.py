@@ -227,3 +227,23 @@ def test_adaptive_controller_refuses_friction_grasps(tmp_path):
     """The adaptive controller assumes welds: on pads the error names it and the choices."""
     msg = _error(tmp_path, CONTACT.replace('type = "augmented_object"', 'type = "adaptive"'))
     assert "field 'controller.type': the adaptive controller assumes rigid (weld) grasps" in msg
+
+
+def test_a_pad_larger_than_its_face_is_refused(tmp_path):
+    """A 30 x 25 cm pad on a 20 x 15 cm face (a footprint that does not exist) is named."""
+    big = CONTACT.replace("friction = 0.5", "friction = 0.5, size = [0.30, 0.25]", 1)
+    msg = _error(tmp_path, big)
+    assert "field 'robots[0].grasp.size': the pad (0.3 x 0.25 m) centred at" in msg
+    assert "reaches past the edge of the box face it is on" in msg
+
+
+def test_toml_no_task_can_hold_is_a_scenario_error(tmp_path):
+    """A 400-digit integer and 5000-deep arrays are ScenarioErrors naming the file."""
+    for name, text in (
+        ("big.toml", GOOD + "\n[extra]\nx = " + "9" * 400 + "\n"),
+        ("deep.toml", "x = " + "[" * 5000 + "]" * 5000 + "\n" + GOOD),
+    ):
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(ScenarioError, match=rf"^{path}: cannot be read as a task: "):
+            load_scenario(path)
