@@ -151,8 +151,10 @@ def test_a_scheduler_without_workers_is_announced_then_refused(monkeypatch, caps
     from coop_qp.studies import workers
 
     monkeypatch.setattr(workers, "CLUSTER_WORKER_WAIT", 1.0)
-    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
-        with pytest.raises(OptionError, match="has had no worker for 1 s"):
-            with workers.open_executor(cluster=cluster.scheduler_address):
-                pass
+    with (
+        LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster,
+        pytest.raises(OptionError, match="has had no worker for 1 s"),
+        workers.open_executor(cluster=cluster.scheduler_address),
+    ):
+        pass
     assert "has no workers yet; waiting up to 1 s" in capsys.readouterr().err
