@@ -15,7 +15,7 @@ coop-qp --version
 Exit codes: 0 the run ended ok; 1 the run failed (its status says how); 2 bad input (a task
 or robot file, an option, an output path, a run log), with a message naming it; 3 an
 internal error, with a request to report it and the path of the saved traceback;
-130 interrupted (Ctrl-C); 141 the reader of stdout went away (``| head``).
+130 interrupted (Ctrl-C or SIGTERM); 141 the reader of stdout went away (``| head``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import Any
 from coop_qp.exceptions import CoopQPError
 from coop_qp.metrics import to_json
 from coop_qp.outputs import atomic_write_text, check_distinct, check_output_path
-from coop_qp.terminal import handle_sigterm, resume_hint, say, silence
+from coop_qp.terminal import resume_hint, say, sigterm_as_interrupt, silence
 from coop_qp.text import safe_text
 
 EXIT_OK = 0  # the run ended with status ok
@@ -48,7 +48,7 @@ EXIT_CODES_HELP = f"""exit codes:
   {EXIT_RUN_FAILED}    the run ended with another status (saturated, diverged, ...)
   {EXIT_BAD_INPUT}    bad input: a task or robot file, an option, an output path, a run log
   {EXIT_INTERNAL}    internal error: please report it with the traceback file it names
-  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C or SIGTERM)
   {EXIT_BROKEN_PIPE}  the reader of the output went away (e.g. '| head')"""
 
 
@@ -639,7 +639,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     else is a bug: exit code 3, with the traceback saved to a file. argparse's own usage
     errors also exit with 2. SIGTERM ends a command as Ctrl-C does (exit 130).
     """
-    handle_sigterm()
+    with sigterm_as_interrupt():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         try:
             args = build_parser().parse_args(argv)

@@ -20,12 +20,15 @@ simulation, not after it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
 import stat
+import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import BinaryIO
 
 from coop_qp.exceptions import OutputPathError
 
@@ -160,6 +163,21 @@ def check_distinct(
         seen[ident] = label
 
 
+def _open_stream(target: Path) -> BinaryIO:
+    """``target`` (a device or FIFO) open for writing; a FIFO with no reader yet is waited
+    for, and the wait is announced on stderr."""
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno != errno.ENXIO:  # ENXIO: a FIFO that nobody reads yet
+            raise
+        print(f"coop-qp: waiting for a reader of the FIFO {target} ...", file=sys.stderr)
+        fd = os.open(target, os.O_WRONLY)
+    else:
+        os.set_blocking(fd, True)
+    return os.fdopen(fd, "wb")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path to write; moved onto ``path`` when the block succeeds.
@@ -187,7 +205,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp_path
         if stream:
-            with open(tmp_path, "rb") as src, open(target, "wb") as dst:
+            with open(tmp_path, "rb") as src, _open_stream(target) as dst:
                 shutil.copyfileobj(src, dst)
             tmp_path.unlink()
         else:

@@ -3,18 +3,20 @@
 - :func:`say` prints a line with its control characters escaped
   (:func:`coop_qp.text.terminal_text`) and, if the reader of the stream has gone away
   (``| head``), goes on silently: a long command still writes its files.
-- :func:`handle_sigterm` makes SIGTERM (``kill``, a batch system's time limit) end the
+- :func:`sigterm_as_interrupt` makes SIGTERM (``kill``, a batch system's time limit) end the
   command as Ctrl-C does: the runs in flight are stopped, what finished is kept, exit 130.
 - :func:`resume_hint` is the line that says how to resume an interrupted sweep or stress.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shlex
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 from types import FrameType
 from typing import TextIO
 
@@ -46,11 +48,19 @@ def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
 
-def handle_sigterm() -> None:
-    """From now on SIGTERM raises :class:`KeyboardInterrupt` in the main thread, as Ctrl-C
-    does (no effect outside the main thread)."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise_interrupt)
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block SIGTERM raises :class:`KeyboardInterrupt` in the main thread, as
+    Ctrl-C does; the previous handler is restored after it (no effect outside the main
+    thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def resume_hint(store: object) -> str:

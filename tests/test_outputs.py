@@ -72,9 +72,9 @@ def test_a_link_keeps_being_a_link_and_its_target_is_replaced(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "real.json"]
 
 
-def test_devices_and_fifos_are_written_into_not_replaced(tmp_path):
-    """/dev/null stays a device; a FIFO receives the bytes and stays a FIFO; no temporary
-    file is left beside either."""
+def test_devices_and_fifos_are_written_into_not_replaced(tmp_path, capsys):
+    """/dev/null stays a device; a FIFO receives the bytes (its reader waited for, with a
+    word) and stays a FIFO; no temporary file is left beside either."""
     import threading
 
     atomic_write_text("/dev/null", "discarded")
@@ -83,11 +83,12 @@ def test_devices_and_fifos_are_written_into_not_replaced(tmp_path):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     got: list[str] = []
-    reader = threading.Thread(target=lambda: got.append(fifo.read_text()))
-    reader.start()
+    reader = threading.Timer(0.5, lambda: got.append(fifo.read_text()))
+    reader.start()  # after the write began: the writer waits for it, and says so
     atomic_write_text(fifo, "through the pipe")
     reader.join(10)
     assert got == ["through the pipe"]
+    assert f"coop-qp: waiting for a reader of the FIFO {fifo}" in capsys.readouterr().err
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
 
