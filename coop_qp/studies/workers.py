@@ -280,7 +280,7 @@ def _result(future: cf.Future[dict[str, Any]]) -> dict[str, Any]:
         ) from exc
     except Exception as exc:
         if type(exc).__module__.split(".")[0] in {"distributed", "dask"} or isinstance(
-            exc, OSError | TimeoutError
+            exc, OSError | TimeoutError | cf.CancelledError
         ):
             raise WorkerLostError(
                 f"the Dask cluster lost a run ({type(exc).__name__}: {exc}); the finished runs "
