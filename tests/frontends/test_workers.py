@@ -39,18 +39,6 @@ def _children(pid: int) -> set[int]:
     return out
 
 
-RUNNING_CPU_S = 6.0  # [s] of CPU after which a worker is in a run (its imports take ~2 s)
-
-
-def _cpu_seconds(pid: int) -> float:
-    """CPU time [s] a process has used (user + system, from /proc)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _alive(pids: set[int]) -> set[int]:
     alive = set()
     for p in pids:
@@ -64,22 +52,24 @@ def _alive(pids: set[int]) -> set[int]:
 
 
 def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen[str], set[int]]:
-    """A two-worker sweep, once both workers exist; its descendants."""
-    command = [*CLI, "sweep", "two_panda_box", "object.mass", "1,2,3,4", "--out",
-               str(tmp_path / "s.jsonl"), "--workers", "2", "--duration", "60", "-q"]  # fmt: skip
+    """A two-worker sweep over the task's duration, once both workers are in long runs
+    (after the two short first runs are in the store); its descendants. (An idle worker
+    ended when its queue closed; one in a run outlived the command by that run.)"""
+    store = tmp_path / "s.jsonl"
+    command = [*CLI, "sweep", "two_panda_box", "duration", "0.02,0.03,60,61,62,63", "--out",
+               str(store), "--workers", "2", "-q"]  # fmt: skip
     proc = subprocess.Popen(
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
     )
     deadline = time.monotonic() + 240
-    kids: set[int] = set()
-    # Two workers and the resource tracker, the workers well into their first runs (an
-    # idle worker ended when its queue closed; one in a run outlived the command by it).
-    while len(kids) < 3 or sorted(map(_cpu_seconds, kids))[-2] < RUNNING_CPU_S:
+    while not (store.is_file() and store.read_text().count("\n") >= 2):
         if time.monotonic() > deadline or proc.poll() is not None:
             proc.kill()
-            raise AssertionError(f"the workers did not start: {proc.communicate()[1]}")
+            raise AssertionError(f"the short runs did not finish: {proc.communicate()[1]}")
         time.sleep(0.2)
-        kids = _children(proc.pid)
+    time.sleep(2.0)  # both workers now in a 60 s run
+    kids = _children(proc.pid)
+    assert len(kids) >= 3, kids  # two workers and the resource tracker
     return proc, kids
 
 
