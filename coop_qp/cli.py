@@ -302,10 +302,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     for row in result.records:
         if row["status"] == "invalid":
-            say(f"{row['sweep_value']:14.4g} {row['strategy']:<18} invalid: {row['status_detail']}")
+            say(
+                f"{row['sweep_value']:14.4g} {safe_text(row['strategy']):<18} invalid: "
+                f"{safe_text(row['status_detail'])}"
+            )
             continue
         say(
-            f"{row['sweep_value']:14.4g} {row['strategy']:<18} {row['status']:<17} "
+            f"{row['sweep_value']:14.4g} {safe_text(row['strategy']):<18} "
+            f"{safe_text(row['status']):<17} "
             f"{_num(row.get('position_error_max_m'), 1e3):>10} "
             f"{_num(row.get('peak_torque_ratio')):>9} {row.get('saturated_ticks')!s:>5}"
         )

@@ -23,6 +23,7 @@ from coop_qp.bounds import MAX_STATES, MAX_VALUES, check_count
 from coop_qp.exceptions import RobotDefinitionError
 from coop_qp.models.rigid_object import RigidObject
 from coop_qp.simulation.mujoco_scene import Scene
+from coop_qp.text import safe_text
 
 QUANTITIES = ("mass matrix", "bias torques", "gravity torques", "hand placement", "hand Jacobian")
 _UNITS = {
@@ -103,7 +104,7 @@ class RobotCheck:
         frame = r.model.frames[r.ee_frame]
         link = r.model.frames[frame.parentFrame].name if frame.type != pin.FrameType.BODY else ""
         lines = [
-            f"robot {d.name!r}: {d.description or '(no description)'}",
+            f"robot {d.name!r}: {safe_text(d.description) or '(no description)'}",
             f"  definition  {d.source}",
             f"  URDF        {self.urdf}",
             f"  packages    {', '.join(str(p) for p in self.package_dirs) or '(none)'}",
@@ -113,8 +114,8 @@ class RobotCheck:
         ]
         for k, name in enumerate(r.joint_names):
             lines.append(
-                f"    {name:<26} {lim.position_lower[k]:9.4g} {lim.position_upper[k]:9.4g} "
-                f"{lim.velocity[k]:9.4g} {lim.torque[k]:9.4g}"
+                f"    {safe_text(name):<26} {lim.position_lower[k]:9.4g} "
+                f"{lim.position_upper[k]:9.4g} {lim.velocity[k]:9.4g} {lim.torque[k]:9.4g}"
             )
         lines.append("    (rad or m; rad/s or m/s; N m or N)")
         xyz = self.hand_home[:3, 3]
