@@ -167,7 +167,7 @@ def _open_stream(target: Path) -> BinaryIO:
     """``target`` (a device or FIFO) open for writing; a FIFO with no reader yet is waited
     for, and the wait is announced on stderr."""
     try:
-        fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK)
+        fd = os.open(target, os.O_WRONLY | getattr(os, "O_NONBLOCK", 0))  # none on Windows
     except OSError as exc:
         if exc.errno != errno.ENXIO:  # ENXIO: a FIFO that nobody reads yet
             raise
