@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from coop_qp.cli import main
 
@@ -243,3 +246,185 @@ def test_robots_lists_the_good_and_names_the_broken(tmp_path, monkeypatch, capsy
         "table [limits] with any of ['position_lower', 'position_upper', 'torque', "
         "'velocity'], got 5.\n"
     )
+
+
+def _hostile_task(tmp_path: Any, name: str = "evil") -> Any:
+    """The default task with a name full of terminal escapes."""
+    from pathlib import Path
+
+    from coop_qp.scenario.task_file import find_task
+
+    text = find_task("two_panda_box").read_text(encoding="utf-8")
+    hostile = "\\u001b]52;c;ZXZpbA==\\u0007\\u001b[2J\\rtask ok\\nforged"
+    assert text.startswith('name = "two_panda_box"')
+    path = Path(tmp_path) / f"{name}.toml"
+    path.write_text(text.replace("two_panda_box", hostile, 1), encoding="utf-8")
+    return path
+
+
+def test_names_from_files_are_printed_with_their_controls_escaped(tmp_path, capsys):
+    """A task whose name carries OSC 52, a screen clear, CR and LF prints them as escapes:
+    no ESC, BEL or CR reaches the terminal and no line is forged; an unknown key with an
+    escape in its name is escaped in the error too."""
+    task = _hostile_task(tmp_path)
+    assert main(["run", str(task), "--duration", "0.005", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert not set(out) & {"\x1b", "\x07", "\r"}
+    assert out.splitlines()[0].startswith(
+        "task \\x1b]52;c;ZXZpbA==\\x07\\x1b[2J\\x0dtask ok\\x0aforged: controller"
+    )
+    bad = tmp_path / "key.toml"
+    bad.write_text(task.read_text() + '\n"\\u001b[2Jx" = 1\n', encoding="utf-8")
+    assert main(["run", str(bad), "--duration", "0.005", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "field 'controller.\\x1b[2Jx': unknown field" in err
+
+
+def test_no_output_may_overwrite_an_input_or_another_output(tmp_path, capsys):
+    """--json onto the task, --out onto the task or a foreign file, the store as --json,
+    replay's --html onto its log, two outputs on one file: refused before anything runs,
+    naming both, and every file unchanged."""
+    import shutil
+
+    from coop_qp.scenario.task_file import find_task
+
+    task = tmp_path / "task.toml"
+    shutil.copy(find_task("two_panda_box"), task)
+    notes = tmp_path / "notes.txt"
+    notes.write_text("my notes\nlast line")
+    log = tmp_path / "run.npz"
+    log.write_bytes(b"not read")
+    store = tmp_path / "s.jsonl"
+    before = {p: p.read_bytes() for p in (task, notes, log)}
+    cases = [
+        (["run", str(task), "--json", str(task)], "--json"),
+        (
+            ["run", str(task), "--json", f"{tmp_path}/x.npz", "--save", f"{tmp_path}/x.npz"],
+            "--save",
+        ),
+        (["sweep", str(task), "object.mass", "1,2", "--out", str(task)], "--out"),
+        (
+            [
+                "stress",
+                str(task),
+                "--vary",
+                "object.mass=1:2",
+                "--out",
+                str(store),
+                "--json",
+                str(store),
+            ],
+            "--json",
+        ),  # fmt: skip
+        (["replay", str(log), "--html", str(log)], "--html"),
+    ]
+    for argv, option in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"coop-qp: error: {option} " in err and "is the same file as" in err, err
+    assert main(["sweep", str(task), "object.mass", "1,2", "--out", str(notes)]) == 2
+    assert "is not a run store of coop_qp" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in before} == before
+    assert not store.exists()
+
+
+def test_empty_outputs_and_empty_name_lists_are_errors(capsys):
+    """--json '' and --html '' are refused (they did nothing); --allocators , is not 'all'."""
+    for argv in (
+        ["run", "--json", "", "--duration", "0.005"],
+        ["run", "--html", "", "--duration", "0.005"],
+        ["compare", "--allocators", ",", "--duration", "0.005"],
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "is empty" in err or "has an empty name" in err, err
+
+
+def test_a_local_file_shadowing_a_shipped_task_is_named(tmp_path, monkeypatch, capsys):
+    """A file called two_panda_box in the current folder is used, and the CLI says so."""
+    from coop_qp.scenario.task_file import find_task
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two_panda_box").write_text(find_task("two_panda_box").read_text())
+    assert main(["run", "two_panda_box", "--duration", "0.005", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "task two_panda_box: using the file two_panda_box, not the shipped task" in err
+
+
+def test_a_sweep_whose_every_point_is_invalid_exits_2(tmp_path, capsys):
+    """Every point refused (masses 0 and -1): exit 2 with the first reason, not 0."""
+    out = tmp_path / "s.jsonl"
+    assert main(["sweep", "two_panda_box", "object.mass", "0,-1", "--out", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "every one of the 2 runs is invalid" in err and "object.mass" in err
+
+
+OPTION_VALUES = ["", ",", "-", "0", "-1", "1e9", "1e-15", "nan", "inf", "2.5", "x",
+                 "\x1b[2J", "alpha,,equal", "object.mass=1:2", "object.mass=2:1", "a:b:c",
+                 "1:2:1e9", "/dev/null", "ucx://host:1", "tls://host:1"]  # fmt: skip
+COMMAND_OPTIONS = {
+    "run": ["--controller", "--allocator", "--duration", "--json", "--save", "--html"],
+    "compare": [
+        "--allocators",
+        "--controllers",
+        "--duration",
+        "--json",
+        "--max-position-error",
+        "--max-torque-ratio",
+    ],  # fmt: skip
+    "sweep": ["--out", "--allocators", "--workers", "--duration", "--cluster"],
+    "stress": [
+        "--vary",
+        "--tol",
+        "--grid",
+        "--workers",
+        "--out",
+        "--json",
+        "--cluster",
+        "--direction",
+    ],  # fmt: skip
+    "replay": ["--html"],
+    "robots": ["--check", "--states", "--seed"],
+}
+
+
+@settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())
+def test_any_option_values_end_with_exit_0_1_or_2_never_3(tmp_path, monkeypatch, data):
+    """Fuzzed option values on every command: a usage error (argparse, exit 2) or the
+    package's own error; never exit 3, a traceback or a hang. Runs that would start are
+    replaced by one that raises the package's error, so only the checks are exercised."""
+    from coop_qp import api
+    from coop_qp.exceptions import OptionError
+    from coop_qp.simulation import model_check
+    from coop_qp.studies import compare as compare_module
+
+    def not_run(*args: Any, **kwargs: Any) -> Any:
+        raise OptionError("fuzz", "the run itself is not part of this test")
+
+    monkeypatch.setattr(api, "run", not_run)
+    monkeypatch.setattr(compare_module, "run", not_run)
+    monkeypatch.setattr(model_check, "check_robot", not_run)
+    monkeypatch.chdir(tmp_path)
+    command = data.draw(st.sampled_from(sorted(COMMAND_OPTIONS)))
+    argv = [command]
+    if command in ("sweep", "stress"):
+        argv.append("two_panda_box")
+    if command == "sweep":
+        argv += ["object.mass", data.draw(st.sampled_from(["1,2", "1:2:3", *OPTION_VALUES]))]
+    if command == "replay":
+        argv.append(data.draw(st.sampled_from(["run.npz", "/dev/null", ""])))
+    for option in data.draw(st.lists(st.sampled_from(COMMAND_OPTIONS[command]), max_size=3)):
+        argv += [option, data.draw(st.sampled_from(OPTION_VALUES))]
+    if command in ("run", "compare", "sweep", "stress"):
+        argv.append("-q")
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse: a usage error, or --help
+        code = exc.code if isinstance(exc.code, int) else 2
+    assert code in (0, 1, 2), argv
+    assert not (tmp_path / "two_panda_box.toml").exists()
