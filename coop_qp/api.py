@@ -22,6 +22,7 @@ from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario, ti
 from coop_qp.simulation.log import RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import RunObserver
+from coop_qp.simulation.perturbations import PerturbedLoop, RandomStreams, perturb_belief
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
 from coop_qp.status import StatusLimits
 
@@ -35,9 +36,11 @@ class RunResult:
     assembly: Assembly
 
     def to_dict(self) -> dict[str, Any]:
-        """The metrics and the provenance of the run, JSON-safe (non-finite numbers as None)."""
+        """The metrics, the provenance and the perturbations of the run (the world it was
+        measured in; ``{}`` for an ideal run), JSON-safe (non-finite numbers as None)."""
         out: dict[str, Any] = json_safe(self.metrics.to_dict())
         out["provenance"] = json_safe(self.log.provenance)
+        out["perturbations"] = json_safe(self.log.perturbations)
         return out
 
 
@@ -142,6 +145,21 @@ def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
     }
 
 
+def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
+    """The scenario with its ``[perturbations]`` seed replaced (None: unchanged).
+
+    Raises:
+        OptionError: ``seed`` is not a non-negative integer.
+    """
+    if seed is None:
+        return scenario
+    try:
+        perturbations = scenario.perturbations.with_seed(seed)
+    except ValueError as exc:
+        raise OptionError("seed", str(exc)) from exc
+    return dataclasses.replace(scenario, perturbations=perturbations)
+
+
 def make_scene(assembly: Assembly) -> Scene:
     """The MuJoCo scene of an assembled task, with the true object."""
     sc = assembly.scenario
@@ -163,6 +181,7 @@ def run(
     observers: Sequence[RunObserver] = (),
     progress: bool = False,
     limits: StatusLimits | None = None,
+    seed: int | None = None,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
 
@@ -174,9 +193,11 @@ def run(
         observers: run observers (e.g. a live viewer).
         progress: show a progress bar.
         limits: thresholds of the run status (default: the task's ``[limits]``).
+        seed: the seed of every random draw of the task's ``[perturbations]`` (default:
+            its ``seed``, else 0); a run is reproduced exactly from (task, strategy, seed).
 
     Raises:
-        OptionError: a bad ``controller``, ``allocator`` or ``duration`` (see
+        OptionError: a bad ``controller``, ``allocator``, ``duration`` or ``seed`` (see
             :func:`check_overrides`), before anything is simulated.
         ScenarioError: the task file is invalid or cannot be assembled.
 
@@ -188,9 +209,21 @@ def run(
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     check_overrides(scenario, controller, allocator, duration)
+    scenario = with_seed(scenario, seed)
+    perturbed = scenario.perturbations.active
+    streams = RandomStreams.from_seed(scenario.perturbations.seed) if perturbed else None
+    belief = None
+    if streams is not None:
+        scenario, belief = perturb_belief(scenario, streams)
     assembly = assemble(scenario, controller, allocator)
     scene = make_scene(assembly)
     settings = LoopSettings(duration=scenario.duration if duration is None else duration)
+    world = None
+    if streams is not None:
+        ticks = tick_count(settings.duration, scenario.dt)
+        world = PerturbedLoop(
+            scenario.perturbations, streams, scene, ticks, reference=assembly.trajectory
+        )
     bar = None
     if progress:
         from tqdm import tqdm
@@ -212,11 +245,14 @@ def run(
             allocator=alloc_name,
             observers=observers,
             progress=bar,
+            perturbations=world,
         )
     finally:
         if bar is not None:
             bar.close()
     log.provenance = provenance(assembly, settings.duration)
+    if world is not None:
+        log.perturbations = world.report(belief)
     metrics = compute_metrics(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )

@@ -24,6 +24,7 @@ from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
 from coop_qp.models.contact import DEFAULT_PAD_FRICTION, DEFAULT_PAD_SIZE, ContactPad
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
 from coop_qp.params import convert, from_table, unknown_keys
+from coop_qp.scenario.perturbations import Perturbations, parse_perturbations
 from coop_qp.spatial import se3
 from coop_qp.status import StatusLimits
 
@@ -166,6 +167,7 @@ class Scenario:
     belief: InertialParameters  # what the controller assumes (default: the truth)
     path: Path | None = None
     limits: StatusLimits = StatusLimits()  # what the run status checks ([limits])
+    perturbations: Perturbations = Perturbations()  # [perturbations]; default: none
 
     @property
     def ticks(self) -> int:
@@ -466,6 +468,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
             "controller",
             "belief",
             "limits",
+            "perturbations",
         }
     )
     name = top.get("name", str, Path(str(path)).stem)
@@ -482,6 +485,11 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
     if top.has("limits"):
         lim = top.table_of("limits")  # checks that it is a table
         limits = from_table(StatusLimits, lim.table, path, "limits.")
+    perturbations = (
+        parse_perturbations(data["perturbations"], path, obj.size)
+        if top.has("perturbations")
+        else Perturbations()
+    )
     scenario = Scenario(
         name=name,
         description=description,
@@ -495,6 +503,7 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
         belief=belief,
         path=Path(path) if path != "<task>" else None,
         limits=limits,
+        perturbations=perturbations,
     )
     return scenario
 

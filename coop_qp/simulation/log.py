@@ -59,6 +59,10 @@ class RunLog:
             axes (None in logs saved before it was recorded).
         provenance: what produced the run (task file text, controller and allocator
             parameters, dt [s], package version, UTC timestamp); empty when unknown.
+        perturbations: what world the run was measured in (``[perturbations]``): the
+            parameters (``params``), the ``seed`` and the drawn values (``drawn``: belief,
+            link mass factors, ripple phases, command delays, push impulses); empty for an
+            ideal run. Its per-step series are in ``extra`` (applied torques, pushes).
         source: the file :meth:`load` read it from (None for a log made in this process).
     """
 
@@ -82,6 +86,7 @@ class RunLog:
     status: str = "ok"
     object_inertia: np.ndarray | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    perturbations: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None  # the file it was loaded from, if any
 
     @property
@@ -141,6 +146,7 @@ class RunLog:
             "arms": [{"name": a.name, "model": a.model} for a in self.arms],
             "extra": sorted(self.extra),
             "provenance": self.provenance,
+            "perturbations": self.perturbations,
         }
         arrays: dict[str, np.ndarray] = {
             "header": np.array(json.dumps(header)),
@@ -308,6 +314,19 @@ def _read(z: Any) -> RunLog:
     if not (np.isfinite(mass) and mass > 0):
         raise _bad(f"its object mass must be positive and finite, got {mass}.")
     provenance = header.get("provenance", {})
+    perturbations = header.get("perturbations", {})
+    if not isinstance(perturbations, dict):
+        raise _bad(f"its 'perturbations' header is a {type(perturbations).__name__}, not a table.")
+    if perturbations and not (
+        isinstance(perturbations.get("params"), dict)
+        and isinstance(perturbations.get("seed"), int)
+        and not isinstance(perturbations.get("seed"), bool)
+        and isinstance(perturbations.get("drawn"), dict)
+    ):
+        raise _bad(
+            "its 'perturbations' header lacks 'params' (a table), 'seed' (an integer) or "
+            "'drawn' (a table): it was not written by coop_qp."
+        )
     return RunLog(
         task=header["task"],
         controller=header["controller"],
@@ -331,6 +350,7 @@ def _read(z: Any) -> RunLog:
             _array(z, "object_inertia", (3, 3)) if "object_inertia" in z.files else None
         ),
         provenance=provenance if isinstance(provenance, dict) else {},
+        perturbations=perturbations,
     )
 
 

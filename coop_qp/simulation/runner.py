@@ -25,6 +25,7 @@ from coop_qp.simulation.fast_readout import StepMeasurements, step_readout_for
 from coop_qp.simulation.log import ArmRecord, RunLog
 from coop_qp.simulation.mujoco_scene import Scene
 from coop_qp.simulation.observer import Progress, RunObserver
+from coop_qp.simulation.perturbations.loop import PerturbedLoop
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond this a run is declared diverged
 MAX_WELD_VIOLATION = 0.02  # [m or rad]
@@ -107,6 +108,7 @@ def run_closed_loop(
     observers: Sequence[RunObserver] = (),
     progress: Progress | None = None,
     fast_readout: bool = True,
+    perturbations: PerturbedLoop | None = None,
 ) -> RunLog:
     """Simulate with ``controller`` in the loop at every MuJoCo step.
 
@@ -120,6 +122,9 @@ def run_closed_loop(
         fast_readout: the compiled per-step read-out where it covers the scene
             (:mod:`coop_qp.simulation.fast_readout`); False: the readable one
             (:func:`measure_step`), same numbers to 1e-12 (tested).
+        perturbations: the sensing, timing, actuation and push models
+            (:mod:`coop_qp.simulation.perturbations`); None: the ideal loop. The log's
+            ``q``, ``qd`` are the true states, ``tau`` the commands in force.
 
     Returns:
         The log of every completed tick; ``status`` is "ok" or says what went wrong.
@@ -167,19 +172,31 @@ def run_closed_loop(
         state = TeamState(
             q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
         )
+        world = perturbations
+        if world is not None:
+            state = world.sense(state)
+        held = world.held(t) if world is not None and not world.runs(k) else None
         start = time.perf_counter()
         try:
-            out = controller.compute(t, state)
+            out = controller.compute(t, state) if held is None else held[0]
         except CoopQPError as exc:
             status = f"controller failed at t = {t:.4f} s: {exc}"
             break
-        rec.tick_time[k] = time.perf_counter() - start
+        rec.tick_time[k] = time.perf_counter() - start if held is None else held[1]
+        if world is not None and held is None:
+            world.hold(k, out, rec.tick_time[k])
         torques = out.torques
         if not all(np.all(np.isfinite(tau)) for tau in torques):
             status = f"controller returned non-finite torques at t = {t:.4f} s"
             break
-        scene.set_torques(torques)
+        if world is None:
+            scene.set_torques(torques)
+        else:
+            scene.set_torques(world.actuate(k, [s[0] for s in states]))
+            world.disturb(k)
         scene.step()
+        if world is not None:
+            world.measure(k)
 
         # The constraint forces of this step act between the state of this tick and the next.
         meas = fast.read() if fast is not None else measure_step(scene)
@@ -209,6 +226,8 @@ def run_closed_loop(
         obs.on_end(status)
     if monitor is not None:
         rec.extra.update(monitor.arrays(done))
+    if perturbations is not None:
+        rec.extra.update(perturbations.arrays(done))
     return rec.log(scene, grasps, done, status, task, controller.name, allocator)
 
 
