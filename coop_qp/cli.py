@@ -1,7 +1,7 @@
 """The ``coop-qp`` command line.
 
 coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save RUN.npz]
-            [--plot DIR] [--html OUT.html] [--view] [--duration S]
+            [--plot DIR] [--html OUT.html] [--view] [--duration S] [--seed N]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
 coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRESS]
@@ -121,6 +121,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration=args.duration,
         observers=observers,
         progress=not args.quiet,
+        seed=args.seed,
     )
     _say(format_summary(result.metrics))
     if "json" in outputs:
@@ -176,6 +177,26 @@ def _positive(text: str) -> float:
     if not (value > 0 and value < float("inf")):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be zero or positive, got {value}")
+    return value
+
+
+def _add_seed_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        metavar="N",
+        help="seed of every random draw of the task's [perturbations] (default: its seed, "
+        "else 0); every strategy sees the same draws",
+    )
 
 
 def _add_limit_options(p: argparse.ArgumentParser) -> None:
@@ -244,6 +265,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         limits=limits,
         progress=not args.quiet,
         on_run=line,
+        seed=args.seed,
     )
     print(result.table(), file=out)
     if args.json:
@@ -282,6 +304,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             workers=args.workers,
             cluster=args.cluster,
             progress=not args.quiet,
+            seed=args.seed,
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)
@@ -329,6 +352,7 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             workers=args.workers,
             cluster=args.cluster,
             progress=not args.quiet,
+            seed=args.seed,
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -454,6 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write PNG plots of the run into this folder")
     p.add_argument("--html", help="write a self-contained HTML replay of the run")
     p.add_argument("--view", action="store_true", help="stream the run to a Meshcat page")
+    _add_seed_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -467,6 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write the metrics of every run to this JSON file ('-': stdout)")
     p.add_argument("--plot", help="write comparison figures (PNG) into this folder")
     _add_limit_options(p)
+    _add_seed_option(p)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_compare)
 
@@ -523,6 +549,7 @@ def build_parser() -> argparse.ArgumentParser:
             help='a Dask scheduler (tcp://host:8786) to run on; pip install "coop_qp[cluster]"',
         )
         _add_limit_options(p)
+        _add_seed_option(p)
         p.add_argument("-q", "--quiet", action="store_true")
         p.set_defaults(func=_cmd_sweep if name == "sweep" else _cmd_stress)
 

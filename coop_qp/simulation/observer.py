@@ -31,6 +31,10 @@ class RunObserver(Protocol):
     read-out (per arm: the pyramid's ``mu / sqrt 2`` or NaN, the contact frame (4, 4), the
     normal force [N], the cone margin, up to 8 contact points and forces (8, 6); see
     :class:`coop_qp.simulation.contact_monitor.ContactMonitor`).
+
+    Optional: an observer with ``on_push(point, force)`` gets, before each ``on_tick`` of a
+    run with ``[perturbations]`` pushes, the push on the object (point (3,) [m] world, NaN
+    when none acts; force (3,) [N] world axes).
     """
 
     def on_start(

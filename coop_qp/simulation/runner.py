@@ -211,6 +211,8 @@ def run_closed_loop(
         for obs in observers:
             if monitor is not None and hasattr(obs, "on_contacts"):
                 obs.on_contacts(monitor.pyramid_friction, *monitor.views(k))
+            if perturbations is not None:
+                perturbations.notify(obs, k)
             obs.on_tick(t, [s[0] for s in states], pose, wrenches, meas.internal, torques, limits)
         if progress is not None:
             progress.update(1)

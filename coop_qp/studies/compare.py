@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from coop_qp.api import RunResult, check_overrides, run
+from coop_qp.api import RunResult, check_overrides, run, with_seed
 from coop_qp.exceptions import CoopQPError
 from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
 from coop_qp.status import RunStatus, StatusLimits
@@ -75,6 +75,7 @@ def compare(
     limits: StatusLimits | None = None,
     progress: bool = False,
     on_run: Callable[[int, int, Strategy, dict[str, Any]], None] | None = None,
+    seed: int | None = None,
 ) -> CompareResult:
     """Run the task once per strategy.
 
@@ -86,14 +87,18 @@ def compare(
         limits: status thresholds (default: the task's).
         progress: a progress bar per run.
         on_run: called after each run with (index from 1, count, strategy, row).
+        seed: the seed of the task's ``[perturbations]`` (None: the task's): every strategy
+            sees the same draws (belief, link masses, noise streams, pushes).
 
     Raises:
         UnknownNameError: a name is unknown (checked for every name before any run).
-        OptionError: ``duration`` is not a positive number of steps.
+        OptionError: ``duration`` is not a positive number of steps, or ``seed`` is not a
+            non-negative integer.
         SweepSpecError: allocators were given but no controller allocates.
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     check_overrides(scenario, duration=duration)
+    scenario = with_seed(scenario, seed)
     strategies = resolve_strategies(scenario, controllers, allocators)
     rows: list[dict[str, Any]] = []
     results: dict[str, RunResult] = {}
@@ -119,6 +124,8 @@ def compare(
         else:
             results[s.name] = result
             row = {"strategy": s.name, **result.metrics.to_dict()}
+            if result.log.perturbations:
+                row["perturbations"] = result.log.perturbations
         rows.append(row)
         if on_run is not None:
             on_run(k, len(strategies), s, row)

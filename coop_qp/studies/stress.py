@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from coop_qp.api import check_overrides
+from coop_qp.api import check_overrides, with_seed
 from coop_qp.exceptions import SweepSpecError
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
@@ -157,6 +157,7 @@ def stress(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    seed: int | None = None,
 ) -> StressResult:
     """Find, per strategy, the hardest value of ``field`` in [lo, hi] at which a run is ok.
 
@@ -177,6 +178,8 @@ def stress(
         cluster: a Dask scheduler address (``tcp://...``) to run on instead.
         progress: show a progress bar with the time left.
         run_fn: what runs a point (must be picklable for a pool or a cluster; for tests).
+        seed: the seed of the task's ``[perturbations]`` (None: the task's); every strategy
+            and every point sees the same draws.
 
     Raises:
         ScenarioError: the field is not a number of the task.
@@ -195,6 +198,7 @@ def stress(
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
     check_overrides(scenario, duration=duration)
+    with_seed(scenario, seed)  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators)
     searches = {s.name: _Search(s) for s in strategies}
     runs: list[dict[str, Any]] = []
@@ -229,6 +233,7 @@ def stress(
                     duration,
                     limits,
                     search.strategy.name,
+                    seed,
                 )
                 specs[spec.key] = (search.strategy.name, s)
                 search.waiting += 1

@@ -308,6 +308,8 @@ class RunSpec:
         duration: override of the task's duration [s] (None: the task's).
         limits: thresholds of the status (None: the task's ``[limits]``).
         strategy: the strategy's name, recorded with the run.
+        seed: the seed of the task's ``[perturbations]`` (None: the task's); part of the
+            key (only when given, so that the keys of runs without one are unchanged).
     """
 
     task_data: dict[str, Any]
@@ -319,6 +321,7 @@ class RunSpec:
     duration: float | None = None
     limits: StatusLimits | None = None
     strategy: str = ""
+    seed: int | None = None
 
     @property
     def task_hash(self) -> str:
@@ -330,6 +333,8 @@ class RunSpec:
             "duration": self.duration,
             "limits": self.limits.to_dict() if self.limits else None,
         }
+        if self.seed is not None:
+            settings["seed"] = self.seed
         return run_key(
             self.task_hash, self.field, self.value, self.controller, self.allocator, settings
         )
@@ -364,6 +369,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             allocator=spec.allocator,
             duration=spec.duration,
             limits=spec.limits,
+            seed=spec.seed,
         )
     except CoopQPError as exc:
         return {
@@ -373,7 +379,10 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             "status": RunStatus.INVALID.value,
             "status_detail": str(exc),
         }
-    return {**record, **result.metrics.to_dict()}
+    out = {**record, **result.metrics.to_dict()}
+    if result.log.perturbations:
+        out["perturbations"] = result.log.perturbations
+    return out
 
 
 # --- sweep ------------------------------------------------------------------------------------
@@ -402,6 +411,7 @@ def run_sweep(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    seed: int | None = None,
 ) -> SweepResult:
     """Run every (value, strategy) point not yet in ``store``; return this sweep's records.
 
@@ -417,17 +427,28 @@ def run_sweep(
         cluster: a Dask scheduler address to send the runs to instead.
         progress: show a progress bar.
         run_fn: what runs a point (in this process only; for tests).
+        seed: the seed of the task's ``[perturbations]`` (None: the task's).
     """
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
-    from coop_qp.api import check_overrides
+    from coop_qp.api import check_overrides, with_seed
 
     check_overrides(scenario, duration=duration)
+    with_seed(scenario, seed)  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators, every_allocator=False)
     specs = [
         RunSpec(
-            data, str(path), field, float(v), s.controller, s.allocator, duration, limits, s.name
+            data,
+            str(path),
+            field,
+            float(v),
+            s.controller,
+            s.allocator,
+            duration,
+            limits,
+            s.name,
+            seed,
         )
         for v in values
         for s in strategies

@@ -96,6 +96,8 @@ def log_frames(log: RunLog, fps: float = DEFAULT_FPS) -> LogFrames:
         k in ex
         for k in ("contact_frame", "contact_normal_force", "contact_margin", "contact_points")
     )
+    push_force = ex.get("push_force_N")
+    push_point = ex.get("push_point_m")
     states = []
     previous = -1
     for tick in ticks:
@@ -119,12 +121,28 @@ def log_frames(log: RunLog, fps: float = DEFAULT_FPS) -> LogFrames:
                 )
                 if pads
                 else None,
+                push=_push(push_force, push_point, window),
             )
         )
         previous = int(tick)
     return LogFrames(
         fps=float(fps), ticks=ticks, times=np.asarray(log.t)[ticks], states=tuple(states)
     )
+
+
+def _push(
+    force: np.ndarray | None, point: np.ndarray | None, window: slice
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The strongest push since the last frame (a push shorter than a frame is not lost),
+    as (point [m], force [N]), world; None when none acts."""
+    if force is None or point is None:
+        return None
+    f = np.nan_to_num(np.asarray(force[window], dtype=float))
+    k = int(np.argmax(np.linalg.norm(f, axis=1)))
+    p = np.asarray(point[window][k], dtype=float)
+    if not np.all(np.isfinite(p)):
+        return None
+    return p, f[k]
 
 
 def scene_for_log(log: RunLog, style: SceneStyle | None = None) -> TeamScene:
@@ -141,7 +159,8 @@ def scene_for_log(log: RunLog, style: SceneStyle | None = None) -> TeamScene:
     pyramids = None
     if mu is not None and mu.shape[0] and "contact_frame" in log.extra:
         pyramids = [float(v) if np.isfinite(v) else None for v in mu[0]]
-    return TeamScene(arms, log.object_size, grasps, style, pyramids)
+    pushes = "push_force_N" in log.extra and "push_point_m" in log.extra
+    return TeamScene(arms, log.object_size, grasps, style, pyramids, pushes=pushes)
 
 
 def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

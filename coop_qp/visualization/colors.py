@@ -15,6 +15,7 @@ ARM_COLOUR = 0x8C939D  # steel grey
 FORCE_COLOUR = 0x1F5FFF  # blue: force applied by a hand on the object
 INTERNAL_COLOUR = 0xA020F0  # purple: internal (squeezing) part of that force
 REFERENCE_COLOUR = 0x303030  # near black: the scale arrow of the legend
+PUSH_COLOUR = 0xE02020  # red: a push of the world on the object ([perturbations] pushes)
 BACKGROUND_TOP = (1.0, 1.0, 1.0)
 BACKGROUND_BOTTOM = (0.86, 0.88, 0.91)
 

@@ -119,6 +119,7 @@ class LiveViewer:
     def _reset(self) -> None:
         self._previous: SceneFrame | None = None
         self._contacts: tuple[ContactView | None, ...] | None = None
+        self._push: tuple[np.ndarray, np.ndarray] | None = None
         self._pending: tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray] | None = None
         self._peak: list[np.ndarray] = []
         self._start: tuple[float, float] | None = None  # (t0 [s], wall0 [s])
@@ -205,6 +206,14 @@ class LiveViewer:
             ]
         self._contacts = views_from_arrays(frames, normal_forces, margins, points)
 
+    def on_push(self, point: np.ndarray, force: np.ndarray) -> None:
+        """The push on the object at the coming tick: ``point`` (3,) [m] world (NaN: none
+        acts), ``force`` (3,) [N] world axes (runs with ``[perturbations]`` pushes)."""
+        if self.scene is not None and self._start is None:
+            self.scene.show_push = True
+        p = np.asarray(point, dtype=float)
+        self._push = (p.copy(), np.array(force, dtype=float)) if np.all(np.isfinite(p)) else None
+
     def on_end(self, status: str) -> None:
         """Show the last tick (if not shown yet) and remember the run's status."""
         self.status = status
@@ -230,6 +239,7 @@ class LiveViewer:
             internal_forces=np.array(np.asarray(internal_wrenches)[:, :3], dtype=float),
             torque_ratio=tuple(p.copy() for p in self._peak),
             contacts=self._contacts,
+            push=self._push,
         )
         for p in self._peak:
             p[:] = 0.0

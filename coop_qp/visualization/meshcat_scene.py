@@ -88,6 +88,8 @@ class ViewState:
         torque_ratio: per arm, ``|tau| / tau_limit`` (n_i,) [-].
         desired_pose: (4, 4) desired object frame placement, or None.
         contacts: per arm, its pad's contacts (None for a weld); None: no pads drawn.
+        push: a push on the object: (point (3,) [m] world, force (3,) [N] world axes),
+            drawn as a red arrow ending at the point; None: no push now.
     """
 
     q: tuple[np.ndarray, ...]
@@ -97,6 +99,7 @@ class ViewState:
     torque_ratio: tuple[np.ndarray, ...]
     desired_pose: np.ndarray | None = None
     contacts: tuple[cv.ContactView | None, ...] | None = None
+    push: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,7 @@ class TeamScene:
         grasps: Sequence[pin.SE3 | npt.ArrayLike],
         style: SceneStyle | None = None,
         pyramid_friction: Sequence[float | None] | None = None,
+        pushes: bool = False,
     ) -> None:
         if len(grasps) != len(arms) or not arms:
             raise ValueError(f"need one grasp per arm, got {len(grasps)} for {len(arms)} arms.")
@@ -180,6 +184,7 @@ class TeamScene:
             g.homogeneous if isinstance(g, pin.SE3) else np.asarray(g, float) for g in grasps
         ]
         self.pyramid_friction = list(pyramid_friction or [None] * len(arms))
+        self.show_push = pushes  # draw the push arrow (runs with [perturbations] pushes)
         if len(self.pyramid_friction) != len(arms):
             raise ValueError(
                 f"need one pyramid_friction (or None) per arm, got {len(self.pyramid_friction)}."
@@ -233,6 +238,11 @@ class TeamScene:
         """Node of the applied (or internal) force arrow of arm ``arm``'s hand."""
         return f"{ROOT}/forces/{self.arm_names[arm]}/{'internal' if internal else 'applied'}"
 
+    @property
+    def push_path(self) -> str:
+        """Node of the arrow of the push on the object."""
+        return f"{ROOT}/push"
+
     # --- commands ------------------------------------------------------------------------
 
     def setup_commands(self, initial: ViewState) -> list[js.Json]:
@@ -249,6 +259,8 @@ class TeamScene:
         cmds += self._arm_objects()
         cmds += self._object_objects()
         cmds += self._arrow_objects()
+        if self.show_push:
+            cmds += self._arrow(self.push_path, colors.PUSH_COLOUR, 1.3, 13)
         cmds += self._contact_objects()
         cmds += self._legend_commands(initial.object_pose)
         cmds += self.camera_commands(initial.object_pose[:3, 3])
@@ -440,6 +452,14 @@ class TeamScene:
                 transforms[path] = arrow.group
                 transforms[f"{path}/shaft"] = arrow.shaft
                 transforms[f"{path}/head"] = arrow.head
+        if self.show_push:
+            point, force = (pose[:3, 3], np.zeros(3)) if state.push is None else state.push
+            tip = np.asarray(point, dtype=float)
+            f = np.asarray(force, dtype=float)
+            arrow = arrow_pose(tip - f / k, f, k, self.style.arrow)  # ends at the point
+            transforms[self.push_path] = arrow.group
+            transforms[f"{self.push_path}/shaft"] = arrow.shaft
+            transforms[f"{self.push_path}/head"] = arrow.head
         if state.contacts is not None:
             more, pad_colours = self._contact_transforms(state.contacts)
             transforms.update(more)

@@ -128,6 +128,11 @@ def _legend(log: RunLog, newtons_per_metre: float) -> str:
             f"friction pyramids (height f<sub>n</sub> / k): margin to the cone 0 (slipping) "
             f"to &ge; {SAFE_MARGIN:g}; dark dots: contact points, thin arrows their forces"
         )
+    if "push_force_N" in log.extra:
+        rows.append(
+            f'<span class="sw" style="background:{_css(colors.PUSH_COLOUR)}"></span>'
+            f"a push on the object ([perturbations] pushes), ending where it acts"
+        )
     rows.append('<span id="coop-qp-clock"></span>')
     return "<br>".join(rows)
 

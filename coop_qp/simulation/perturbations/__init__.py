@@ -21,7 +21,9 @@ from coop_qp.simulation.perturbations.loop import PerturbedLoop
 from coop_qp.simulation.perturbations.seeds import RandomStreams
 
 
-def perturb_belief(scenario: Scenario, streams: RandomStreams) -> tuple[Scenario, dict[str, Any] | None]:
+def perturb_belief(
+    scenario: Scenario, streams: RandomStreams
+) -> tuple[Scenario, dict[str, Any] | None]:
     """The scenario with the controllers' belief drawn around its own (``[belief]`` or the
     truth) when ``[perturbations]`` asks for belief errors, and the drawn values (None when
     it asks for none)."""

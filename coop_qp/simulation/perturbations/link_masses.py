@@ -38,12 +38,13 @@ class LinkMassScaling:
 
     @classmethod
     def draw(cls, scene: Scene, std: float, rng: np.random.Generator) -> LinkMassScaling:
-        """One factor per arm body with a positive mass, in body order."""
+        """One factor per moving arm body with a positive mass, in body order."""
         m = scene.model
         names = []
         for b in range(m.nbody):
             name = m.body(b).name
-            if any(name.startswith(p) for p in scene.prefixes) and m.body_mass[b] > 0:
+            moving = m.body_weldid[b] != 0  # not welded to the world (a base link)
+            if any(name.startswith(p) for p in scene.prefixes) and moving and m.body_mass[b] > 0:
                 names.append(name)
         factors = np.array([relative_factor(rng, std) for _ in names])
         return cls(tuple(names), factors)

@@ -140,6 +140,14 @@ class PerturbedLoop:
         force = self.scene.data.actuator_force
         self.applied[k] = np.concatenate([force[ids] for ids in self.scene.arm_actuators])
 
+    def notify(self, observer: object, k: int) -> None:
+        """Give an observer with ``on_push(point, force)`` the push of step ``k`` (point [m]
+        world, NaN when none acts; force [N] world axes), before its ``on_tick``."""
+        on_push = getattr(observer, "on_push", None)
+        if on_push is None or not self.pushes.active:
+            return
+        on_push(self.push_arrays[PUSH_POINT][k], self.push_arrays[PUSH_FORCE][k])
+
     # -- the record ---------------------------------------------------------------------
 
     def arrays(self, done: int) -> dict[str, np.ndarray]:

@@ -51,7 +51,9 @@ class JointSensor:
 
     @property
     def active(self) -> bool:
-        return bool(self.position_noise or self.velocity_noise or self.resolution or self.difference)
+        return bool(
+            self.position_noise or self.velocity_noise or self.resolution or self.difference
+        )
 
     def read(
         self, q: Sequence[np.ndarray], qd: Sequence[np.ndarray]
