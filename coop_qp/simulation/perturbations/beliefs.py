@@ -10,7 +10,9 @@ Model (every draw from the ``belief`` stream, :mod:`~coop_qp.simulation.perturba
   that mass and shape, as ``[belief]`` does for an unset inertia), then each principal moment
   times ``(1 + s_I e)`` in the nominal principal axes, redrawn until the moments satisfy the
   strict triangle inequality (the pseudo-inertia is then positive definite: a rigid body has
-  them).
+  them). The redraws narrow the spread of a body near the inequality's bound: for the flat
+  2 kg box of the shipped tasks (0.2 x 0.3 x 0.15 m) a 10 % error keeps its std (under 1 %
+  redrawn), a 20 % one draws the largest moment with a std of about 18 %.
 
 The nominal belief is the task's ``[belief]`` (the truth where the task gives none); a model
 error of zero keeps that field exactly.
