@@ -174,9 +174,30 @@ class Perturbations:
 
     @property
     def active(self) -> bool:
-        """Whether any model is on (the seed alone changes nothing)."""
-        ideal = Perturbations(seed=self.seed, torque_ripple_cycles=self.torque_ripple_cycles)
-        return self != ideal
+        """Whether any model is on (the seed, a control period of 1 and the ripple's period
+        alone change nothing)."""
+        amounts = (
+            self.object_mass_error,
+            self.object_com_error_m,
+            self.object_inertia_error,
+            self.link_mass_error,
+            self.joint_position_noise,
+            self.joint_velocity_noise,
+            self.encoder_resolution,
+            self.wrench_force_noise,
+            self.wrench_torque_noise,
+            self.latency_ticks,
+            self.jitter_ticks,
+            self.torque_bandwidth_hz,
+            self.torque_noise,
+            self.torque_ripple,
+        )
+        return bool(
+            any(a > 0 for a in amounts)
+            or self.period > 1
+            or self.velocity_from is VelocitySource.DIFFERENCE
+            or self.pushes
+        )
 
     @property
     def period(self) -> int:
