@@ -197,8 +197,9 @@ def run(
             its ``seed``, else 0); a run is reproduced exactly from (task, strategy, seed).
 
     Raises:
-        OptionError: a bad ``controller``, ``allocator``, ``duration`` or ``seed`` (see
-            :func:`check_overrides`), before anything is simulated.
+        OptionError: a bad ``controller``, ``allocator``, ``duration`` (see
+            :func:`check_overrides`) or ``seed`` (:func:`with_seed`), before anything is
+            simulated.
         ScenarioError: the task file is invalid or cannot be assembled.
 
     Returns:

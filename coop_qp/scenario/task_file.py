@@ -153,7 +153,13 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated task file."""
+    """A validated task file.
+
+    ``perturbations`` is its ``[perturbations]`` table (:mod:`coop_qp.scenario.perturbations`;
+    default: none, the ideal run); ``dataclasses.replace(scenario, perturbations=
+    scenario.perturbations.with_seed(k))`` (what ``coop_qp.run(..., seed=k)`` does) changes
+    only its seed.
+    """
 
     name: str
     description: str
