@@ -12,6 +12,7 @@ Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, re
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from collections.abc import Callable, Sequence
@@ -24,6 +25,7 @@ import numpy as np
 from coop_qp.allocators.registry import allocator_entry, allocator_registry
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
+from coop_qp.scenario.perturbations import Perturbations
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
@@ -206,14 +208,35 @@ def expand_field(data: dict[str, Any], field: str, path: str | Path) -> list[str
     return out
 
 
+def with_perturbation_default(data: dict[str, Any], field: str) -> dict[str, Any]:
+    """The task, with a numeric ``perturbations.NAME`` field it leaves out set to its default
+    (zero: the model off), so that any task's perturbations can be swept from the ideal run;
+    the task itself otherwise (not copied)."""
+    parts = field.split(".")
+    if len(parts) != 2 or parts[0] != "perturbations":
+        return data
+    table = data.get("perturbations", {})
+    if not isinstance(table, dict) or parts[1] in table:
+        return data
+    defaults = {
+        f.name: f.default
+        for f in dataclasses.fields(Perturbations)
+        if isinstance(f.default, int | float) and not isinstance(f.default, bool)
+    }
+    if parts[1] not in defaults:
+        return data
+    return {**data, "perturbations": {**table, parts[1]: defaults[parts[1]]}}
+
+
 def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
     """Raise unless ``field`` (dotted; ``*`` for every entry of a list) names numbers of the
-    task.
+    task (a numeric ``perturbations.NAME`` the task leaves out counts, at its default).
 
     Raises:
         ScenarioError: the field does not exist, an index is out of range, or it names a
             table, a list or a string; the message names the field and what is there.
     """
+    data = with_perturbation_default(data, field)
     concrete = expand_field(data, field, path)
     if concrete != [field]:
         for one in concrete:
@@ -270,6 +293,7 @@ def override(data: dict[str, Any], field: str, value: float, path: str | Path) -
     """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass``,
     ``robots.0.base.xyz.2``, or ``robots.*.grasp.friction`` for every arm) set to ``value``;
     an integer field stays an integer when the value is whole."""
+    data = with_perturbation_default(data, field)
     check_field(data, field, path)
     out = copy.deepcopy(data)
     for one in expand_field(data, field, path):

@@ -39,3 +39,22 @@ def test_run_seed_reaches_the_json(tmp_path):
     p = json.loads(out.read_text())["perturbations"]
     assert p["seed"] == 8 and p["params"]["seed"] == 8
     assert p["drawn"]["belief"]["mass"] != 2.0
+
+
+def test_sweep_varies_a_perturbation_the_task_leaves_out():
+    """A numeric perturbations.NAME that a task does not set can be swept (from its default,
+    zero); a non-numeric or unknown one is refused, naming the field."""
+    from coop_qp.exceptions import ScenarioError
+    from coop_qp.studies.sweep import check_field, load_task_data, override
+
+    path, data = load_task_data("two_panda_box")
+    check_field(data, "perturbations.latency_ticks", path)
+    out = override(data, "perturbations.torque_bandwidth_hz", 50.0, path)
+    assert out["perturbations"] == {"torque_bandwidth_hz": 50.0}
+    assert "perturbations" not in data
+    assert override(data, "perturbations.latency_ticks", 3.0, path)["perturbations"] == {
+        "latency_ticks": 3
+    }
+    for bad in ("perturbations.velocity_from", "perturbations.latncy_ticks"):
+        with pytest.raises(ScenarioError, match="field 'perturbations': no such field to sweep"):
+            check_field(data, bad, path)
