@@ -160,7 +160,8 @@ class PerturbedLoop:
         """What world the run was measured in: the parameters, the seed and the drawn values.
 
         Args:
-            belief: the drawn belief (:func:`coop_qp.simulation.perturbations.draws`), if any.
+            belief: the drawn belief (:func:`coop_qp.simulation.perturbations.perturb_belief`),
+                if any.
         """
         delays = np.array(self.channel.delays, dtype=float)
         drawn: dict[str, Any] = {}
