@@ -115,6 +115,12 @@ class AdaptiveParams(NullSpacePosture, PassiveCompensation):
     )
 
     def __post_init__(self) -> None:
+        if not 1e-3 <= self.gamma_length <= 1e3:
+            raise ValueError(
+                f"gamma_length = {self.gamma_length} m must lie between 1e-3 and 1e3 m: it is "
+                "the object's length scale in the adaptation metric, whose inertia terms go as "
+                "l^4 (beyond, the metric is singular in floating point)."
+            )
         if self.kf_p >= 1.0:
             raise ValueError(
                 f"kf_p = {self.kf_p} must be below 1: the wrist wrenches are one tick old, and "

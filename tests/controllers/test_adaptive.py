@@ -171,6 +171,8 @@ def test_parameters_are_checked() -> None:
         "task.toml: field 'controller': kf_p = 1.5 must be below 1: the wrist wrenches are one "
         "tick old, and a proportional gain of 1 or more makes the internal-force loop oscillate."
     )
+    with pytest.raises(ScenarioError, match="gamma_length = 1e[+]300 m must lie between"):
+        from_table(AdaptiveParams, {"gamma_length": 1e300}, "task.toml", "controller.")
     with pytest.raises(ScenarioError) as bad_split:
         from_table(AdaptiveParams, {"internal_split": "moore_penrose"}, "task.toml", "controller.")
     assert str(bad_split.value) == (
