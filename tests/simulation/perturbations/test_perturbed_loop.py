@@ -180,3 +180,34 @@ def test_every_strategy_of_a_comparison_sees_the_same_draws(tmp_path):
     result = compare(path, allocators=["alpha", "equal"], duration=0.05, seed=12)
     drawn = [r["perturbations"]["drawn"] for r in result.rows]
     assert drawn[0] == drawn[1] and all(r["perturbations"]["seed"] == 12 for r in result.rows)
+
+
+class _Window:
+    def __init__(self) -> None:
+        self.sent: list[dict] = []
+
+    def send(self, command) -> None:  # type: ignore[no-untyped-def]
+        self.sent.append(command.lower())
+
+
+class _Visualizer:
+    def __init__(self) -> None:
+        self.window = _Window()
+
+    def url(self) -> str:
+        return "http://127.0.0.1:7000/static/"
+
+
+def test_live_viewer_draws_the_push(tmp_path):
+    """The live viewer of a run with a push builds the push arrow and moves it while the push
+    acts (the runner hands it the push before each tick)."""
+    from coop_qp.visualization import LiveViewer
+
+    viewer = LiveViewer(_Visualizer(), realtime_factor=None, max_rate=1000.0)
+    coop_qp.run(_task(tmp_path, WORLD)[0], duration=0.16, observers=[viewer])
+    sent = viewer.visualizer.window.sent
+    push = viewer.scene.push_path
+    assert any(c["type"] == "set_object" and c["path"] == f"{push}/shaft" for c in sent)
+    moved = [c for c in sent if c["type"] == "set_transform" and c["path"] == f"{push}/shaft"]
+    lengths = {round(float(np.asarray(c["matrix"]).reshape(4, 4).T[1, 1]), 6) for c in moved}
+    assert len(lengths) >= 2  # no push (a point) and the 8 N push
