@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from coop_qp.api import check_overrides
+from coop_qp.api import check_overrides, with_seed
 from coop_qp.arguments import instance_arg, path_arg
 from coop_qp.bounds import MAX_VALUES, check_count
 from coop_qp.exceptions import SweepSpecError
@@ -188,6 +188,7 @@ def stress(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    seed: int | None = None,
 ) -> StressResult:
     """Find, per strategy, the hardest value of ``field`` in [lo, hi] at which a run is ok.
 
@@ -208,6 +209,8 @@ def stress(
         cluster: a Dask scheduler address (``tcp://...``) to run on instead.
         progress: show a progress bar with the time left.
         run_fn: what runs a point (must be picklable for a pool or a cluster; for tests).
+        seed: the seed of the task's ``[perturbations]`` (None: the task's); every strategy
+            and every point sees the same draws.
 
     Raises:
         ScenarioError: the field is not a number of the task.
@@ -246,6 +249,7 @@ def stress(
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
     check_overrides(scenario, duration=duration)
+    with_seed(scenario, seed)  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators)
     searches = {s.name: _Search(s) for s in strategies}
     runs: list[dict[str, Any]] = []
@@ -284,6 +288,7 @@ def stress(
                     duration,
                     limits,
                     search.strategy.name,
+                    seed,
                 )
                 specs[spec.key] = (search.strategy.name, s)
                 search.waiting += 1

@@ -12,6 +12,7 @@ Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, re
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from coop_qp.arguments import instance_arg, numbers_arg, path_arg
 from coop_qp.bounds import MAX_VALUES
 from coop_qp.controllers.registry import controller_entry
 from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
+from coop_qp.scenario.perturbations import Perturbations
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario, read_task_data
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
@@ -237,14 +239,35 @@ def expand_field(data: dict[str, Any], field: str, path: str | Path) -> list[str
     return out
 
 
+def with_perturbation_default(data: dict[str, Any], field: str) -> dict[str, Any]:
+    """The task, with a numeric ``perturbations.NAME`` field it leaves out set to its default
+    (zero: the model off), so that any task's perturbations can be swept from the ideal run;
+    the task itself otherwise (not copied)."""
+    parts = field.split(".")
+    if len(parts) != 2 or parts[0] != "perturbations":
+        return data
+    table = data.get("perturbations", {})
+    if not isinstance(table, dict) or parts[1] in table:
+        return data
+    defaults = {
+        f.name: f.default
+        for f in dataclasses.fields(Perturbations)
+        if isinstance(f.default, int | float) and not isinstance(f.default, bool)
+    }
+    if parts[1] not in defaults:
+        return data
+    return {**data, "perturbations": {**table, parts[1]: defaults[parts[1]]}}
+
+
 def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
     """Raise unless ``field`` (dotted; ``*`` for every entry of a list) names numbers of the
-    task.
+    task (a numeric ``perturbations.NAME`` the task leaves out counts, at its default).
 
     Raises:
         ScenarioError: the field does not exist, an index is out of range, or it names a
             table, a list or a string; the message names the field and what is there.
     """
+    data = with_perturbation_default(data, field)
     concrete = expand_field(data, field, path)
     if concrete != [field]:
         for one in concrete:
@@ -301,6 +324,7 @@ def override(data: dict[str, Any], field: str, value: float, path: str | Path) -
     """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass``,
     ``robots.0.base.xyz.2``, or ``robots.*.grasp.friction`` for every arm) set to ``value``;
     an integer field stays an integer when the value is whole."""
+    data = with_perturbation_default(data, field)
     check_field(data, field, path)
     out = copy.deepcopy(data)
     for one in expand_field(data, field, path):
@@ -336,6 +360,8 @@ class RunSpec:
         duration: override of the task's duration [s] (None: the task's).
         limits: thresholds of the status (None: the task's ``[limits]``).
         strategy: the strategy's name, recorded with the run.
+        seed: the seed of the task's ``[perturbations]`` (None: the task's); part of the
+            key (only when given, so that the keys of runs without one are unchanged).
     """
 
     task_data: dict[str, Any]
@@ -347,6 +373,7 @@ class RunSpec:
     duration: float | None = None
     limits: StatusLimits | None = None
     strategy: str = ""
+    seed: int | None = None
 
     @property
     def task_hash(self) -> str:
@@ -358,6 +385,8 @@ class RunSpec:
             "duration": self.duration,
             "limits": self.limits.to_dict() if self.limits else None,
         }
+        if self.seed is not None:
+            settings["seed"] = self.seed
         return run_key(
             self.task_hash, self.field, self.value, self.controller, self.allocator, settings
         )
@@ -392,6 +421,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             allocator=spec.allocator,
             duration=spec.duration,
             limits=spec.limits,
+            seed=spec.seed,
         )
     except CoopQPError as exc:
         return {
@@ -401,7 +431,10 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             "status": RunStatus.INVALID.value,
             "status_detail": str(exc),
         }
-    return {**record, **result.metrics.to_dict()}
+    out = {**record, **result.metrics.to_dict()}
+    if result.log.perturbations:
+        out["perturbations"] = result.log.perturbations
+    return out
 
 
 # --- sweep ------------------------------------------------------------------------------------
@@ -451,6 +484,7 @@ def run_sweep(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    seed: int | None = None,
 ) -> SweepResult:
     """Run every (value, strategy) point not yet in ``store``; return this sweep's records.
 
@@ -466,6 +500,7 @@ def run_sweep(
         cluster: a Dask scheduler address to send the runs to instead.
         progress: show a progress bar.
         run_fn: what runs a point (in this process only; for tests).
+        seed: the seed of the task's ``[perturbations]`` (None: the task's).
     """
     field = instance_arg(field, str, "field", "a dotted field name (a str)")
     values = parse_values(values) if isinstance(values, str) else numbers_arg(values, "values")
@@ -473,13 +508,23 @@ def run_sweep(
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
-    from coop_qp.api import check_overrides
+    from coop_qp.api import check_overrides, with_seed
 
     check_overrides(scenario, duration=duration)
+    with_seed(scenario, seed)  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators, every_allocator=False)
     specs = [
         RunSpec(
-            data, str(path), field, float(v), s.controller, s.allocator, duration, limits, s.name
+            data,
+            str(path),
+            field,
+            float(v),
+            s.controller,
+            s.allocator,
+            duration,
+            limits,
+            s.name,
+            seed,
         )
         for v in values
         for s in strategies
