@@ -12,7 +12,8 @@ import math
 
 from coop_qp.exceptions import OptionError
 
-MAX_VALUES = 100_000  # points of a sweep or a stress grid
+MAX_VALUES = 100_000  # points of a sweep or a stress grid; runs of a campaign
+MAX_TRIALS = 100_000  # trials per strategy of a campaign
 MAX_STATES = 10_000  # random states of ``coop-qp robots --check``
 MAX_TICKS = 1_000_000  # ticks of a run (the log is pre-allocated, about 1 kB a tick)
 MAX_TICK_S = 1.0  # [s] longest mean step of a run log's times (a replay has 30 frames a second)

@@ -8,6 +8,9 @@ coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRE
 coop-qp stress TASK --vary FIELD=LO:HI [--direction up|down] [--tol T | --grid N]
                [--allocators a,b] [--controllers c,d] [--workers N] [--cluster ADDRESS]
                [--json PATH] [--plot DIR] [--out STORE.jsonl]
+coop-qp campaign TASK --trials N [--seed S] [--allocators a,b] [--controllers c,d]
+                 [--workers N | --cluster ADDRESS] [--out RUNS.jsonl] [--json PATH|-]
+                 [--plot DIR] [--html REPORT.html]
 coop-qp replay RUN.npz --html OUT.html
 coop-qp robots [--check FILE] | tasks
 coop-qp --version
@@ -233,8 +236,16 @@ def _check_outputs(args: argparse.Namespace) -> None:
         check_output_path(args.plot, "--plot", folder=True)
     if getattr(args, "out", None) is not None:
         check_output_path(args.out, "--out")
+    html_path = getattr(args, "html", None)
+    if html_path is not None:
+        check_output_path(html_path, "--html")
     check_distinct(
-        {"--out": getattr(args, "out", None), "--json": json_path}, _task_input(args.task)
+        {
+            "--out": getattr(args, "out", None),
+            "--json": None if json_path == "-" else json_path,
+            "--html": html_path,
+        },
+        _task_input(args.task),
     )
 
 
@@ -390,6 +401,59 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             say(f"plot written to {path}", out)
     failed = _all_invalid(result.runs)
     return EXIT_OK if failed is None else failed
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from coop_qp.studies.campaign import campaign, check_trials
+    from coop_qp.studies.sweep import split_names
+
+    check_trials(args.trials, what="--trials")
+    args.out = args.out or str(Path("campaigns") / f"{Path(args.task).stem}.jsonl")
+    _check_outputs(args)
+    store = args.out
+    out = sys.stderr if args.json == "-" else sys.stdout
+    try:
+        result = campaign(
+            args.task,
+            args.trials,
+            store,
+            seed=args.seed,
+            controllers=split_names(args.controllers),
+            allocators=split_names(args.allocators),
+            duration=args.duration,
+            limits=_limits(args),
+            workers=args.workers,
+            cluster=args.cluster,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        return _interrupted(store)
+    say(f"{result.new} runs done, {result.cached} already in {store}", out)
+    say(result.table(), out)
+    if args.json:
+        _write_json(args.json, result.to_dict(), out)
+    if args.plot:
+        from coop_qp.plotting import campaign_figures, write_figures
+
+        for path in write_figures(campaign_figures(result), Path(args.plot)):
+            say(f"plot written to {path}", out)
+    if args.html:
+        from coop_qp.visualization.campaign_report import write_campaign_report
+
+        path = write_campaign_report(result, args.html)
+        say(f"report written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)", out)
+    runs = [r for rows in result.records.values() for r in rows]
+    failed = _all_invalid(runs)
+    return EXIT_OK if failed is None else failed
+
+
+def _trials(text: str) -> int:
+    from coop_qp.bounds import MAX_TRIALS, check_count
+
+    try:
+        return check_count("--trials", float(text), 1, MAX_TRIALS)
+    except (ValueError, CoopQPError) as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--trials: ")) from None
 
 
 def _workers(text: str) -> int:
@@ -595,6 +659,46 @@ def build_parser() -> argparse.ArgumentParser:
         _add_seed_option(p)
         p.add_argument("-q", "--quiet", action="store_true")
         p.set_defaults(func=_cmd_sweep if name == "sweep" else _cmd_stress)
+
+    p = sub.add_parser(
+        "campaign",
+        help="many paired trials of every strategy on a perturbed task, with statistics",
+        description="Trial k of every strategy uses the seed S + k of the task's "
+        "[perturbations] (S: --seed, else the task's seed): every strategy meets the same "
+        "worlds. Per strategy: the success rate with its Wilson 95%% interval, the statuses, "
+        "median / p90 / worst of the metrics; per pair: the trials each won alone (exact "
+        "McNemar test) and the median paired difference of the peak torque ratio. Every run "
+        "goes to a JSON-lines store: rerun the same command to resume.",
+    )
+    p.add_argument("task", help="task name in tasks/ or a path")
+    p.add_argument("--trials", type=_trials, required=True, metavar="N", help="trials per strategy")
+    p.add_argument(
+        "--allocators", help="comma-separated allocators (default: every registered one)"
+    )
+    p.add_argument("--controllers", help="comma-separated controllers (default: the task's)")
+    p.add_argument("--duration", type=float, help="override the task's duration [s]")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=_workers, default=None, help="worker processes (default: all cores)"
+    )
+    where.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help='a Dask scheduler (tcp://host:8786) to run on; pip install "coop_qp[cluster]"',
+    )
+    p.add_argument("--out", help="JSON-lines store; rerun to resume (default campaigns/TASK.jsonl)")
+    p.add_argument("--json", help="write the statistics to this JSON file ('-': stdout)")
+    p.add_argument("--plot", help="write the campaign figures (PNG) into this folder")
+    p.add_argument("--html", metavar="REPORT.html", help="write a self-contained report page")
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        metavar="S",
+        help="base seed: trial k uses S + k (default: the task's [perturbations] seed, else 0)",
+    )
+    _add_limit_options(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_campaign)
 
     p = sub.add_parser("replay", help="write the HTML replay of a saved run")
     p.add_argument("run", help="a run log saved with 'coop-qp run --save'")

@@ -514,3 +514,118 @@ def stress_figures(result: Any) -> dict[str, Figure]:
     fig.suptitle(f"{result.task}: stress along {result.field}", fontsize=12)
     fig.tight_layout()
     return {f"{_file_name(result.task)}_stress_{_file_name(result.field)}": fig}
+
+
+def plot_campaign(result: Any, directory: str | Path | None = None) -> list[Figure]:
+    """The figures of :func:`campaign_figures`, written as PNGs into ``directory`` if given.
+
+    Args:
+        result: a :class:`~coop_qp.studies.campaign.CampaignResult`.
+        directory: where to write (created if needed); None writes nothing.
+    """
+    figures = campaign_figures(result)
+    if directory is not None:
+        write_figures(figures, directory)
+    return list(figures.values())
+
+
+def _ecdf(ax: Any, values: list[float], colour: str, label: str) -> None:
+    """The empirical CDF of ``values``: the fraction of trials at or below each value."""
+    x = np.sort(np.asarray(values, dtype=float))
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return
+    y = np.arange(1, x.size + 1) / x.size
+    ax.step(np.r_[x[0], x], np.r_[0.0, y], where="post", color=colour, lw=1.5, label=label)
+
+
+def campaign_figures(result: Any) -> dict[str, Figure]:
+    """The figures of ``coop-qp campaign --plot`` by file name.
+
+    ``<task>_campaign_success.png``: each strategy's success rate (status ``ok``) with its
+    Wilson 95 % interval; ``<task>_campaign_ecdf.png``: the empirical CDFs over the trials of
+    the peak commanded ``|tau|/limit`` and of the largest object position error (a curve to
+    the left is better; the height at a value is the fraction of trials at or below it);
+    ``<task>_campaign_wins.png``: for every two strategies, the paired trials (same seed) in
+    which the row's strategy stayed ok and the column's did not.
+
+    Args:
+        result: a :class:`~coop_qp.studies.campaign.CampaignResult`.
+    """
+    task = _file_name(result.task)
+    names = [s.strategy for s in result.summaries]
+    colours = {name: f"C{k % 10}" for k, name in enumerate(names)}
+    figures: dict[str, Figure] = {}
+    title = f"{result.task}: {result.trials} paired trials per strategy"
+
+    fig = _figure(max(5.0, 1.2 * len(names) + 2.5), 4.0)
+    ax = fig.subplots(1, 1)
+    k = np.arange(len(names))
+    rate = np.array([s.success_rate for s in result.summaries])
+    low = np.array([s.interval.low for s in result.summaries])
+    high = np.array([s.interval.high for s in result.summaries])
+    ax.bar(k, rate, color=[colours[n] for n in names], alpha=0.6)
+    ax.errorbar(k, rate, yerr=[rate - low, high - rate], fmt="none", ecolor="k", capsize=6)
+    for x, s in zip(k, result.summaries, strict=True):
+        ax.text(x, 1.02, f"{s.successes}/{s.trials}", ha="center", fontsize=9)
+    ax.set_xticks(k, names, rotation=20 if len(names) > 4 else 0)
+    ax.set_ylim(0.0, 1.1)
+    ax.set_ylabel("success rate (status ok)")
+    ax.set_title("bars: rate; whiskers: Wilson 95 % interval", fontsize=10, loc="left")
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(title, fontsize=12)
+    fig.tight_layout()
+    figures[f"{task}_campaign_success"] = fig
+
+    fig = _figure(10, 4.0)
+    axes = fig.subplots(1, 2)
+    for name in names:
+        rows = result.records[name]
+        peak = [r["peak_torque_ratio"] for r in rows if _is_number(r.get("peak_torque_ratio"))]
+        pos = [
+            r["position_error_max_m"] * 1e3
+            for r in rows
+            if _is_number(r.get("position_error_max_m"))
+        ]
+        _ecdf(axes[0], peak, colours[name], name)
+        _ecdf(axes[1], pos, colours[name], name)
+    from matplotlib.ticker import MaxNLocator
+
+    axes[0].xaxis.set_major_locator(MaxNLocator(6))
+    axes[0].set_xlabel("peak commanded |tau| / limit of the run")
+    axes[1].set_xlabel("largest object position error of the run [mm]")
+    for ax in axes:
+        ax.set_ylabel("fraction of trials")
+        ax.set_ylim(0.0, 1.02)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"{title}: distributions (left is better)", fontsize=12)
+    fig.tight_layout()
+    figures[f"{task}_campaign_ecdf"] = fig
+
+    if len(names) > 1:
+        wins = np.zeros((len(names), len(names)), dtype=int)
+        index = {n: i for i, n in enumerate(names)}
+        for p in result.pairs:
+            wins[index[p.a], index[p.b]] = p.only_a
+            wins[index[p.b], index[p.a]] = p.only_b
+        fig = _figure(max(4.5, 0.9 * len(names) + 3.0), max(3.5, 0.8 * len(names) + 2.0))
+        ax = fig.subplots(1, 1)
+        image = ax.imshow(wins, cmap="Greens", vmin=0, vmax=max(1, int(wins.max())))
+        for i in range(len(names)):
+            for j in range(len(names)):
+                text = "" if i == j else str(wins[i, j])
+                ax.text(j, i, text, ha="center", va="center", fontsize=10)
+        ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+        ax.set_yticks(range(len(names)), names)
+        ax.set_xlabel("... and this one failed")
+        ax.set_ylabel("trials this one kept ok ...")
+        fig.colorbar(image, ax=ax, label="paired trials won alone")
+        fig.suptitle(f"{result.task}: paired wins (same seed)", fontsize=12)
+        fig.tight_layout()
+        figures[f"{task}_campaign_wins"] = fig
+    return figures
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x)

@@ -413,6 +413,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         "strategy": spec.strategy,
         "requested_controller": spec.controller,
         "requested_allocator": spec.allocator,
+        "seed": spec.seed,
     }
     try:
         result = run(

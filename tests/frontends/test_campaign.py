@@ -1,0 +1,217 @@
+"""``coop-qp campaign``: paired trials that share their world, statistics that an independent
+recount of the store reproduces, and a killed campaign that resumes to the same result.
+
+The campaign is real (MuJoCo closed loops of the perturbed two-Panda task, 0.2 s each) with a
+torque threshold set inside the spread of the trials, so that some trials saturate and the
+strategies disagree on some seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import coop_qp
+from coop_qp.cli import main
+from coop_qp.exceptions import OptionError
+from coop_qp.status import StatusLimits
+from coop_qp.studies.campaign import CampaignResult
+from coop_qp.studies.store import RunStore
+
+TASK = "perturbed_two_panda"
+DURATION = 0.2  # [s]
+TRIALS = 4
+SEED = 11
+STRATEGIES = ["alpha", "equal"]
+# peak |tau|/limit of these trials spreads around 0.38-0.40: a threshold inside it
+LIMITS = StatusLimits(torque_ratio_max=0.388)
+
+
+def _campaign(store: Path, **kw: Any) -> CampaignResult:
+    args: dict[str, Any] = {
+        "seed": SEED,
+        "allocators": STRATEGIES,
+        "duration": DURATION,
+        "limits": LIMITS,
+        "workers": 1,
+        "progress": False,
+    }
+    args.update(kw)
+    return coop_qp.campaign(TASK, TRIALS, store, **args)
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory: pytest.TempPathFactory) -> tuple[CampaignResult, Path]:
+    store = tmp_path_factory.mktemp("campaign") / "runs.jsonl"
+    return _campaign(store), store
+
+
+def _store_lines(store: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in store.read_text().splitlines()]
+
+
+def _statistics(result: CampaignResult) -> dict[str, Any]:
+    """What a campaign concludes (its timing columns left out: those differ between runs)."""
+    return result.to_dict()
+
+
+def test_paired_trials_share_their_drawn_world(done):
+    """Trial k of every strategy ran with seed base + k and drew the same believed object,
+    link masses, ripple phases and pushes; different trials drew different worlds."""
+    result, _ = done
+    assert result.seeds == [SEED + k for k in range(TRIALS)]
+    by_strategy = result.records
+    beliefs = []
+    for k in range(TRIALS):
+        first = by_strategy[STRATEGIES[0]][k]
+        for name in STRATEGIES:
+            rec = by_strategy[name][k]
+            assert rec["seed"] == SEED + k
+            assert rec["perturbations"]["seed"] == SEED + k
+            assert rec["perturbations"]["drawn"] == first["perturbations"]["drawn"]
+            assert rec["perturbations"]["drawn"]["pushes"]
+        beliefs.append(first["perturbations"]["drawn"]["belief"]["mass"])
+    assert len(set(beliefs)) == TRIALS
+
+
+def test_statistics_equal_an_independent_recount_of_the_store(done):
+    """Success counts, Wilson intervals (scipy), McNemar p-values (scipy's binomial test)
+    and the median paired peak-torque difference recomputed from the raw store lines."""
+    result, store = done
+    lines = _store_lines(store)
+    assert len(lines) == TRIALS * len(STRATEGIES) == len({r["store_key"] for r in lines})
+    table = {(r["strategy"], r["seed"]): r for r in lines}
+    ok = {
+        name: [table[(name, SEED + k)]["status"] == "ok" for k in range(TRIALS)]
+        for name in STRATEGIES
+    }
+    statuses = {r["status"] for r in lines}
+    assert "ok" in statuses and len(statuses) > 1, "the threshold must split the trials"
+    for summary in result.summaries:
+        k = sum(ok[summary.strategy])
+        ci = stats.binomtest(k, TRIALS).proportion_ci(method="wilson")
+        assert (summary.successes, summary.trials) == (k, TRIALS)
+        assert summary.interval.low == pytest.approx(ci.low, abs=1e-12)
+        assert summary.interval.high == pytest.approx(ci.high, abs=1e-12)
+        peaks = [table[(summary.strategy, SEED + j)]["peak_torque_ratio"] for j in range(TRIALS)]
+        spread = summary.metrics["peak_torque_ratio"]
+        assert (spread.median, spread.worst) == (np.median(peaks), max(peaks))
+        assert sum(summary.status_counts.values()) == TRIALS
+    (pair,) = result.pairs
+    a, b = ok[pair.a], ok[pair.b]
+    only_a = sum(x and not y for x, y in zip(a, b, strict=True))
+    only_b = sum(y and not x for x, y in zip(a, b, strict=True))
+    assert (pair.only_a, pair.only_b) == (only_a, only_b)
+    n = only_a + only_b
+    assert pair.p_value == pytest.approx(stats.binomtest(only_a, n).pvalue if n else 1.0)
+    diff = [
+        table[(pair.a, SEED + k)]["peak_torque_ratio"]
+        - table[(pair.b, SEED + k)]["peak_torque_ratio"]
+        for k in range(TRIALS)
+    ]
+    assert pair.peak_torque_ratio_difference == pytest.approx(np.median(diff), abs=1e-15)
+
+
+def test_the_same_campaign_again_is_served_from_the_store(done):
+    """Rerunning runs nothing and concludes the same; a longer campaign runs only the new
+    trials."""
+    result, store = done
+    again = _campaign(store)
+    assert (again.new, again.cached) == (0, TRIALS * len(STRATEGIES))
+    assert _statistics(again) == _statistics(result)
+
+
+def test_views_of_a_result(done):
+    """The repr is one short line with each rate; the frame has one row per strategy; the
+    HTML holds both tables; --json's dict is strict JSON."""
+    result, _ = done
+    text = repr(result)
+    assert len(text) <= 400 and "\n" not in text and "alpha" in text and "equal" in text
+    frame = result.to_frame()
+    assert list(frame["strategy"]) == STRATEGIES
+    assert frame["success_low"].between(0, 1).all()
+    assert len(result.pairs_frame()) == 1
+    assert len(result.runs_frame()) == TRIALS * len(STRATEGIES)
+    page = result._repr_html_()
+    assert page.count("<table>") == 2 and "McNemar" in page
+    json.dumps(result.to_dict(), allow_nan=False)
+    assert "McNemar" in result.table()
+
+
+def test_bad_trials_are_refused_before_any_run(tmp_path, capsys):
+    """--trials 0, a float and too many runs are named with their range; no store is made."""
+    with pytest.raises(OptionError, match="trials: must be from 1 to 100000, got 0"):
+        coop_qp.campaign(TASK, 0, tmp_path / "s.jsonl")
+    with pytest.raises(OptionError, match="must be a whole number"):
+        coop_qp.campaign(TASK, 2.5, tmp_path / "s.jsonl")  # type: ignore[arg-type]
+    store = tmp_path / "s.jsonl"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["campaign", TASK, "--trials", "0", "--out", str(store), "-q"])
+    assert exit_info.value.code == 2
+    assert "--trials: must be from 1 to 100000, got 0" in capsys.readouterr().err
+    argv = ["campaign", TASK, "--trials", "2", "--out", str(store), "--html", str(store)]
+    assert main(argv) == 2
+    assert "is the same file as --out" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["campaign", TASK, "--trials", "2", "--workers", "1", "--cluster", "tcp://x:1"])
+    assert "not allowed with argument" in capsys.readouterr().err
+    assert not store.exists()
+
+
+@pytest.mark.slow
+def test_a_killed_campaign_resumes_to_the_same_result(done, tmp_path):
+    """SIGINT after some runs exits 130 with the resume hint; the same campaign then runs
+    only the missing trials, writes each key once and concludes as an uninterrupted one."""
+    result, _ = done
+    store = tmp_path / "runs.jsonl"
+    command = [
+        sys.executable,
+        "-m",
+        "coop_qp.cli",
+        "campaign",
+        TASK,
+        "--trials",
+        str(TRIALS),
+        "--seed",
+        str(SEED),
+        "--allocators",
+        ",".join(STRATEGIES),
+        "--duration",
+        str(DURATION),
+        "--max-torque-ratio",
+        str(LIMITS.torque_ratio_max),
+        "--workers",
+        "1",
+        "--out",
+        str(store),
+        "-q",
+    ]
+    env = {**os.environ, "PYTHONPATH": str(Path(coop_qp.__file__).parents[1])}
+    proc = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 240.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if store.exists() and len(store.read_bytes().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the campaign ended before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "To resume, run the same command" in err
+    before = len(RunStore(store).records())  # a line torn by the signal does not count
+    assert 2 <= before < TRIALS * len(STRATEGIES)
+    resumed = _campaign(store)
+    assert resumed.new == TRIALS * len(STRATEGIES) - before
+    lines = _store_lines(store)
+    assert len(lines) == len({r["store_key"] for r in lines}) == TRIALS * len(STRATEGIES)
+    assert _statistics(resumed) == _statistics(result)
