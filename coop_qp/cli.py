@@ -438,7 +438,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         for path in write_figures(campaign_figures(result), Path(args.plot)):
             say(f"plot written to {path}", out)
     if args.html:
-        from coop_qp.visualization.campaign_report import write_campaign_report
+        from coop_qp.studies.campaign_report import write_campaign_report
 
         path = write_campaign_report(result, args.html)
         say(f"report written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)", out)

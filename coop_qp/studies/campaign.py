@@ -20,6 +20,7 @@ from the records alone, so a store can be recounted independently.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -213,6 +214,8 @@ class CampaignResult:
         pairs: every two strategies (in the order of ``strategies``).
         new: runs executed now.
         cached: runs served from the store.
+        specs: per strategy name, what each trial ran (plain data: a trial can be run again
+            to get its full log, as the report page does for the worst trials).
     """
 
     task: str
@@ -224,6 +227,7 @@ class CampaignResult:
     pairs: list[PairComparison]
     new: int = 0
     cached: int = 0
+    specs: dict[str, list[RunSpec]] = dataclasses.field(default_factory=dict, repr=False)
 
     @property
     def seeds(self) -> list[int]:
@@ -367,6 +371,7 @@ def from_records(
     base_seed: int,
     new: int = 0,
     cached: int = 0,
+    specs: dict[str, list[RunSpec]] | None = None,
 ) -> CampaignResult:
     """The result of a campaign from its records (per strategy, in trial order)."""
     trials = len(records[strategies[0].name]) if strategies else 0
@@ -376,7 +381,16 @@ def from_records(
         for a, b in itertools.combinations(strategies, 2)
     ]
     return CampaignResult(
-        task, trials, base_seed, list(strategies), records, summaries, pairs, new, cached
+        task,
+        trials,
+        base_seed,
+        list(strategies),
+        records,
+        summaries,
+        pairs,
+        new,
+        cached,
+        dict(specs or {}),
     )
 
 
@@ -477,6 +491,10 @@ def campaign(
         if bar is not None:
             bar.close()
     records: dict[str, list[dict[str, Any]]] = {s.name: [] for s in strategies}
+    trial_specs: dict[str, list[RunSpec]] = {s.name: [] for s in strategies}
     for s, spec in specs:
         records[s.name].append(found[spec.key])
-    return from_records(scenario.name, strategies, records, base, dispatcher.new, dispatcher.cached)
+        trial_specs[s.name].append(spec)
+    return from_records(
+        scenario.name, strategies, records, base, dispatcher.new, dispatcher.cached, trial_specs
+    )
