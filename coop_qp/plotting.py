@@ -567,7 +567,7 @@ def campaign_figures(result: Any) -> dict[str, Figure]:
     ax.bar(k, rate, color=[colours[n] for n in names], alpha=0.6)
     ax.errorbar(k, rate, yerr=[rate - low, high - rate], fmt="none", ecolor="k", capsize=6)
     for x, s in zip(k, result.summaries, strict=True):
-        ax.text(x, 1.02, f"{s.successes}/{s.trials}", ha="center", fontsize=9)
+        ax.text(float(x), 1.02, f"{s.successes}/{s.trials}", ha="center", fontsize=9)
     ax.set_xticks(k, names, rotation=20 if len(names) > 4 else 0)
     ax.set_ylim(0.0, 1.1)
     ax.set_ylabel("success rate (status ok)")

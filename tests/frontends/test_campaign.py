@@ -215,3 +215,20 @@ def test_a_killed_campaign_resumes_to_the_same_result(done, tmp_path):
     lines = _store_lines(store)
     assert len(lines) == len({r["store_key"] for r in lines}) == TRIALS * len(STRATEGIES)
     assert _statistics(resumed) == _statistics(result)
+
+
+def test_command_line_writes_json_and_figures_from_the_store(done, tmp_path, capsys):
+    """``coop-qp campaign`` on a finished store runs nothing, prints the table to stderr
+    when the JSON goes to stdout, writes the same statistics as the API and three figures."""
+    result, store = done
+    argv = ["campaign", TASK, "--trials", str(TRIALS), "--seed", str(SEED)]
+    argv += ["--allocators", ",".join(STRATEGIES), "--duration", str(DURATION)]
+    argv += ["--max-torque-ratio", str(LIMITS.torque_ratio_max), "--workers", "1"]
+    argv += ["--out", str(store), "--json", "-", "--plot", str(tmp_path / "plots"), "-q"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == json.loads(json.dumps(result.to_dict()))
+    assert f"0 runs done, {TRIALS * len(STRATEGIES)} already in" in captured.err
+    assert "McNemar" in captured.err
+    names = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert names == [f"{TASK}_campaign_{n}.png" for n in ("ecdf", "success", "wins")]
