@@ -7,7 +7,7 @@ coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--
 coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRESS]
 coop-qp stress TASK --vary FIELD=LO:HI [--direction up|down] [--tol T | --grid N]
                [--allocators a,b] [--controllers c,d] [--workers N] [--cluster ADDRESS]
-               [--json PATH] [--plot DIR] [--out STORE.jsonl]
+               [--json PATH] [--plot DIR] [--out STORE.jsonl] [--trials N --success P]
 coop-qp campaign TASK --trials N [--seed S] [--allocators a,b] [--controllers c,d]
                  [--workers N | --cluster ADDRESS] [--out RUNS.jsonl] [--json PATH|-]
                  [--plot DIR] [--html REPORT.html]
@@ -386,6 +386,8 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             cluster=args.cluster,
             progress=not args.quiet,
             seed=args.seed,
+            trials=args.trials,
+            success=args.success,
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -445,6 +447,16 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     runs = [r for rows in result.records.values() for r in rows]
     failed = _all_invalid(runs)
     return EXIT_OK if failed is None else failed
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be above 0 and at most 1, got {text}")
+    return value
 
 
 def _trials(text: str) -> int:
@@ -647,6 +659,19 @@ def build_parser() -> argparse.ArgumentParser:
                 type=_workers,
                 default=None,
                 help="worker processes (default: all cores)",
+            )
+            p.add_argument(
+                "--trials",
+                type=_trials,
+                metavar="N",
+                help="runs per value, on the seeds S + k of the task's [perturbations] (the "
+                "same N worlds at every value); a value is ok when --success of them are",
+            )
+            p.add_argument(
+                "--success",
+                type=_fraction,
+                metavar="P",
+                help="with --trials: the fraction of trials that must be ok (default 1)",
             )
         p.add_argument("--controllers", help="comma-separated controllers (default: the task's)")
         p.add_argument("--duration", type=float, help="override the task's duration [s]")

@@ -460,7 +460,8 @@ def stress_figures(result: Any) -> dict[str, Figure]:
 
     Against the varied value, one line per strategy: the run's peak commanded ``|tau|/limit``
     and its largest object position and orientation errors, with the thresholds of the run
-    status (dashed) and each strategy's limit (a dotted vertical line in its colour).
+    status (dashed) and each strategy's limit (a dotted vertical line in its colour). With
+    ``stress --trials``, each point is the median over the trials at that value.
 
     Args:
         result: a :class:`~coop_qp.studies.stress.StressResult`.
@@ -470,9 +471,8 @@ def stress_figures(result: Any) -> dict[str, Figure]:
     limits = result.status_limits
     for k, name in enumerate(result.limits):
         colour = f"C{k % 10}"
-        rows = sorted(
-            (r for r in result.runs if r.get("strategy") == name and "peak_torque_ratio" in r),
-            key=lambda r: r["sweep_value"],
+        rows = _median_per_value(
+            [r for r in result.runs if r.get("strategy") == name and "peak_torque_ratio" in r]
         )
         v = np.array([r["sweep_value"] for r in rows])
         axes[0].plot(
@@ -514,6 +514,28 @@ def stress_figures(result: Any) -> dict[str, Figure]:
     fig.suptitle(f"{result.task}: stress along {result.field}", fontsize=12)
     fig.tight_layout()
     return {f"{_file_name(result.task)}_stress_{_file_name(result.field)}": fig}
+
+
+def _median_per_value(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per ``sweep_value`` (sorted), each metric the median over its runs (the
+    trials of ``stress --trials``; a single run is itself)."""
+    keys = ("peak_torque_ratio", "position_error_max_m", "orientation_error_max_rad")
+    by_value: dict[float, list[dict[str, Any]]] = {}
+    for r in rows:
+        by_value.setdefault(r["sweep_value"], []).append(r)
+    return [
+        {
+            "sweep_value": v,
+            **{k: _nan_median([r.get(k) for r in by_value[v]]) for k in keys},
+        }
+        for v in sorted(by_value)
+    ]
+
+
+def _nan_median(values: list[Any]) -> float:
+    """The median of the numbers (None and NaN left out); NaN when there is none."""
+    x = np.array([v for v in values if _is_number(v)], dtype=float)
+    return float(np.median(x)) if x.size else float("nan")
 
 
 def plot_campaign(result: Any, directory: str | Path | None = None) -> list[Figure]:

@@ -9,8 +9,9 @@ is the page of :func:`coop_qp.visualization.render_html` in an ``iframe``; one s
 controls (play, pause, a scrubber) drives every replay's animation to the same time.
 
 The worst trial of a strategy is a failed trial of the most severe status (the order of
-:data:`coop_qp.status.SEVERITY`), the one with the largest peak torque ratio among them, else,
-when every trial is ok, the trial with the largest peak torque ratio. Strategies whose worst trials share a seed share one row.
+:data:`coop_qp.status.SEVERITY`), the one with the largest peak torque ratio among them,
+else, when every trial is ok, the trial with the largest peak torque ratio. Strategies whose
+worst trials share a seed share one row.
 
 The page reports on ``<body>``: ``data-status`` (``ready`` once every replay has loaded and
 is paused at t = 0, ``error`` with ``data-error``), ``data-replays`` (their count) and

@@ -10,6 +10,16 @@ points depend only on the results (not on timing), so a resumed search asks for 
 points and the store serves them. The search assumes one threshold: past the first failing
 value it does not look for ok values again. ``grid`` records the metrics at evenly spaced
 values instead and reads the limit off them.
+
+Under uncertainty (``trials=N``, ``success=P``): every point is N runs, trial ``k`` on the
+seed ``base + k`` of the task's ``[perturbations]`` (the same N worlds at every value and for
+every strategy: common random numbers), and a point counts as ok when at least a fraction
+``P`` of its N trials is ok. Because the worlds are the same at every value, the success
+rate of a point is the fraction of these N worlds whose own threshold lies beyond the value:
+it does not jitter from one value to the next as N fresh draws would, and it is monotone
+when each world has one threshold, so the search stays a bisection. What remains uncertain
+is which N worlds were drawn; the result reports the Wilson 95 % interval of the rate at the
+limit (and at the first value that failed).
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from dataclasses import field as dataclass_field
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +73,7 @@ class _Search:
     done: bool = False
     s_ok: float | None = None  # hardest point known ok with every easier evaluated point ok
     s_fail: float | None = None  # easiest evaluated failing point
+    trials_at: dict[float, list[dict[str, Any]]] = field(default_factory=dict)
 
     def update(self) -> None:
         self.s_ok, self.s_fail = None, None
@@ -84,6 +96,11 @@ class StressResult:
             at the easy end).
         bound_by: per strategy, the status just beyond the limit (``"none"``: ok everywhere).
         runs: every run record (store rows), in the order they finished.
+        trials: runs per point (1: one run, its status decides).
+        success: the fraction of a point's trials that must be ok for the point to be ok.
+        rates: with trials, per strategy ``{"limit": point, "beyond": point}``, each point
+            ``{"value", "successes", "trials", "success_rate", "success_low",
+            "success_high"}`` (Wilson 95 %) or None; empty without trials.
     """
 
     task: str
@@ -98,10 +115,14 @@ class StressResult:
     status_limits: StatusLimits = StatusLimits()  # the thresholds the statuses used
     new: int = 0
     cached: int = 0
+    trials: int = 1
+    success: float = 1.0
+    rates: dict[str, dict[str, dict[str, Any] | None]] = dataclass_field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """``{"field", "limits", "bound_by", "runs"}`` and the range, as ``--json`` writes."""
-        return {
+        """``{"field", "limits", "bound_by", "runs"}`` and the range, as ``--json`` writes
+        (with ``trials``, ``success`` and ``rates`` under uncertainty)."""
+        out = {
             "task": self.task,
             "field": self.field,
             "range": [self.lo, self.hi],
@@ -111,6 +132,9 @@ class StressResult:
             "bound_by": dict(self.bound_by),
             "runs": list(self.runs),
         }
+        if self.rates:
+            out.update(trials=self.trials, success=self.success, rates=dict(self.rates))
+        return out
 
     def to_frame(self) -> Any:
         """The runs as a pandas DataFrame (nested metrics flattened with dots)."""
@@ -129,9 +153,20 @@ class StressResult:
         w_name = max([len("strategy"), *map(len, shown)])
         w_value = max([len(title), *map(len, shown.values())])
         header = f"{'strategy':<{w_name}}  {title:>{w_value}}  bound by"
+        if self.rates:
+            header += "  ok trials at the limit [95 % CI]; beyond it"
         lines = [header, "-" * len(header)]
         for name, value in shown.items():
-            lines.append(f"{name:<{w_name}}  {value:>{w_value}}  {self.bound_by[name]}")
+            line = f"{name:<{w_name}}  {value:>{w_value}}  {self.bound_by[name]}"
+            if self.rates:
+                at = self.rates[name]
+                line += f"  {_rate_text(at.get('limit'))}; {_rate_text(at.get('beyond'))}"
+            lines.append(line)
+        if self.rates:
+            lines.append(
+                f"ok: at least {100 * self.success:g} % of {self.trials} trials ok (the same "
+                f"{self.trials} seeded worlds at every value)"
+            )
         return "\n".join(lines)
 
     def _easy(self) -> float:
@@ -166,6 +201,45 @@ class StressResult:
         return html_table(["strategy", f"{hard} ok {self.field}", "bound by"], rows, caption)
 
 
+def _rate_text(point: dict[str, Any] | None) -> str:
+    if point is None:
+        return "-"
+    return (
+        f"{point['successes']}/{point['trials']} at {point['value']:.4g} "
+        f"[{100 * point['success_low']:.0f}, {100 * point['success_high']:.0f} %]"
+    )
+
+
+def point_record(records: list[dict[str, Any]], value: float, success: float) -> dict[str, Any]:
+    """The record of a point of N trials: ``ok`` when at least ``success`` of them are ok,
+    else the most frequent failure (the most severe on a tie); the counts and the Wilson
+    95 % interval of the rate."""
+    from coop_qp.status import SEVERITY
+    from coop_qp.studies.statistics import wilson_interval
+
+    ok = sum(r.get("status") == OK for r in records)
+    n = len(records)
+    failures: dict[str, int] = {}
+    for r in records:
+        if r.get("status") != OK:
+            failures[str(r.get("status"))] = failures.get(str(r.get("status")), 0) + 1
+    rank = {st.value: k for k, st in enumerate(SEVERITY)}
+    if ok >= success * n * (1 - 1e-12) or not failures:
+        status = OK
+    else:
+        status = min(failures, key=lambda st: (-failures[st], rank.get(st, len(rank))))
+    ci = wilson_interval(ok, n)
+    return {
+        "status": status,
+        "value": value,
+        "successes": ok,
+        "trials": n,
+        "success_rate": ok / n,
+        "success_low": ci.low,
+        "success_high": ci.high,
+    }
+
+
 def _value(lo: float, hi: float, direction: Direction, s: float) -> float:
     easy, hard = (lo, hi) if direction is Direction.UP else (hi, lo)
     return float(f"{easy + s * (hard - easy):.12g}")
@@ -189,6 +263,8 @@ def stress(
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
     seed: int | None = None,
+    trials: int | None = None,
+    success: float | None = None,
 ) -> StressResult:
     """Find, per strategy, the hardest value of ``field`` in [lo, hi] at which a run is ok.
 
@@ -210,7 +286,12 @@ def stress(
         progress: show a progress bar with the time left.
         run_fn: what runs a point (must be picklable for a pool or a cluster; for tests).
         seed: the seed of the task's ``[perturbations]`` (None: the task's); every strategy
-            and every point sees the same draws.
+            and every point sees the same draws. With ``trials``, the base seed: trial k
+            uses ``seed + k``.
+        trials: runs per point, on the seeds ``base + k`` (None: one run per point, as
+            without uncertainty); see the module docstring.
+        success: with ``trials``, the fraction in (0, 1] of a point's trials that must be
+            ok (default 1: every trial).
 
     Raises:
         ScenarioError: the field is not a number of the task.
@@ -243,14 +324,30 @@ def stress(
         )
     if grid is not None:
         grid = check_count("--grid", grid, 2, MAX_VALUES)
+    if success is not None and trials is None:
+        raise SweepSpecError("--success", repr(success), "needs --trials N (runs per point).")
+    n_trials = 1 if trials is None else check_count("--trials", trials, 1, MAX_VALUES)
+    if success is None:
+        p_success = 1.0
+    elif (
+        isinstance(success, bool)
+        or not isinstance(success, int | float)
+        or not (0.0 < success <= 1.0)
+    ):
+        raise SweepSpecError(
+            "--success", repr(success), "must be a fraction above 0 and at most 1, e.g. 0.95."
+        )
+    else:
+        p_success = float(success)
     field = instance_arg(field, str, "field", "a dotted field name (a str)")
     store = path_arg(store, "store")
     path, data = load_task_data(task)
     check_field(data, field, path)
     scenario = parse_scenario(data, path)
     check_overrides(scenario, duration=duration)
-    with_seed(scenario, seed)  # checks it
+    base = with_seed(scenario, seed).perturbations.seed  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators)
+    seeds: list[int | None] = [seed] if trials is None else [base + k for k in range(n_trials)]
     searches = {s.name: _Search(s) for s in strategies}
     runs: list[dict[str, Any]] = []
 
@@ -258,11 +355,11 @@ def stress(
         m = max(1, capacity // len(strategies))
         if grid is not None:
             first = [i / (grid - 1) for i in range(grid)]
-            total = grid * len(strategies)
+            total = grid * len(strategies) * len(seeds)
         else:
             first = sorted({0.0, 1.0, *(i / (m + 1) for i in range(1, m + 1))})
             rounds = max(0, math.ceil(math.log((hi - lo) / tol) / math.log(m + 1)) - 1)
-            total = len(strategies) * (len(first) + rounds * m)
+            total = len(strategies) * (len(first) + rounds * m) * len(seeds)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -278,21 +375,23 @@ def stress(
                 return
             for s in points:
                 v = _value(lo, hi, direction, s)
-                spec = RunSpec(
-                    data,
-                    str(path),
-                    field,
-                    v,
-                    search.strategy.controller,
-                    search.strategy.allocator,
-                    duration,
-                    limits,
-                    search.strategy.name,
-                    seed,
-                )
-                specs[spec.key] = (search.strategy.name, s)
-                search.waiting += 1
-                dispatcher.submit(spec)
+                search.trials_at[s] = []
+                for trial_seed in seeds:
+                    spec = RunSpec(
+                        data,
+                        str(path),
+                        field,
+                        v,
+                        search.strategy.controller,
+                        search.strategy.allocator,
+                        duration,
+                        limits,
+                        search.strategy.name,
+                        trial_seed,
+                    )
+                    specs[spec.key] = (search.strategy.name, s)
+                    search.waiting += 1
+                    dispatcher.submit(spec)
 
         try:
             for search in searches.values():
@@ -301,7 +400,12 @@ def stress(
                 for spec, record in batch:
                     name, s = specs[spec.key]
                     search = searches[name]
-                    search.evaluated[s] = record
+                    search.trials_at[s].append(record)
+                    if trials is None:
+                        search.evaluated[s] = record
+                    elif len(search.trials_at[s]) == n_trials:
+                        v = _value(lo, hi, direction, s)
+                        search.evaluated[s] = point_record(search.trials_at[s], v, p_success)
                     search.waiting -= 1
                     runs.append(record)
                     if search.waiting == 0:
@@ -324,6 +428,15 @@ def stress(
             bound_by[name] = NOT_BOUND
         else:
             bound_by[name] = str(search.evaluated[search.s_fail].get("status"))
+    rates: dict[str, dict[str, dict[str, Any] | None]] = {}
+    if trials is not None:
+        for name, search in searches.items():
+            rates[name] = {
+                where: None
+                if at is None
+                else {k: v for k, v in search.evaluated[at].items() if k != "status"}
+                for where, at in (("limit", search.s_ok), ("beyond", search.s_fail))
+            }
     return StressResult(
         task=scenario.name,
         field=field,
@@ -337,6 +450,9 @@ def stress(
         status_limits=limits or scenario.limits,
         new=dispatcher.new,
         cached=dispatcher.cached,
+        trials=n_trials,
+        success=p_success,
+        rates=rates,
     )
 
 

@@ -225,3 +225,73 @@ def _narrow_run(spec: RunSpec) -> dict[str, Any]:
     ok = spec.value <= THRESHOLD.get("narrow", 1.0 + 3e-13)
     return {"store_key": spec.key, "strategy": spec.strategy, "sweep_value": spec.value,
             "status": "ok" if ok else "saturated"}  # fmt: skip
+
+
+# Each seeded world has its own threshold: world k holds up to BASE + STEP * (k % 5).
+WORLD_THRESHOLD = {"alpha": (3.0, 0.5), "equal": (2.0, 0.25)}
+
+
+def fake_world_run(spec: RunSpec) -> dict[str, Any]:
+    """ok at or below the threshold of the strategy in the world of the run's seed."""
+    base, step = WORLD_THRESHOLD[spec.strategy]
+    assert spec.seed is not None
+    ok = spec.value <= base + step * (spec.seed % 5)
+    return {
+        "store_key": spec.key,
+        "strategy": spec.strategy,
+        "sweep_value": spec.value,
+        "seed": spec.seed,
+        "status": "ok" if ok else "saturated",
+    }
+
+
+@pytest.mark.parametrize(("success", "k_needed"), [(0.6, 3), (1.0, 5), (0.2, 1)])
+def test_stress_under_uncertainty_finds_the_value_held_in_p_of_the_trials(
+    tmp_path, success, k_needed
+):
+    """With 5 trials per point on seeds 0..4 (five worlds with thresholds b + s k), the
+    limit is the threshold that k_needed of the five worlds still hold, to the tolerance;
+    the rate at the limit is k_needed/5 with scipy's Wilson interval, beyond it one fewer."""
+    from scipy import stats
+
+    result = stress(
+        "two_panda_box",
+        "object.mass",
+        1.0,
+        10.0,
+        tmp_path / "s.jsonl",
+        allocators=["alpha", "equal"],
+        workers=1,
+        progress=False,
+        run_fn=fake_world_run,
+        tolerance=0.01,
+        trials=5,
+        success=success,
+    )
+    assert result.trials == 5 and result.success == success
+    for name, (base, step) in WORLD_THRESHOLD.items():
+        held = sorted((base + step * k for k in range(5)), reverse=True)[k_needed - 1]
+        limit = result.limits[name]
+        assert limit is not None and held - 0.01 <= limit <= held
+        at, beyond = result.rates[name]["limit"], result.rates[name]["beyond"]
+        assert at is not None and beyond is not None
+        assert (at["successes"], at["trials"], beyond["successes"]) == (k_needed, 5, k_needed - 1)
+        ci = stats.binomtest(k_needed, 5).proportion_ci(method="wilson")
+        assert at["success_low"] == pytest.approx(ci.low)
+        assert at["success_high"] == pytest.approx(ci.high)
+        assert result.bound_by[name] == "saturated"
+    seeds = {(r["strategy"], r["sweep_value"], r["seed"]) for r in result.runs}
+    assert len(seeds) == len(result.runs)  # each (strategy, value, seed) ran once
+    assert {r["seed"] for r in result.runs} == set(range(5))
+    assert "ok trials at the limit" in result.table()
+    assert result.to_dict()["rates"] == result.rates
+
+
+def test_success_without_trials_and_bad_fractions_are_named(tmp_path):
+    """--success needs --trials; it is a fraction in (0, 1]."""
+    with pytest.raises(coop_qp.CoopQPError, match="needs --trials N"):
+        stress("two_panda_box", "object.mass", 1.0, 2.0, tmp_path / "s.jsonl", success=0.9)
+    with pytest.raises(coop_qp.CoopQPError, match="must be a fraction above 0 and at most 1"):
+        stress(
+            "two_panda_box", "object.mass", 1.0, 2.0, tmp_path / "s.jsonl", trials=4, success=1.5
+        )
