@@ -152,16 +152,18 @@ class StressResult:
         }
         w_name = max([len("strategy"), *map(len, shown)])
         w_value = max([len(title), *map(len, shown.values())])
-        header = f"{'strategy':<{w_name}}  {title:>{w_value}}  bound by"
+        w_bound = max([len("bound by"), *map(len, self.bound_by.values())]) if self.rates else 0
+        header = f"{'strategy':<{w_name}}  {title:>{w_value}}  {'bound by':<{w_bound}}"
         if self.rates:
             header += "  ok trials at the limit [95 % CI]; beyond it"
+        header = header.rstrip()
         lines = [header, "-" * len(header)]
         for name, value in shown.items():
-            line = f"{name:<{w_name}}  {value:>{w_value}}  {self.bound_by[name]}"
+            line = f"{name:<{w_name}}  {value:>{w_value}}  {self.bound_by[name]:<{w_bound}}"
             if self.rates:
                 at = self.rates[name]
                 line += f"  {_rate_text(at.get('limit'))}; {_rate_text(at.get('beyond'))}"
-            lines.append(line)
+            lines.append(line.rstrip())
         if self.rates:
             lines.append(
                 f"ok: at least {100 * self.success:g} % of {self.trials} trials ok (the same "
