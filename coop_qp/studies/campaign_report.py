@@ -21,6 +21,7 @@ is paused at t = 0, ``error`` with ``data-error``), ``data-replays`` (their coun
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import json
@@ -192,7 +193,10 @@ def _replay(
     )
     if status != stored.get("status"):
         caption += f" (the store says {e(str(stored.get('status')))}: the rerun differs)"
-    page = render_html(rerun.log, fps=fps, title=f"{strategy}, seed {spec.seed}")
+    # The log's own status is the runner's (a run stopped early); the legend shows the
+    # status of the metrics, the one the tables count.
+    log = dataclasses.replace(rerun.log, status=status)
+    page = render_html(log, fps=fps, title=f"{strategy}, seed {spec.seed}")
     return page, caption, [a.name for a in rerun.log.arms]
 
 
