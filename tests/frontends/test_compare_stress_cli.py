@@ -163,3 +163,29 @@ def test_python_compare_returns_rows_and_a_frame():
     frame = result.to_frame()
     assert list(frame["strategy"]) == ["alpha", "non_squeezing"]
     assert result.all_ok
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--trials", "4", "--success", "0"], "--success: must be above 0 and at most 1, got 0"),
+        (["--trials", "4", "--success", "1.5"], "--success: must be above 0 and at most 1"),
+        (["--trials", "0"], "--trials: must be from 1 to 100000, got 0"),
+    ],
+)
+def test_stress_bad_trials_or_success_exit_2(tmp_path, capsys, extra, message):
+    """stress --trials/--success out of range: exit 2 naming the option, before any run."""
+    store = tmp_path / "s.jsonl"
+    argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--out", str(store)]
+    with pytest.raises(SystemExit) as info:
+        main([*argv, *extra])
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not store.exists()
+
+
+def test_stress_success_without_trials_exits_2(tmp_path, capsys):
+    """--success alone is named: it needs --trials."""
+    argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--success", "0.9", "-q"]
+    assert main([*argv, "--out", str(tmp_path / "s.jsonl"), "--workers", "1"]) == 2
+    assert "needs --trials N" in capsys.readouterr().err
