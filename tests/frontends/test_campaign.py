@@ -232,3 +232,13 @@ def test_command_line_writes_json_and_figures_from_the_store(done, tmp_path, cap
     assert "McNemar" in captured.err
     names = sorted(p.name for p in (tmp_path / "plots").iterdir())
     assert names == [f"{TASK}_campaign_{n}.png" for n in ("ecdf", "success", "wins")]
+
+
+@pytest.mark.slow
+def test_a_campaign_in_a_pool_concludes_as_in_one_process(done, tmp_path):
+    """Two worker processes, a fresh store: the same records' statistics as the runs made
+    in this process (a run is reproduced from its seed in another process)."""
+    result, _ = done
+    pooled = _campaign(tmp_path / "pool.jsonl", workers=2)
+    assert pooled.new == TRIALS * len(STRATEGIES)
+    assert _statistics(pooled) == _statistics(result)
