@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -188,19 +189,14 @@ def run(
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     check_overrides(scenario, controller, allocator, duration)
+    if progress:
+        _say_if_compiling()
     assembly = assemble(scenario, controller, allocator)
     scene = make_scene(assembly)
     settings = LoopSettings(duration=scenario.duration if duration is None else duration)
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=int(round(settings.duration / scenario.dt)),
-            unit="tick",
-            desc=scenario.name,
-            leave=False,
-        )
+        bar = _DeferredBar(int(round(settings.duration / scenario.dt)), scenario.name)
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
     try:
         log = run_closed_loop(
@@ -221,3 +217,48 @@ def run(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )
     return RunResult(metrics=metrics, log=log, assembly=assembly)
+
+
+def _say_if_compiling() -> None:
+    """One line on stderr before a first run compiles the kernels (instead of a progress bar
+    whose first tick, the compilation, predicts hours)."""
+    import coop_qp.kernels.adaptive  # noqa: F401  (every kernel module, registered)
+    import coop_qp.kernels.augmented  # noqa: F401
+    import coop_qp.kernels.kkt  # noqa: F401
+    import coop_qp.kernels.qp_build  # noqa: F401
+    import coop_qp.kernels.readout  # noqa: F401
+    import coop_qp.kernels.sines  # noqa: F401
+    from coop_qp.kernels import JIT, cache_is_warm
+
+    if JIT and not cache_is_warm():
+        print(
+            "compiling the control kernels (once; cached for later runs) ...",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+class _DeferredBar:
+    """A ``tqdm`` bar that starts after the first tick, so that the time of the first tick
+    (kernel compilation, loading) does not enter its rate and its ETA."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total = total
+        self.desc = desc
+        self.bar: Any = None
+        self.done = 0
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=self.total, initial=self.done, unit="tick", desc=self.desc, leave=False
+            )
+        else:
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,6 +1,6 @@
 """The ``coop-qp`` command line.
 
-coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save RUN.npz]
+coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH|-] [--save RUN.npz]
             [--plot DIR] [--html OUT.html] [--view] [--duration S]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
@@ -33,6 +33,7 @@ from typing import Any
 from coop_qp.exceptions import CoopQPError
 from coop_qp.metrics import to_json
 from coop_qp.outputs import atomic_write_text, check_output_path
+from coop_qp.status import status_help
 
 EXIT_OK = 0  # the run ended with status ok
 EXIT_RUN_FAILED = 1  # the run ended, with a status that says what went wrong
@@ -66,6 +67,20 @@ def _say(text: str) -> None:
         _silence_stdout()
 
 
+def _say_stderr(text: str) -> None:
+    """Print a line on stderr (stdout carries the JSON of ``--json -``)."""
+    print(text, file=sys.stderr, flush=True)
+
+
+def _write_stdout(text: str) -> None:
+    """Write ``text`` to stdout; a reader that went away (``| head``) is not an error."""
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+
+
 def _silence_stdout() -> None:
     """Point stdout at /dev/null so that later prints and the exit flush do not fail."""
     try:
@@ -81,7 +96,7 @@ def _run_outputs(args: argparse.Namespace) -> dict[str, Path]:
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
-    if args.json:
+    if args.json and args.json != "-":
         out["json"] = check_output_path(args.json, "--json")
     if args.save:
         out["save"] = check_output_path(RunLog.save_path(args.save), "--save")
@@ -122,13 +137,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         observers=observers,
         progress=not args.quiet,
     )
-    _say(format_summary(result.metrics))
+    # With '--json -' the JSON alone goes to stdout, what is for a reader to stderr.
+    say = _say if args.json != "-" else _say_stderr
+    say(format_summary(result.metrics))
+    if args.json == "-":
+        _write_stdout(to_json(result.to_dict()))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
-        _say(f"metrics written to {outputs['json']}")
+        say(f"metrics written to {outputs['json']}")
     if "save" in outputs:
         path = result.log.save(outputs["save"])
-        _say(f"run log written to {path}")
+        say(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
         print(
             "coop-qp: the run stopped before its first tick: no plot or replay to write.",
@@ -139,12 +158,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from coop_qp.plotting import plot_run
 
             for path in plot_run(result.log, outputs["plot"]):
-                _say(f"plot written to {path}")
+                say(f"plot written to {path}")
         if "html" in outputs:
             from coop_qp.visualization import write_html
 
             path = write_html(result.log, outputs["html"])
-            _say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+            say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.
         viewer.play(result.log)
@@ -429,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coop-qp",
         description="Cooperative manipulation: several arms carrying one object, in MuJoCo.",
-        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{choices_help()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"coop-qp {__version__}")
@@ -438,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="simulate one task with its controller in the loop",
-        epilog=f"{choices_help()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{choices_help()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("task", nargs="?", default=DEFAULT_TASK, help="task name in tasks/ or a path")
@@ -449,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_float,
         help="override the task's duration [s] (positive, at least one step)",
     )
-    p.add_argument("--json", help="write the metrics to this JSON file")
+    p.add_argument("--json", help="write the metrics to this JSON file ('-': stdout)")
     p.add_argument("--save", help="write the full run log to this .npz file (for replay)")
     p.add_argument("--plot", help="write PNG plots of the run into this folder")
     p.add_argument("--html", help="write a self-contained HTML replay of the run")

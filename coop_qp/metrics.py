@@ -3,14 +3,18 @@
 Tracking errors compare the object frame measured in MuJoCo (free body) with the desired
 one. Internal wrenches are the null-space part of the weld wrenches measured in MuJoCo
 (non-squeezing decomposition, :mod:`coop_qp.models.grasp`); per tick their size is the RMS over
-grasps of |f| (resp. |m|), then RMS over time. Torque ratios use the commanded torques
+grasps of |f| (resp. |m|), then RMS over time; their peaks (``internal_force_max_N``,
+``internal_torque_max_Nm``) are the largest component of any grasp's internal force
+(moment) over the run, what the QP's per-axis bounds bound. Torque ratios use the commanded torques
 (before MuJoCo clamps them at the actuator limits). A joint-limit tick is one where some
 joint is more than :data:`JOINT_LIMIT_TOLERANCE` past its position limit (MuJoCo's limits
 are stiff constraints, so only a run that fights them gets there).
 
 Friction grasps (:func:`contact_metrics`, from the runner's ``contact_*`` series): per pad the
 largest slip on the object (translation [m], rotation [rad]), the smallest margin to the
-friction cone the controllers use (1: pure push, 0: on the boundary, < 0: outside) and the
+friction cone the controllers use (1: pure push, 0: on the boundary, < 0: outside), the
+smallest margin to MuJoCo's own elliptic cone of radius ``mu`` per contact point
+(``friction_margin_true_min``; 0: a point on its limit, the only place it can slide) and the
 ticks with the contact lost (normal force below :data:`CONTACT_LOST_FORCE`); the worst pad
 at the top level of ``--json``, every pad under ``contacts``.
 """
@@ -68,6 +72,10 @@ class Metrics:
     extra: dict[str, Any] = field(default_factory=dict)
     joint_limit_ticks: int = 0  # ticks with a joint past its position limit
     joint_limit_excess_max: float = 0.0  # [rad or m] the largest excess past a limit
+    # [N], [N m] the largest internal force (moment) component of any grasp over the run, the
+    # quantity the QP's per-axis internal bounds bound (world axes, non-squeezing split)
+    internal_force_max_N: float = math.nan
+    internal_torque_max_Nm: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -103,6 +111,7 @@ def contact_metrics(log: RunLog) -> dict[str, Any]:
     slip_m = log.extra["contact_slip_m"]
     slip_rad = log.extra["contact_slip_rad"]
     margin = log.extra["contact_margin"]
+    true = log.extra.get("contact_margin_true")  # logs saved before it have none
     force = log.extra["contact_normal_force"]
     per_arm: dict[str, dict[str, float | int]] = {}
     for i, rec in enumerate(log.arms):
@@ -114,6 +123,11 @@ def contact_metrics(log: RunLog) -> dict[str, Any]:
             "friction_margin_min": float(np.nanmin(margin[:, i])),
             "contact_lost_ticks": int(np.sum(force[:, i] < CONTACT_LOST_FORCE)),
         }
+        if true is not None:
+            column = true[:, i]
+            per_arm[rec.name]["friction_margin_true_min"] = (
+                float(np.nanmin(column)) if np.any(np.isfinite(column)) else float("nan")
+            )
     if not per_arm:
         return {}
     worst = {
@@ -122,6 +136,10 @@ def contact_metrics(log: RunLog) -> dict[str, Any]:
         "friction_margin_min": min(a["friction_margin_min"] for a in per_arm.values()),
         "contact_lost_ticks": max(int(a["contact_lost_ticks"]) for a in per_arm.values()),
     }
+    if true is not None:
+        worst["friction_margin_true_min"] = float(
+            np.nanmin([a["friction_margin_true_min"] for a in per_arm.values()])
+        )
     return {**worst, "contacts": per_arm}
 
 
@@ -192,6 +210,8 @@ def compute_metrics(
         extra={**contact_metrics(log), **extra},
         joint_limit_ticks=int(beyond.sum()),
         joint_limit_excess_max=max(excess_max, 0.0),
+        internal_force_max_N=_max(np.abs(log.internal_wrenches[:, :, :3])),
+        internal_torque_max_Nm=_max(np.abs(log.internal_wrenches[:, :, 3:])),
     )
 
 
@@ -208,7 +228,8 @@ def format_summary(m: Metrics) -> str:
         f"max {m.position_error_max_m * mm:8.3f} mm",
         f"  object orientation err  rms {m.orientation_error_rms_rad:8.5f} rad  "
         f"max {m.orientation_error_max_rad:8.5f} rad",
-        f"  internal wrench (welds) rms {m.internal_force_rms_N:8.3f} N    "
+        f"  internal wrench ({'pads' if 'contacts' in m.extra else 'welds'}) "
+        f"rms {m.internal_force_rms_N:8.3f} N    "
         f"{m.internal_torque_rms_Nm:8.3f} N m",
         f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}"
         f"   joint-limit ticks {m.joint_limit_ticks}",

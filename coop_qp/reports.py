@@ -15,7 +15,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.controllers.adaptive import AdaptiveParams, DesiredSqueeze, internal_error
+from coop_qp.controllers.adaptive import (
+    AdaptiveParams,
+    DesiredSqueeze,
+    estimate_support,
+    internal_error,
+)
 from coop_qp.controllers.qp import QPParams
 from coop_qp.metrics import WINDOW
 from coop_qp.models.grasp import InternalSplit, squeeze_wrench, two_arm_projector
@@ -51,7 +56,11 @@ def adaptive_report(log: RunLog, params: AdaptiveParams) -> dict[str, Any]:
         final = theta[-1]
         m, c, inertia = inertial_from_parameters(final)
         out["estimates"] = {"mass_kg": m, "com_m": c, "inertia_kgm2": inertia}
-        out["estimates_physically_consistent"] = is_physically_consistent(final)
+        # The set the controller projects on: J >= 0, the mass inside the box (and the
+        # declared ellipsoid), the mass bound.
+        support = estimate_support(params, log.object_size)
+        out["estimates_physically_consistent"] = is_physically_consistent(final, support=support)
+
         out["mass_estimate_kg"] = m
     truth = log.truth
     if truth is not None:

@@ -28,8 +28,9 @@ class RunStatus(enum.StrEnum):
     SATURATED = "saturated"  # commanded |tau| beyond the limit on some tick
     TRACKING_LOST = "tracking_lost"  # object error beyond the threshold
     DIVERGED = "diverged"  # non-finite state, runaway joint speed or torn weld
-    GRASP_LOST = "grasp_lost"  # a friction pad slid beyond its threshold or the object fell
+    GRASP_LOST = "grasp_lost"  # a friction pad slid beyond its threshold, slides, or fell
     CONTROLLER_FAILED = "controller_failed"  # exception, non-finite torques, failed QP ticks
+    BOUND_EXCEEDED = "bound_exceeded"  # a configured internal-wrench bound broken as measured
     INVALID = "invalid"  # the task could not be built (sweep point: unreachable grasp, ...)
 
 
@@ -39,8 +40,37 @@ SEVERITY: tuple[RunStatus, ...] = (
     RunStatus.GRASP_LOST,
     RunStatus.CONTROLLER_FAILED,
     RunStatus.SATURATED,
+    RunStatus.BOUND_EXCEEDED,
     RunStatus.TRACKING_LOST,
 )
+
+STATUS_MEANING: dict[RunStatus, str] = {
+    RunStatus.INVALID: "the point of a sweep could not be built (a bad value, an unreachable "
+    "grasp)",
+    RunStatus.DIVERGED: "non-finite state, a joint faster than 50 rad/s, or a weld torn by "
+    "more than 2 cm",
+    RunStatus.GRASP_LOST: "a friction pad slid more than 5 mm / 0.05 rad on the object, or "
+    "slides on its friction limit (a slip rate over 0.5 s), or the object fell",
+    RunStatus.CONTROLLER_FAILED: "the controller raised, returned non-finite torques, or had "
+    "more failed QP ticks than failed_ticks_max",
+    RunStatus.SATURATED: "more than saturated_ticks_max ticks with a commanded torque beyond "
+    "torque_ratio_max x its limit",
+    RunStatus.BOUND_EXCEEDED: "a configured internal-wrench bound (qp, qp_minimax) exceeded "
+    "as measured by more than internal_bound_tolerance (1 %)",
+    RunStatus.TRACKING_LOST: "the object's error exceeded position_error_max / "
+    "orientation_error_max",
+    RunStatus.OK: "none of the above",
+}
+"""What each status means, in :data:`SEVERITY` order (``--help`` and ``docs/tasks.md``)."""
+
+
+def status_help() -> str:
+    """The run statuses and their meaning, most severe first, for ``--help``."""
+    order = (*SEVERITY, RunStatus.OK)
+    width = max(len(s.value) for s in order)
+    lines = ["run status (the first that applies; 'coop-qp run' exits 0 only for ok):"]
+    lines += [f"  {s.value:<{width}}  {STATUS_MEANING[s]}" for s in order]
+    return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -53,6 +83,8 @@ class StatusLimits:
         torque_ratio_max: a tick is saturated when some ``|tau_j| / tau_limit_j`` exceeds it.
         saturated_ticks_max: how many saturated ticks a run may have and stay ``ok``.
         failed_ticks_max: how many failed QP solves a run may have and stay ``ok``.
+        internal_bound_tolerance: a configured internal force (moment) bound exceeded as
+            measured by more than this fraction of it is a violation [-].
     """
 
     position_error_max: float = param(
@@ -66,6 +98,12 @@ class StatusLimits:
     )
     saturated_ticks_max: int = param(0, nonnegative=True, help="saturated ticks allowed")
     failed_ticks_max: int = param(0, nonnegative=True, help="failed QP ticks allowed")
+    internal_bound_tolerance: float = param(
+        0.01,
+        nonnegative=True,
+        help="relative excess of a configured internal-wrench bound, as measured, that "
+        "makes a run bound_exceeded",
+    )
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -111,7 +149,10 @@ def judge(
         orientation_error_max_rad: largest object orientation error [rad].
         saturated_ticks: ticks where some ``|tau|/limit`` exceeded ``limits.torque_ratio_max``.
         peak_torque_ratio: largest ``|tau|/limit`` of the run [-].
-        report: the controller report (``qp_failed_ticks`` is read from it).
+        report: the controller report (``qp_failed_ticks``, and the internal-wrench bounds
+            against their measured peaks, ``internal_force_bound_N`` and
+            ``internal_force_peak_N``, ``internal_moment_bound_Nm`` and
+            ``internal_moment_peak_Nm``, are read from it).
         limits: the thresholds.
     """
     found: dict[RunStatus, str] = {}
@@ -124,6 +165,9 @@ def judge(
     failed = int(report.get("qp_failed_ticks", 0))
     if failed > limits.failed_ticks_max and RunStatus.CONTROLLER_FAILED not in found:
         found[RunStatus.CONTROLLER_FAILED] = f"{failed} failed QP ticks"
+    exceeded = _bounds_exceeded(report, limits.internal_bound_tolerance)
+    if exceeded:
+        found[RunStatus.BOUND_EXCEEDED] = exceeded
     if saturated_ticks > limits.saturated_ticks_max:
         found[RunStatus.SATURATED] = (
             f"{saturated_ticks} ticks beyond {limits.torque_ratio_max:g} x the torque limit "
@@ -146,3 +190,24 @@ def judge(
     if not violations:
         return Verdict(RunStatus.OK, "", ())
     return Verdict(violations[0], "; ".join(found[s] for s in violations), violations)
+
+
+def _bounds_exceeded(report: Mapping[str, Any], tolerance: float) -> str:
+    """Which configured internal-wrench bounds the measured peaks exceed by more than
+    ``tolerance`` of them ("" if none)."""
+    out = []
+    for what, unit, bound_key, peak_key in (
+        ("force", "N", "internal_force_bound_N", "internal_force_peak_N"),
+        ("moment", "N m", "internal_moment_bound_Nm", "internal_moment_peak_Nm"),
+    ):
+        bound, peak = report.get(bound_key), report.get(peak_key)
+        if bound is None or peak is None:
+            continue
+        if not peak <= bound * (1.0 + tolerance):
+            out.append(
+                f"internal {what} {peak:.3f} {unit} as measured > its bound {bound:g} {unit} "
+                f"(+{tolerance:.0%})"
+            )
+    if out and "internal_bound_exceeded_ticks" in report:
+        out[-1] += f", {int(report['internal_bound_exceeded_ticks'])} ticks over"
+    return "; ".join(out)

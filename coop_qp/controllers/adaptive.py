@@ -35,6 +35,7 @@ reports the true parameters of the task: they are never used to compute a torque
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -58,6 +59,8 @@ from coop_qp.models.grasp import (
 )
 from coop_qp.models.regressor import (
     ConsistentProjection,
+    DensitySupport,
+    box_support,
     inertial_from_parameters,
     object_regressor,
 )
@@ -68,6 +71,14 @@ from coop_qp.spatial import cross
 
 if TYPE_CHECKING:
     pass
+
+
+class MassSupport(enum.Enum):
+    """Where the adaptive estimate's mass may lie (:func:`estimate_support`)."""
+
+    BOX = "box"  # inside the object's box (its size in the task file)
+    ELLIPSOID = "ellipsoid"  # inside the box and the declared ellipsoid ``support_semi_axes``
+    ANY = "any"  # any rigid body (J >= 0 only), wherever its mass
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,25 @@ class AdaptiveParams(NullSpacePosture, PassiveCompensation):
     )
     projection: bool = param(
         True, help="project the estimates onto the physically consistent set (J >= 0)"
+    )
+    mass_support: MassSupport = param(
+        MassSupport.BOX,
+        help="where the estimate's mass may lie: 'box' (inside the object's box: the centre "
+        "of mass too), 'ellipsoid' (also inside support_semi_axes), 'any' (J >= 0 only)",
+    )
+    support_semi_axes: np.ndarray | None = param(
+        None,
+        unit="m",
+        length=3,
+        help="semi-axes of a bounding ellipsoid of the mass (object frame, at its origin), "
+        "for mass_support = 'ellipsoid'",
+    )
+    density_max: float | None = param(
+        8000.0,
+        unit="kg/m^3",
+        positive=True,
+        help="bound on the estimated mass: density_max x the box's volume (default: a solid "
+        "steel box); unset: no mass bound (mass_support 'box' or 'ellipsoid')",
     )
     f_d: float = param(20.0, unit="N", help="squeeze along the line between the grasps")
     f_d_amplitude: float = param(0.0, unit="N", help="amplitude of a sine added to f_d")
@@ -115,11 +145,30 @@ class AdaptiveParams(NullSpacePosture, PassiveCompensation):
     )
 
     def __post_init__(self) -> None:
+        if self.mass_support is MassSupport.ELLIPSOID and self.support_semi_axes is None:
+            raise ValueError(
+                "mass_support = 'ellipsoid' needs support_semi_axes (3 lengths [m]): give "
+                "them, or use mass_support = 'box'."
+            )
         if self.kf_p >= 1.0:
             raise ValueError(
                 f"kf_p = {self.kf_p} must be below 1: the wrist wrenches are one tick old, and "
                 "a proportional gain of 1 or more makes the internal-force loop oscillate."
             )
+
+
+def estimate_support(params: AdaptiveParams, size: np.ndarray) -> DensitySupport | None:
+    """The set the estimates are projected on, beyond ``J >= 0``: the object's box of edge
+    lengths ``size`` [m] (object frame, centred on its origin, like the simulated box), the
+    declared ellipsoid, and the mass bound ``density_max`` x the box's volume; None for
+    ``mass_support = 'any'``. The report checks the estimates against the same set."""
+    if params.mass_support is MassSupport.ANY:
+        return None
+    size = np.asarray(size, dtype=float)
+    volume = float(np.prod(size))
+    mass_max = None if params.density_max is None else params.density_max * volume
+    axes = params.support_semi_axes if params.mass_support is MassSupport.ELLIPSOID else None
+    return box_support(0.5 * size, axes, mass_max)
 
 
 @dataclass(frozen=True)
@@ -244,7 +293,8 @@ class AdaptiveController(Controller):
         self.params = p = params or AdaptiveParams()
         belief = team.object.inertial
         self.theta0 = belief.as_vector()
-        self.metric = ConsistentProjection(p.gamma, p.gamma_length)
+        self.support = estimate_support(p, team.object.size)
+        self.metric = ConsistentProjection(p.gamma, p.gamma_length, self.support)
         self.Gamma = self.metric.gain
         self.lam = np.array([p.lam] * 3 + [p.lam_rot] * 3)
         self.K_D = np.array([p.kd] * 3 + [p.kd_rot] * 3)

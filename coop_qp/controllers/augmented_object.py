@@ -2,7 +2,7 @@
 
 At the object operational point O (default: the believed centre of mass), world axes:
 
-    F*   = a_d + K_d (nu_d - nu) + K_p e,      e = [p_d - p; log3(R_d R^T)]
+    F*   = a_d + K_d (nu_d - nu) + K_p e + K_I int e dt,   e = [p_d - p; log3(R_d R^T)]
     F_o  = Lambda_s F* + mu_s + p_s                                    (eq. 28 / 48)
     F_oi = allocation of F_o among the arms (alpha: eqs. 30-37)
     Gamma_i = J_i^T F_oi + (I - J_i^T Jbar_i^T) Gamma_i0 + D_i qd_i    (eq. 54)
@@ -19,6 +19,9 @@ limit. ``pool_arm_gravity = true`` reproduces the paper as printed.
 ``Jbar_i`` uses the reflected load ``A_plus_i`` (eqs. 52-53); the last null-space term holds
 the initial posture; ``D_i qd_i`` cancels the joint damping and dry friction the URDF
 declares. With an exact model the object's error dynamics are ``e'' + K_d e' + K_p e = 0``.
+The integral ``K_I int e dt`` (:class:`ObjectIntegral`: anti-windup, reset on saturation) is
+on by default only where an arm has dry friction, which the feed-forward compensation
+cannot cancel at rest: a steady error that only an integral removes.
 The object's state comes from arm 0's kinematics and its grasp.
 
 Friction grasps: an allocator that knows no friction (``alpha``, ``equal``, ...;
@@ -78,6 +81,89 @@ class AugmentedObjectParams(NullSpacePosture, ObjectTracking):
         nonnegative=True,
         help="friction grasps: integral gain on the measured squeeze (0: feed-forward only)",
     )
+    ki: float | None = param(
+        None,
+        unit="1/s^3",
+        nonnegative=True,
+        help="integral gain on the object position error (anti-windup, reset on saturation); "
+        "unset: kp kd / 2 where an arm has dry friction, else 0",
+    )
+    ki_rot: float | None = param(
+        None,
+        unit="1/s^3",
+        nonnegative=True,
+        help="integral gain on the object orientation error; unset: kp_rot kd_rot / 2 where "
+        "an arm has dry friction (ki if ki is set), else 0",
+    )
+    integral_max: float = param(
+        10.0,
+        unit="m/s^2 or rad/s^2",
+        positive=True,
+        help="anti-windup: the largest integral action per axis",
+    )
+
+
+KI_FRACTION = 0.5
+"""The default integral gain of a team with dry friction, as a fraction of ``kp kd``: with an
+exact model each axis is ``s^3 + kd s^2 + kp s + ki``, Hurwitz for ``ki < kd kp`` (Routh);
+half of it (8000 1/s^3 with the default gains) breaks the arms' stiction in a few tenths of
+a second without making the loop unstable for any ``kp``, ``kd``."""
+
+
+class ObjectIntegral:
+    """Integral action on the object error: ``F* += K_I z``, ``z = int e dt`` [m s; rad s].
+
+    Dry friction holds an arm still against a small command, so a PD on the object leaves
+    a steady error that the feed-forward compensation (from the reference velocity, zero at
+    rest) cannot remove; the integral does. Anti-windup: ``|K_I z|`` is clamped to
+    ``integral_max`` per axis; a tick whose commanded torques exceed a joint's limit resets
+    ``z`` to zero (the actuator clips them, so integrating would only wind up). Explicit
+    Euler: tick ``k`` uses ``z`` of the ticks before it, then adds ``e_k dt``.
+
+    Args:
+        ki: (6,) gains [1/s^3] (zero: no integral on that axis).
+        limit: (6,) the largest ``|K_I z|`` [m/s^2; rad/s^2].
+    """
+
+    def __init__(self, ki: np.ndarray, limit: np.ndarray) -> None:
+        self.ki = np.asarray(ki, dtype=float).copy()
+        self.limit = np.asarray(limit, dtype=float).copy()
+        self.active = bool(np.any(self.ki > 0))
+        self.z = np.zeros(6)
+        self._t_prev: float | None = None
+
+    def reset(self) -> None:
+        self.z[:] = 0.0
+        self._t_prev = None
+
+    def bias(self) -> np.ndarray:
+        """``K_I z`` (6,) [m/s^2; rad/s^2], added to ``F*``."""
+        return self.ki * self.z
+
+    def update(self, t: float, error: np.ndarray, saturated: bool) -> None:
+        """Integrate tick ``t``'s error ``[p_d - p; log3(R_d R^T)]`` [m; rad]."""
+        if not self.active:
+            return
+        dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
+        self._t_prev = t
+        if saturated:
+            self.z[:] = 0.0
+            return
+        self.z += error * dt
+        on = self.ki > 0
+        bound = np.where(on, self.limit / np.where(on, self.ki, 1.0), 0.0)
+        np.clip(self.z, -bound, bound, out=self.z)
+
+
+def integral_gains(params: AugmentedObjectParams, dry_friction: bool) -> np.ndarray:
+    """(6,) the integral gains [1/s^3] the parameters give: where unset, ``KI_FRACTION kp kd``
+    (``kp_rot kd_rot``) if the team has dry friction, else 0."""
+    p = params
+    ki = p.ki if p.ki is not None else (KI_FRACTION * p.kp * p.kd if dry_friction else 0.0)
+    ki_rot = p.ki_rot
+    if ki_rot is None:
+        ki_rot = KI_FRACTION * p.kp_rot * p.kd_rot if dry_friction and p.ki is None else ki
+    return np.array([ki] * 3 + [ki_rot] * 3)
 
 
 @dataclass(frozen=True)
@@ -130,6 +216,8 @@ class AugmentedObjectController(Controller):
             )
         self.squeeze_integral = np.zeros(team.n_arms)  # [N]
         self._t_prev: float | None = None
+        dry = any(bool(np.any(a.friction > 0)) for a in team.arms)
+        self.integral = ObjectIntegral(integral_gains(p, dry), np.full(6, p.integral_max))
         # The compiled tick where it covers this configuration (docs/performance.md).
         self.fast, self.fast_refusal = fast_augmented_path(
             self, AugmentedObjectController, AugmentedObjectParams
@@ -139,6 +227,7 @@ class AugmentedObjectController(Controller):
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
         self.squeeze_integral = np.zeros(self.team.n_arms)
         self._t_prev = None
+        self.integral.reset()
 
     def object_command(self, t: float, state: TeamState) -> tuple[ObjectCommand, Reference, list]:
         """The object-level law: F*, F_o and the allocation problem (no allocation yet)."""
@@ -154,7 +243,7 @@ class AugmentedObjectController(Controller):
         p_d, nu_d, a_d = operational_reference(ref, self.point)
         error = pose_error(ref.pose, obj.pose)
         error[:3] = p_d - p
-        F_star = a_d + self.Kd * (nu_d - nu) + self.Kp * error
+        F_star = a_d + self.Kd * (nu_d - nu) + self.Kp * error + self.integral.bias()
         effectors = team.effectors_at(hands, self.point)
         load = object_terms(team.object.inertial, obj.pose, w, self.point)
         aug = augmented_object(load, effectors)
@@ -198,6 +287,13 @@ class AugmentedObjectController(Controller):
             tau = tau + passive_compensation(robot, qd, qd_ref, p.friction_compensation)
             out.append(tau)
         return tuple(out)
+
+    def saturated(self, torques: tuple[np.ndarray, ...]) -> bool:
+        """True if a commanded torque exceeds its joint's limit (the integral resets)."""
+        return any(
+            bool(np.any(np.abs(tau) > a.limits.torque))
+            for tau, a in zip(torques, self.team.arms, strict=True)
+        )
 
     @staticmethod
     def joint_torques(cmd: ObjectCommand, wrenches: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -252,6 +348,7 @@ class AugmentedObjectController(Controller):
             wrenches = wrenches + extra
             info["squeeze_force"] = force
         torques = self.joint_torques(cmd, wrenches)
+        self.integral.update(t, cmd.error, self.saturated(torques))
         if allocation.alpha is not None:
             info["alpha"] = allocation.alpha
         info.update(allocation.info)

@@ -51,6 +51,9 @@ COVERED_PARAMS = frozenset(
         "gamma",
         "gamma_length",
         "projection",
+        "mass_support",  # these three through the controller's ``metric`` (its projection)
+        "support_semi_axes",
+        "density_max",
         "f_d",
         "f_d_amplitude",
         "f_d_frequency",

@@ -63,6 +63,7 @@ class AugmentedObjectController(Protocol):
     Kp: np.ndarray
     Kd: np.ndarray
     q_posture: list[np.ndarray]
+    integral: Any  # ObjectIntegral: bias() before the tick, update(t, e, saturated) after
 
 
 ALLOCATORS: dict[type, tuple[int, frozenset[str]]] = {
@@ -86,6 +87,9 @@ COVERED_PARAMS = frozenset(
         "null_damping",
         "posture_gain",
         "pool_arm_gravity",
+        "ki",  # these three through the controller's ``integral`` (ObjectIntegral)
+        "ki_rot",
+        "integral_max",
     }
 )
 """The ``AugmentedObjectParams`` fields the kernel implements."""
@@ -154,6 +158,7 @@ class FastAugmented:
         self.tau = np.zeros(arms.q.shape)
         self.F_o = np.zeros(6)
         self.alpha = np.zeros(team.n_arms)
+        self.error = np.zeros(6)
         self._warm_up()
 
     def covers(self, ctrl: AugmentedObjectController) -> bool:
@@ -171,7 +176,7 @@ class FastAugmented:
             self.arms.M[i, :n, :n] = np.eye(n)
         self.arms.R[:] = np.eye(3)
         self._kernel(np.eye(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(6), np.zeros(6),
-                     np.zeros(3))  # fmt: skip
+                     np.zeros(3), np.zeros(6))  # fmt: skip
 
     def _kernel(
         self,
@@ -182,6 +187,7 @@ class FastAugmented:
         twd: np.ndarray,
         accd: np.ndarray,
         rot_error: np.ndarray,
+        bias: np.ndarray,
     ) -> int:
         ctrl, p = self.ctrl, self.params
         obj = ctrl.team.object.inertial
@@ -192,11 +198,12 @@ class FastAugmented:
                 self.damping, self.friction, self.taubar,
                 self.grasp_inv_R, self.grasp_inv_t, R, t_obj,
                 np.asarray(ctrl.point, dtype=float), float(obj.mass), obj.com, obj.inertia,
-                self.gravity, Rd, td, twd, accd, rot_error,
+                self.gravity, Rd, td, twd, accd, rot_error, bias,
                 np.asarray(ctrl.Kp, dtype=float), np.asarray(ctrl.Kd, dtype=float),
                 float(p.null_damping), float(p.posture_gain), bool(p.pool_arm_gravity),
                 bool(p.friction_compensation), FRICTION_VELOCITY,
                 self.code, self.length_unit, MAX_CONDITION, self.tau, self.F_o, self.alpha,
+                self.error,
             )
         )  # fmt: skip
 
@@ -213,9 +220,11 @@ class FastAugmented:
         c = np.ascontiguousarray
         status = self._kernel(c(R), pose.translation, c(ref.pose.rotation),
                               ref.pose.translation, ref.twist, ref.acceleration,
-                              rot_error)  # fmt: skip
+                              rot_error, self.ctrl.integral.bias())  # fmt: skip
         if status != OK:
             return None
+        saturated = bool(np.any(np.abs(self.tau) > self.taubar))  # padding: 0 against 1
+        self.ctrl.integral.update(t, self.error, saturated)
         torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.arms.dofs_list))
         info: dict[str, float | np.ndarray] = {"F_o": self.F_o.copy()}
         if self.with_alpha:

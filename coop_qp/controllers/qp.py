@@ -79,12 +79,13 @@ class QPParams(ObjectTracking):
     internal_moment_max: float = param(
         5.0, unit="N m", positive=True, help="bound on each internal moment component, per grasp"
     )
-    internal_margin: float = param(
-        0.01,
+    internal_margin: float | None = param(
+        None,
         unit="-",
         nonnegative=True,
         help="the QP keeps the internal wrench within (1 - margin) of its bounds, so that the "
-        "wrench measured at the (soft, stabilized) MuJoCo welds stays within them",
+        "wrench measured at the (soft, stabilized) MuJoCo welds stays within them; unset: "
+        "0.01, or 0.08 where an arm has dry friction (its unmodelled torque at rest)",
     )
     squeeze: float | None = param(
         None, unit="N", help="desired squeeze towards the grasp centroid (equality); off if unset"
@@ -139,7 +140,7 @@ class QPParams(ObjectTracking):
     )
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.internal_margin < 1.0:
+        if self.internal_margin is not None and not 0.0 <= self.internal_margin < 1.0:
             raise ValueError(
                 f"internal_margin must be in [0, 1), got {self.internal_margin!r}; it is the "
                 f"fraction of the internal-wrench bounds kept free (0.01 = 1 %)."
@@ -169,8 +170,20 @@ class MinimaxQPParams(QPParams):
     )
 
 
+INTERNAL_MARGIN = 0.01
+"""Default ``internal_margin``: the soft welds' share of the measured internal wrench."""
+INTERNAL_MARGIN_DRY_FRICTION = 0.08
+"""Default ``internal_margin`` of a team with dry friction: the friction torque at rest (up
+to 1 N m per xArm7 joint) is not in the QP's model and loads the grasps; measured on two
+Pandas and an xArm7 under 20 N / 5 N m bounds, ``qp`` peaks 2.6 % over its plan and
+``qp_minimax`` 6.6 % over it (docs/qp.md, "Internal bounds as measured")."""
+
+
 def settings_from_params(
-    params: QPParams, variant: Variant, pads: tuple[ContactPad | None, ...] = ()
+    params: QPParams,
+    variant: Variant,
+    pads: tuple[ContactPad | None, ...] = (),
+    dry_friction: bool = False,
 ) -> FormulationSettings:
     """The formulation a parameter table describes; ``pads`` per arm (None: a weld).
 
@@ -189,7 +202,10 @@ def settings_from_params(
     )
     contacts = any(pad is not None for pad in pads)
     bounds = p.internal_wrench_bounds and not contacts
-    keep = 1.0 - p.internal_margin
+    margin = p.internal_margin
+    if margin is None:
+        margin = INTERNAL_MARGIN_DRY_FRICTION if dry_friction else INTERNAL_MARGIN
+    keep = 1.0 - margin
     return FormulationSettings(
         variant=variant,
         torques=p.torques,
@@ -232,7 +248,8 @@ class QPController(Controller):
         )
         self.Kp = np.array([p.kp] * 3 + [p.kp_rot] * 3)
         self.Kd = np.array([p.kd] * 3 + [p.kd_rot] * 3)
-        self.settings = settings_from_params(p, self.variant, team.pads)
+        dry = any(bool(np.any(a.friction > 0)) for a in team.arms)
+        self.settings = settings_from_params(p, self.variant, team.pads, dry)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
         hard, stages = stage_backends(p.solver, strictly_convex=self.variant is Variant.WEIGHTED)

@@ -100,6 +100,7 @@ def augmented_tick(
     twd: np.ndarray,
     accd: np.ndarray,
     rot_error: np.ndarray,
+    bias: np.ndarray,
     Kp: np.ndarray,
     Kd: np.ndarray,
     null_damping: float,
@@ -113,6 +114,7 @@ def augmented_tick(
     tau: np.ndarray,
     F_o: np.ndarray,
     alpha: np.ndarray,
+    error_out: np.ndarray,
 ) -> int:
     """One tick: fill ``tau`` (N, m) [N m], ``F_o`` (6,) and ``alpha`` (N,); return a status.
 
@@ -123,7 +125,10 @@ def augmented_tick(
     ``arm_J`` (N, 6, m) hand Jacobians, ``arm_Jdot`` (N, 6) hand classical accelerations at
     qdd = 0, ``arm_twist`` (N, 6) hand twists, ``arm_R``/``arm_t`` hand placements (world
     axes). ``grasp_inv_R/t`` (N, 3, 3)/(N, 3): each grasp's inverse. ``R, t_obj``: the object
-    pose from arm 0; ``Rd, td, twd, accd`` the reference; ``rot_error = log3(R_d R^T)``.
+    pose from arm 0; ``Rd, td, twd, accd`` the reference; ``rot_error = log3(R_d R^T)``;
+    ``bias`` (6,) the integral action added to ``F*`` [m/s^2; rad/s^2]
+    (:class:`coop_qp.controllers.augmented_object.ObjectIntegral`); ``error_out`` (6,)
+    receives the object error ``[p_d - p; log3(R_d R^T)]`` [m; rad] that it integrates.
     """
     N = dofs.shape[0]
     m = arm_M.shape[1]
@@ -153,7 +158,8 @@ def augmented_tick(
     error = np.empty(6)
     error[0:3] = td + rcd - p
     error[3:6] = rot_error
-    F_star = a_d + Kd * (nu_d - nu) + Kp * error
+    F_star = a_d + Kd * (nu_d - nu) + Kp * error + bias
+    error_out[:] = error
 
     # -- each arm's terms at the point (shift_to_point, effector_terms) --------------------
     Jp = np.zeros((N, 6, m))

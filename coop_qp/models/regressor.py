@@ -31,6 +31,8 @@ with ``nu_rb = G nu_r``, ``a_rb = G a_r + Gdot nu_r``, ``g_b = [R^T g; 0]``. For
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import lapack
@@ -165,24 +167,106 @@ largest eigenvalue: a projection that clips an eigenvalue to exactly 0 leaves ro
 1e-16 of that size, which a zero tolerance called inconsistent on half of the ticks."""
 
 
-def is_physically_consistent(theta: npt.ArrayLike, tolerance: float | None = None) -> bool:
+@dataclass(frozen=True)
+class DensitySupport:
+    """Where the object's mass may lie, as linear conditions on its pseudo-inertia ``J``:
+    ``tr(J Q_k) >= b_k`` (Wensing, Kim and Slotine, "Linear matrix inequalities for
+    physically consistent inertial parameter identification: a statistical perspective on
+    the mass distribution", RA-L 2018: a density supported where the quadric
+    ``[x; 1]^T Q [x; 1] >= 0`` holds has ``tr(J Q) = int [x;1]^T Q [x;1] rho dV >= 0``).
+
+    With ``J >= 0`` these make a convex set that holds every body of the declared extent;
+    :func:`box_support` builds it. Object frame, about its origin.
+
+    Attributes:
+        matrices: (K, 4, 4) symmetric ``Q_k`` [m^-2 .. 1: as built].
+        offsets: (K,) ``b_k`` [kg .. kg m^2].
+        names: (K,) what each condition says (for messages).
+    """
+
+    matrices: np.ndarray
+    offsets: np.ndarray
+    names: tuple[str, ...]
+
+    def values(self, J: np.ndarray) -> np.ndarray:
+        """(K,) ``tr(J Q_k) - b_k`` (>= 0 inside the set)."""
+        return np.einsum("kij,ij->k", self.matrices, J) - self.offsets
+
+
+def box_support(
+    half_extents: npt.ArrayLike,
+    semi_axes: npt.ArrayLike | None = None,
+    mass_max: float | None = None,
+) -> DensitySupport:
+    """The conditions of a mass inside the box ``|x_j| <= a_j`` (object frame, centred on
+    its origin), optionally inside the ellipsoid ``sum (x_j / s_j)^2 <= 1`` too, and of a
+    total mass at most ``mass_max`` [kg].
+
+    Box: one degenerate quadric per axis, ``a_j^2 - x_j^2 >= 0``: ``m a_j^2 - Sigma_jj >= 0``.
+    With ``J >= 0`` it keeps the centre of mass in the box (``h_j^2 <= m Sigma_jj <= m^2
+    a_j^2``, Cauchy-Schwarz on the 2x2 minor) and the inertia realizable by a density in the
+    slab of each axis. Ellipsoid (Wensing, Kim and Slotine 2018, eq. 20):
+    ``Q = diag(-1/s^2, 1)``. Mass: ``-m >= -mass_max``.
+
+    Args:
+        half_extents: (3,) ``a`` [m] (half the box's edge lengths).
+        semi_axes: (3,) ``s`` [m] of a declared bounding ellipsoid, or None.
+        mass_max: [kg] the largest mass, or None (unbounded).
+    """
+    a = np.asarray(half_extents, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"half_extents must be 3 positive lengths [m], got {a!r}.")
+    mats, offs, names = [], [], []
+    for j in range(3):
+        Q = np.zeros((4, 4))
+        Q[j, j], Q[3, 3] = -1.0, a[j] ** 2
+        mats.append(Q)
+        offs.append(0.0)
+        names.append(f"mass within |{'xyz'[j]}| <= {a[j]:g} m")
+    if semi_axes is not None:
+        sa = np.asarray(semi_axes, dtype=float)
+        if sa.shape != (3,) or not np.all(np.isfinite(sa)) or np.any(sa <= 0):
+            raise ValueError(f"semi_axes must be 3 positive lengths [m], got {sa!r}.")
+        mats.append(np.diag([*(-1.0 / sa**2), 1.0]))
+        offs.append(0.0)
+        names.append(f"mass within the ellipsoid of semi-axes {sa.tolist()} m")
+    if mass_max is not None:
+        if not (np.isfinite(mass_max) and mass_max > 0):
+            raise ValueError(f"mass_max must be a positive mass [kg], got {mass_max!r}.")
+        mats.append(np.diag([0.0, 0.0, 0.0, -1.0]))
+        offs.append(-float(mass_max))
+        names.append(f"mass <= {mass_max:g} kg")
+    return DensitySupport(np.array(mats), np.array(offs), tuple(names))
+
+
+def is_physically_consistent(
+    theta: npt.ArrayLike, tolerance: float | None = None, support: DensitySupport | None = None
+) -> bool:
     """True if ``theta`` is a rigid body: positive mass and a positive semidefinite
     pseudo-inertia ``[[Sigma, h], [h^T, m]]``, ``Sigma = tr(I_o)/2 I - I_o`` (Wensing et al.,
     "Linear matrix inequalities for physically consistent inertial parameter identification",
-    RA-L 2017).
+    RA-L 2017); with ``support``, also one whose mass lies there (:class:`DensitySupport`).
 
     Args:
         theta: the ten inertial parameters (``InertialParameters.as_vector()``).
         tolerance: the most negative eigenvalue accepted [kg m^2]; by default
-            :data:`RELATIVE_TOLERANCE` times the largest eigenvalue's size.
+            :data:`RELATIVE_TOLERANCE` times the largest eigenvalue's size. The support's
+            conditions get :data:`RELATIVE_TOLERANCE` of their terms' size.
+        support: where the mass may lie, or None (any rigid body).
     """
     theta = np.asarray(theta, dtype=float)
     if not np.all(np.isfinite(theta)) or theta[0] <= 0:
         return False
-    eig = np.linalg.eigvalsh(pseudo_inertia(theta))
+    J = pseudo_inertia(theta)
+    eig = np.linalg.eigvalsh(J)
     if tolerance is None:
         tolerance = RELATIVE_TOLERANCE * float(np.max(np.abs(eig)))
-    return bool(eig[0] >= -tolerance)
+    if eig[0] < -tolerance:
+        return False
+    if support is None:
+        return True
+    scale = np.einsum("kij,ij->k", np.abs(support.matrices), np.abs(J)) + np.abs(support.offsets)
+    return bool(np.all(support.values(J) >= -RELATIVE_TOLERANCE * scale))
 
 
 def pseudo_inertia(theta: npt.ArrayLike) -> np.ndarray:
@@ -207,6 +291,11 @@ def parameters_from_pseudo_inertia(J: npt.ArrayLike) -> np.ndarray:
     return np.array([J[3, 3], *h, I_o[0, 0], I_o[0, 1], I_o[1, 1], I_o[0, 2], I_o[1, 2], I_o[2, 2]])
 
 
+PROJECTION_ITERATIONS = 50
+"""Most Newton steps of :meth:`ConsistentProjection.project` with a support (it stops when
+the conditions hold to :data:`RELATIVE_TOLERANCE`, typically in a few)."""
+
+
 class ConsistentProjection:
     """Adaptation metric and projection onto the physically consistent parameters.
 
@@ -221,6 +310,14 @@ class ConsistentProjection:
     the truth cannot increase ``theta_tilde^T Gamma^-1 theta_tilde``, so the Lyapunov
     argument of the adaptive law survives it.
 
+    With a ``support`` (:class:`DensitySupport`: the mass inside the object's box, a
+    declared ellipsoid, a largest mass) the set is the cone cut by the half-spaces
+    ``tr(J Q_k) >= b_k``, still convex and still holding the truth, and the projection
+    ``min |X - J_l|_F`` over it is ``X = clip(J_l + sum lambda_k Q_k,l)`` with the
+    multipliers ``lambda >= 0`` of the dual, found by projected semismooth Newton steps
+    (:data:`PROJECTION_ITERATIONS` at most); a last convex step towards a point
+    mass at the origin (inside every support) makes the conditions hold exactly.
+
     ``Gamma`` is block diagonal: ``gamma`` for ``m``, ``gamma l^2 / 2`` for each ``m c_j``,
     and ``gamma l^4`` times ``(M^T M)^-1`` for the inertia (``M`` maps ``I_o`` to ``Sigma``;
     4x along the trace, 1/2 on the products of inertia).
@@ -228,19 +325,25 @@ class ConsistentProjection:
     Args:
         gamma: adaptation gain of the mass [kg^2/J].
         length: ``l`` [m].
+        support: where the mass may lie, or None (any rigid body).
     """
 
-    def __init__(self, gamma: float, length: float) -> None:
+    def __init__(self, gamma: float, length: float, support: DensitySupport | None = None) -> None:
         if gamma < 0 or length <= 0:
             raise ValueError(
                 f"gamma must be >= 0 and length > 0, got gamma = {gamma}, length = {length} m."
             )
         self.gamma = float(gamma)
         self.length = float(length)
+        self.support = support
         self._d = np.array([1 / length] * 3 + [1.0])
         L = np.array([self.scaled(e).reshape(-1) for e in np.eye(N_PARAMETERS)]).T
         self.metric = L.T @ L  # Gamma^-1 * gamma
         self.gain = self.gamma * np.linalg.inv(self.metric)  # Gamma (10, 10)
+        if support is not None:
+            inv = 1.0 / self._d
+            # tr(J Q) = tr(J_l Q_l) with Q_l = D^-1 Q D^-1.
+            self._Q = inv[None, :, None] * support.matrices * inv[None, None, :]
 
     def scaled(self, theta: npt.ArrayLike) -> np.ndarray:
         """``J_l = D J(theta) D`` (4, 4)."""
@@ -249,9 +352,80 @@ class ConsistentProjection:
     def project(self, theta: npt.ArrayLike) -> np.ndarray:
         """The nearest physically consistent ``theta`` in the adaptation metric."""
         J = pseudo_inertia(theta)
-        if _potrf(J)[1] == 0:  # positive definite (so is D J D): a rigid body already
+        inside = self.support is None or bool(np.all(self.support.values(J) >= 0.0))
+        if inside and _potrf(J)[1] == 0:  # positive definite (so is D J D): a rigid body
             return np.asarray(theta, dtype=float).copy()
         Jl = self._d[:, None] * J * self._d[None, :]
-        eig, V = np.linalg.eigh(Jl)
-        Jl = (V * np.maximum(eig, 0.0)) @ V.T
-        return parameters_from_pseudo_inertia(Jl / self._d[:, None] / self._d[None, :])
+        X = _clip(Jl) if self.support is None else self._project_support(Jl)
+        return parameters_from_pseudo_inertia(X / self._d[:, None] / self._d[None, :])
+
+    def _project_support(self, Y: np.ndarray) -> np.ndarray:
+        """``argmin |X - Y|_F`` over ``X >= 0``, ``tr(X Q_k,l) >= b_k`` (class docstring).
+
+        The dual: minimize ``phi(lambda) = |clip(Y + sum lambda_k Q_k)|^2 / 2 - b^T lambda``
+        over ``lambda >= 0`` (convex; its gradient is the conditions' values ``c``), by
+        projected semismooth Newton steps with a backtracking line search; the Hessian
+        ``Q^T Dclip Q`` uses the derivative of the eigenvalue clip (Loewner's divided
+        differences of ``max(e, 0)``).
+        """
+        assert self.support is not None
+        Q, b = self._Q, self.support.offsets
+        scale = float(np.max(np.abs(Y))) + float(np.max(np.abs(b)) if b.size else 0.0)
+        tol = RELATIVE_TOLERANCE * max(scale, 1e-12)
+        K = len(b)
+        lam = np.zeros(K)
+
+        def at(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+            eig, V = np.linalg.eigh(Y + np.einsum("k,kij->ij", lam, Q))
+            X = (V * np.maximum(eig, 0.0)) @ V.T
+            return X, eig, V, 0.5 * float(np.sum(X * X)) - float(b @ lam)
+
+        X, eig, V, phi = at(lam)
+        for _ in range(PROJECTION_ITERATIONS):
+            c = np.einsum("kij,ij->k", Q, X) - b
+            if np.all(c >= -tol) and np.all(lam * np.abs(c) <= tol * (1.0 + lam)):
+                break
+            free = (lam > 0.0) | (c < 0.0)
+            pos = np.maximum(eig, 0.0)
+            de = eig[:, None] - eig[None, :]
+            same = np.abs(de) < 1e-14 * max(1.0, float(np.max(np.abs(eig))))
+            omega = np.where(
+                same,
+                (eig[:, None] > 0.0).astype(float),
+                (pos[:, None] - pos[None, :]) / np.where(same, 1.0, de),
+            )
+            Qv = np.einsum("ai,kab,bj->kij", V, Q, V)  # V^T Q_k V
+            H = np.einsum("kij,ij,lij->kl", Qv, omega, Qv)
+            d = np.zeros(K)
+            f = np.flatnonzero(free)
+            Hf = H[np.ix_(f, f)] + 1e-12 * max(1.0, float(np.trace(H))) * np.eye(f.size)
+            d[f] = np.linalg.solve(Hf, -c[f])
+            step = 1.0
+            for _ in range(30):  # Armijo on the projected arc
+                trial = np.maximum(lam + step * d, 0.0)
+                Xt, et, Vt, phit = at(trial)
+                if phit <= phi + 1e-4 * float(c @ (trial - lam)) + 1e-15 * max(abs(phi), 1.0):
+                    break
+                step *= 0.5
+            lam, X, eig, V, phi = trial, Xt, et, Vt, phit
+        # A point mass at the origin satisfies every condition strictly (m0 inside any mass
+        # bound); the shortest convex step towards it makes the residual violations vanish.
+        g = np.einsum("kij,ij->k", Q, X) - b
+        if np.any(g < 0.0):
+            m0 = max(float(X[3, 3]), 1e-9)
+            cap = -b[b < 0]  # mass bounds: b = -m_max
+            if cap.size:
+                m0 = min(m0, 0.5 * float(np.min(cap)))
+            X0 = np.zeros((4, 4))
+            X0[3, 3] = m0
+            g0 = np.einsum("kij,ij->k", Q, X0) - b
+            bad = g < 0.0
+            t = float(np.max(-g[bad] / (g0[bad] - g[bad])))
+            X = (1.0 - t) * X + t * X0
+        return X
+
+
+def _clip(Y: np.ndarray) -> np.ndarray:
+    """The nearest positive semidefinite matrix to the symmetric ``Y`` (Frobenius)."""
+    eig, V = np.linalg.eigh(Y)
+    return (V * np.maximum(eig, 0.0)) @ V.T

@@ -110,12 +110,17 @@ class PadContacts:
         points: (K, 3) contact positions [m], world.
         forces: (K, 3) force of each contact on the object [N], world axes.
         penetration: deepest penetration [m] (0 if no contact).
+        cone_usage: (K,) how much of MuJoCo's own elliptic cone each contact uses: the
+            friction components over their coefficients, ``|(f_t1/mu_1, f_t2/mu_2,
+            tau_n/mu_3)| / f_n`` [-] (0: pure push, 1: on the limit, where a contact slides;
+            inf without normal force).
     """
 
     wrench: np.ndarray
     points: np.ndarray
     forces: np.ndarray
     penetration: float
+    cone_usage: np.ndarray
 
 
 def read_pad_contacts(
@@ -130,7 +135,7 @@ def read_pad_contacts(
     ``mj_contactForce`` gives each contact's force in its frame (normal first), the force
     geom1 applies to geom2; the frame's first row is the normal from geom1 to geom2.
     """
-    points, forces, torques = [], [], []
+    points, forces, torques, usage = [], [], [], []
     depth = 0.0
     f6 = np.zeros(6)
     for k in range(data.ncon):
@@ -145,6 +150,7 @@ def read_pad_contacts(
         points.append(np.array(c.pos))
         forces.append(f)
         torques.append(sign * f6[3] * frame[0])  # torsional friction (condim 4), about n
+        usage.append(_cone_usage(f6, np.asarray(c.friction), int(c.dim)))
         depth = max(depth, -float(c.dist))
     wrench = np.zeros(6)
     for p, f, t in zip(points, forces, torques, strict=True):
@@ -156,4 +162,12 @@ def read_pad_contacts(
         np.array(points).reshape(shape),
         np.array(forces).reshape(shape),
         depth,
+        np.array(usage, dtype=float),
     )
+
+
+def _cone_usage(f6: np.ndarray, friction: np.ndarray, dim: int) -> float:
+    """``|f_friction / mu| / f_n`` of one contact in its frame (:class:`PadContacts`)."""
+    normal = float(f6[0])
+    scaled = f6[1:dim] / friction[: dim - 1]
+    return float(np.linalg.norm(scaled)) / normal if normal > 0 else float("inf")

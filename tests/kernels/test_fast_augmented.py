@@ -55,9 +55,15 @@ def _reference(ctrl: AugmentedObjectController, t: float, state: TeamState) -> C
 
 def _assert_same(ctrl: AugmentedObjectController, t: float, state: TeamState) -> None:
     assert ctrl.fast is not None, ctrl.fast_refusal
+    integral = ctrl.integral
+    before = (integral.z.copy(), integral._t_prev)
     out = ctrl.fast.compute(t, state)
     assert out is not None
+    after = integral.z.copy()
+    integral.z[:], integral._t_prev = before[0], before[1]
     ref = _reference(ctrl, t, state)
+    # The integral is updated alike (error, anti-windup clamp, reset on saturation).
+    np.testing.assert_allclose(after, integral.z, rtol=0, atol=1e-12)
     scale = max(1.0, max(float(np.max(np.abs(x))) for x in ref.torques))
     for a, b in zip(out.torques, ref.torques, strict=True):
         assert a.shape == b.shape
@@ -99,6 +105,7 @@ def test_fast_torques_equal_reference_random(task: str, allocator: str) -> None:
         {"friction_compensation": False},
         {"operational_point": np.array([0.05, -0.02, 0.03]), "posture_gain": 5.0},
         {"null_damping": 0.0, "kp": 100.0, "kd_rot": 10.0},
+        {"ki": 3000.0, "ki_rot": 500.0, "integral_max": 0.5},
     ],
 )
 @pytest.mark.parametrize("allocator", ["alpha", "non_squeezing", "min_torque"])
@@ -107,8 +114,10 @@ def test_fast_torques_equal_reference_options(params: dict, allocator: str) -> N
     operational point, other gains): the same torques to 1e-9."""
     ctrl = _controller("three_arm_box", allocator, **params)
     rng = np.random.default_rng(5)
-    for state in _random_states(ctrl, rng, 4):
-        _assert_same(ctrl, float(rng.uniform(0.0, 2.0)), state)
+    for k, state in enumerate(_random_states(ctrl, rng, 4)):
+        # An integral built up by earlier ticks (three_arm_box has dry friction: it is on).
+        ctrl.integral.z[:] = rng.normal(0.0, 2e-4, 6)
+        _assert_same(ctrl, 0.1 + 0.2 * k, state)
 
 
 @needs_jit
@@ -153,8 +162,8 @@ def test_interpreted_kernel_equals_compiled() -> None:
     finally:
         fast_augmented.augmented_tick = orig
     args = list(captured["args"])
-    tau = np.zeros_like(args[-3])
-    args[-3] = tau
+    tau = np.zeros_like(args[-4])
+    args[-4] = tau
     assert augmented_tick.py_func(*args) == 0
     for i, x in enumerate(out.torques):
         np.testing.assert_allclose(tau[i, : x.size], x, rtol=0, atol=1e-10)
