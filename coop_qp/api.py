@@ -248,16 +248,16 @@ class _DeferredBar:
         self.bar: Any = None
         self.done = 0
 
-    def update(self, n: int = 1) -> None:
-        self.done += n
+    def update(self, n: float | None = 1) -> bool | None:
+        self.done += int(n or 0)
         if self.bar is None:
             from tqdm import tqdm
 
             self.bar = tqdm(
                 total=self.total, initial=self.done, unit="tick", desc=self.desc, leave=False
             )
-        else:
-            self.bar.update(n)
+            return None
+        return self.bar.update(n)  # type: ignore[no-any-return]
 
     def close(self) -> None:
         if self.bar is not None:

@@ -267,4 +267,35 @@ def test_adaptation_frozen_while_saturated():
     free = dataclasses.replace(task, controller=dataclasses.replace(task.controller, params=params))
     drifted = run(free).metrics.extra
     assert drifted["adaptation_frozen_ticks"] == 0
-    assert drifted["mass_estimate_kg"] > 30.0
+    # It drifts, but only as far as the set allows: a solid steel box at most, the centre
+    # of mass inside the box (it ran to 115 kg, 0.4 m outside, before the box's set).
+    assert 30.0 < drifted["mass_estimate_kg"] <= 8000.0 * 0.2 * 0.3 * 0.15 + 1e-9
+    assert np.all(np.abs(drifted["estimates"]["com_m"]) <= [0.1, 0.15, 0.075])
+    assert drifted["estimates_physically_consistent"]
+
+
+@pytest.mark.slow
+def test_estimate_under_saturation_keeps_its_mass_in_the_box():
+    """A 10 kg box known exactly, near the wrist limits: with J >= 0 alone the estimate's
+    centre of mass leaves the box (and the report, checking the box's set, says so); with the
+    box's set (the default) it stays inside and the report says consistent."""
+    import dataclasses
+    from pathlib import Path
+
+    from coop_qp.controllers.adaptive import MassSupport, estimate_support
+    from coop_qp.models.regressor import is_physically_consistent
+    from coop_qp.scenario.task_file import load_scenario
+
+    task = load_scenario(Path(__file__).parents[1] / "data" / "ur5_panda_adaptive_10kg.toml")
+    half = 0.5 * task.object.size
+    inside = run(task)
+    m = inside.metrics.extra
+    assert np.all(np.abs(m["estimates"]["com_m"]) <= half * (1 + 1e-9))
+    assert m["estimates_physically_consistent"]
+    params = dataclasses.replace(task.controller.params, mass_support=MassSupport.ANY)
+    free = dataclasses.replace(task, controller=dataclasses.replace(task.controller, params=params))
+    anywhere = run(free)
+    com = anywhere.metrics.extra["estimates"]["com_m"]
+    assert np.any(np.abs(com) > half)
+    box = estimate_support(task.controller.params, task.object.size)
+    assert not is_physically_consistent(anywhere.log.extra["theta_hat"][-1], support=box)

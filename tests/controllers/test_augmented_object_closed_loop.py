@@ -14,6 +14,8 @@ from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import load_scenario
 from coop_qp.simulation.runner import LoopSettings, run_closed_loop
 
+DATA = Path(__file__).parents[1] / "data"
+
 pytestmark = pytest.mark.slow
 
 
@@ -114,3 +116,49 @@ def test_diverging_simulation_reports_diverged(tmp_path: Path, monkeypatch):
     assert log.status.startswith("diverged at t = ")
     assert 0 < log.ticks < 2000
     assert np.all(np.isfinite(log.object_pose))
+
+
+def test_object_integral_clamps_and_resets_on_saturation():
+    """The integral adds K_I int e dt, clamped to integral_max per axis (anti-windup), resets
+    to zero on a saturated tick, and stays off on an axis with K_I = 0."""
+    from coop_qp.controllers.augmented_object import ObjectIntegral
+
+    ki = np.array([1000.0, 1000.0, 0.0, 500.0, 500.0, 500.0])
+    z = ObjectIntegral(ki, np.full(6, 2.0))
+    e = np.array([1e-3, -1e-3, 1.0, 1e-3, 0.0, 0.0])
+    z.update(0.0, e, saturated=False)  # the first tick has no dt
+    np.testing.assert_array_equal(z.bias(), 0.0)
+    z.update(0.001, e, saturated=False)
+    np.testing.assert_allclose(z.bias(), ki * e * 0.001, atol=1e-15)
+    for k in range(2, 5000):
+        z.update(0.001 * k, e, saturated=False)
+    np.testing.assert_allclose(z.bias(), [2.0, -2.0, 0.0, 2.0, 0.0, 0.0], atol=1e-12)
+    z.update(5.0, e, saturated=True)
+    np.testing.assert_array_equal(z.bias(), 0.0)
+
+
+def _final_errors(task, **params):
+    import dataclasses
+
+    from coop_qp.metrics import tracking_errors
+
+    sc = load_scenario(task)
+    p = dataclasses.replace(sc.controller.params, **params)
+    sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, params=p))
+    result = run(sc, duration=3.2)
+    pos, rot = tracking_errors(result.log)
+    return result, float(pos[-1]), float(rot[-1])
+
+
+@pytest.mark.slow
+def test_integral_removes_the_steady_error_of_dry_friction():
+    """A Panda and two xArm7s (1 N m dry friction per joint): without the integral the
+    object stops 0.34 mm / 1.2 mrad off its goal (stiction); with the default integral it
+    ends within 0.2 mm / 1 mrad of it, on the compiled path."""
+    task = DATA / "two_xarm_panda_heavy.toml"
+    _, pos_off, rot_off = _final_errors(task, ki=0.0, ki_rot=0.0)
+    assert pos_off > 3e-4 and rot_off > 1.1e-3
+    result, pos, rot = _final_errors(task)
+    assert result.metrics.status == "ok"
+    assert result.assembly.controller.fast_refusal is None
+    assert pos <= 2e-4 and rot <= 1e-3

@@ -140,3 +140,20 @@ def test_non_redundant_and_three_arm_tasks(task, max_error):
     assert m.position_error_max_m < max_error
     assert m.peak_torque_ratio <= 1.0 and m.saturated_ticks == 0
     assert m.extra["qp_failed_ticks"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["qp", "qp_minimax"])
+def test_internal_bounds_hold_as_measured_on_three_mixed_arms(controller: str) -> None:
+    """Two Pandas and an xArm7 with its dry friction under 20 N / 5 N m bounds: the peaks of
+    the internal wrench measured at MuJoCo's welds stay within 1 % of the bounds (the default
+    margin of a team with dry friction), and the status is ok, not bound_exceeded."""
+    from pathlib import Path
+
+    task = Path(__file__).parents[1] / "data" / "panda_panda_xarm_qp.toml"
+    m = api.run(task, controller=controller).metrics
+    assert m.status == "ok", m.status_detail
+    assert m.internal_force_max_N <= 1.01 * 20.0
+    assert m.internal_torque_max_Nm <= 1.01 * 5.0
+    assert m.extra["internal_force_peak_N"] == m.internal_force_max_N
+    assert m.internal_force_max_N > 17.0  # the bound is active: the test can fail

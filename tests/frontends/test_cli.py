@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -85,6 +86,32 @@ def test_console_script_is_installed():
         [sys.executable, "-m", "coop_qp.cli", "robots"], capture_output=True, text=True, check=False
     )
     assert res.returncode == 0 and "panda" in res.stdout
+
+
+def test_run_json_dash_writes_the_json_alone_to_stdout(capsys):
+    """'run --json -' writes the metrics (with the internal-wrench peaks) to stdout as strict
+    JSON, the summary to stderr, like compare and stress."""
+    code = main(["run", "two_panda_box", "--duration", "0.05", "-q", "--json", "-"])
+    assert code == 0
+    captured = capsys.readouterr()
+    metrics = json.loads(captured.out)
+    assert metrics["ticks"] == 50 and metrics["status"] == "ok"
+    assert metrics["internal_force_max_N"] >= metrics["internal_force_rms_N"] > 0.0
+    assert metrics["internal_torque_max_Nm"] >= metrics["internal_torque_rms_Nm"] > 0.0
+    assert "object position error" in captured.err
+    assert not (Path("-")).exists()
+
+
+def test_help_lists_every_status(capsys):
+    """--help lists every run status with its meaning (grasp_lost and bound_exceeded too)."""
+    from coop_qp.status import RunStatus
+
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    for status in RunStatus:
+        assert f"\n  {status.value} " in text
+    assert "slides on its friction limit" in text
 
 
 def test_version_and_help_list_the_registries(capsys):

@@ -29,6 +29,37 @@ def test_judge_orders_the_criteria_and_lists_them_all():
     assert judge("ok", 0.009, 0.049, 0, 0.99, {}, limits).status is RunStatus.OK
 
 
+def test_internal_bound_exceeded_as_measured_is_a_status():
+    """A measured internal peak more than 1 % over its configured bound is bound_exceeded
+    (after saturated, before tracking_lost); within 1 % it is ok; no bound, no check."""
+    limits = StatusLimits()
+    report = {
+        "internal_force_bound_N": 20.0,
+        "internal_force_peak_N": 20.5,
+        "internal_moment_bound_Nm": 5.0,
+        "internal_moment_peak_Nm": 5.04,
+        "internal_bound_exceeded_ticks": 229,
+    }
+    v = judge("ok", 0.0, 0.0, 0, 0.5, report, limits)
+    assert v.status is RunStatus.BOUND_EXCEEDED
+    assert v.detail == (
+        "internal force 20.500 N as measured > its bound 20 N (+1%), 229 ticks over"
+    )
+    v = judge("ok", 0.02, 0.0, 3, 1.2, report, limits)
+    assert v.violations == (
+        RunStatus.SATURATED,
+        RunStatus.BOUND_EXCEEDED,
+        RunStatus.TRACKING_LOST,
+    )
+    within = {**report, "internal_force_peak_N": 20.19}
+    assert judge("ok", 0.0, 0.0, 0, 0.5, within, limits).status is RunStatus.OK
+    loose = limits.replace(internal_bound_tolerance=0.05)
+    assert judge("ok", 0.0, 0.0, 0, 0.5, report, loose).status is RunStatus.OK
+    assert judge("ok", 0.0, 0.0, 0, 0.5, {"internal_force_peak_N": 99.0}, limits).status is (
+        RunStatus.OK
+    )
+
+
 def test_limits_table_is_parsed_and_checked():
     """[limits] in a task sets the thresholds; a negative one names the field."""
     path, data = load_task_data("two_panda_box")

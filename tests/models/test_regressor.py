@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 from coop_qp.models.regressor import (
     ConsistentProjection,
     body_regressor,
+    box_support,
     inertial_from_parameters,
     is_physically_consistent,
     object_regressor,
@@ -185,3 +186,108 @@ def test_gain_structure() -> None:
     assert np.linalg.eigvalsh(G)[0] > 0
     with pytest.raises(ValueError, match="gamma must be >= 0 and length > 0"):
         ConsistentProjection(gamma=1.0, length=0.0)
+
+
+HALF = np.array([0.1, 0.15, 0.075])  # [m] half extents of a 0.2 x 0.3 x 0.15 m box
+
+
+def _cloud_in_box(rng: np.random.Generator, half: np.ndarray = HALF, n: int = 6) -> np.ndarray:
+    """theta of point masses drawn inside the box: a body whose mass lies in it."""
+    J = np.zeros((4, 4))
+    for _ in range(n):
+        x = np.append(rng.uniform(-half, half), 1.0)
+        J += rng.uniform(0.2, 3.0) * np.outer(x, x)
+    return parameters_from_pseudo_inertia(J)
+
+
+def test_box_support_holds_the_bodies_in_the_box_only(rng: np.random.Generator) -> None:
+    """Point masses inside the box (and a solid box) satisfy tr(J Q_k) >= 0; one point mass
+    outside a face, or a mass over the bound, does not; the ellipsoid and mass conditions
+    are those of Wensing, Kim and Slotine (2018)."""
+    support = box_support(HALF, mass_max=40.0)
+    for _ in range(20):
+        assert is_physically_consistent(_cloud_in_box(rng), support=support)
+    solid = InertialParameters(10.0, np.zeros(3), box_inertia(10.0, 2 * HALF)).as_vector()
+    assert is_physically_consistent(solid, support=support)
+    outside = InertialParameters(1.0, np.array([0.0, 0.16, 0.0]), 1e-6 * np.eye(3)).as_vector()
+    assert is_physically_consistent(outside)  # a rigid body, but not one in the box
+    assert not is_physically_consistent(outside, support=support)
+    heavy = InertialParameters(41.0, np.zeros(3), box_inertia(41.0, 2 * HALF)).as_vector()
+    assert not is_physically_consistent(heavy, support=support)
+    ball = box_support(HALF, semi_axes=np.full(3, 0.1))
+    corner = InertialParameters(1.0, np.array([0.09, 0.09, 0.0]), 1e-6 * np.eye(3)).as_vector()
+    assert is_physically_consistent(corner, support=box_support(HALF))
+    assert not is_physically_consistent(corner, support=ball)
+    with pytest.raises(ValueError, match="half_extents must be 3 positive lengths"):
+        box_support([0.1, 0.0, 0.1])
+
+
+def test_support_projection_is_the_nearest_point_in_the_set(rng: np.random.Generator) -> None:
+    """The projection onto J >= 0 and the box (and mass bound) equals a numerical minimizer
+    (SLSQP over J_l = B B^T with the conditions as constraints) of |theta - theta_hat|_Gamma^-1,
+    and its centre of mass is inside the box."""
+    support = box_support(HALF, mass_max=30.0)
+    proj = ConsistentProjection(gamma=10.0, length=0.45, support=support)
+    Gi = np.linalg.inv(proj.gain)
+    d = proj._d
+    for trial in range(3):
+        theta_hat = _cloud_in_box(rng) + rng.normal(0.0, 0.4, 10) * np.array(
+            [4.0, 1.0, 1.0, 1.0, 0.1, 0.05, 0.1, 0.05, 0.05, 0.1]
+        )
+        theta_hat[2] += 1.5 * theta_hat[0] * HALF[1]  # centre of mass pushed out in y
+        assert not is_physically_consistent(theta_hat, support=support)
+        out = proj.project(theta_hat)
+        assert is_physically_consistent(out, support=support)
+        _, com, _ = inertial_from_parameters(out)
+        assert np.all(np.abs(com) <= HALF * (1 + 1e-9))
+
+        def theta_of(x: np.ndarray) -> np.ndarray:
+            B = np.zeros((4, 4))
+            B[np.tril_indices(4)] = x
+            return parameters_from_pseudo_inertia((B @ B.T) / d[:, None] / d[None, :])
+
+        def cost(x: np.ndarray, target: np.ndarray = theta_hat) -> float:
+            e = theta_of(x) - target
+            return float(e @ Gi @ e)
+
+        cons = [
+            {"type": "ineq", "fun": lambda x, k=k: support.values(pseudo_inertia(theta_of(x)))[k]}
+            for k in range(len(support.offsets))
+        ]
+        start = np.linalg.cholesky(proj.scaled(out) + 1e-6 * np.eye(4))[np.tril_indices(4)]
+        best = min(
+            (
+                minimize(
+                    cost,
+                    x0,
+                    method="SLSQP",
+                    constraints=cons,
+                    options={"ftol": 1e-14, "maxiter": 500},
+                )  # fmt: skip
+                for x0 in (start, start + rng.normal(0.0, 0.05, 10))
+            ),
+            key=lambda res: res.fun if res.success else np.inf,
+        )
+        e = out - theta_hat
+        assert float(e @ Gi @ e) <= best.fun * (1 + 1e-6) + 1e-10, trial
+
+
+def test_support_projection_never_moves_away_from_a_body_in_the_box(
+    rng: np.random.Generator,
+) -> None:
+    """For any body whose mass lies in the box, projecting an estimate onto the box's set
+    cannot increase its Gamma^-1 distance to it (the adaptive law's Lyapunov argument)."""
+    support = box_support(HALF, semi_axes=np.sqrt(3.0) * HALF, mass_max=60.0)
+    proj = ConsistentProjection(gamma=10.0, length=0.45, support=support)
+    Gi = np.linalg.inv(proj.gain)
+    for _ in range(20):
+        star = _cloud_in_box(rng)
+        theta = star + rng.normal(0.0, 1.0, 10) * np.array(
+            [3.0, 1.0, 1.0, 1.0, 0.1, 0.05, 0.1, 0.05, 0.05, 0.1]
+        )
+        out = proj.project(theta)
+        assert is_physically_consistent(out, support=support)
+        before, after = theta - star, out - star
+        assert after @ Gi @ after <= before @ Gi @ before + 1e-12
+    inside = _cloud_in_box(rng)
+    np.testing.assert_array_equal(proj.project(inside), inside)
