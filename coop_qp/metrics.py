@@ -137,9 +137,9 @@ def contact_metrics(log: RunLog) -> dict[str, Any]:
         "contact_lost_ticks": max(int(a["contact_lost_ticks"]) for a in per_arm.values()),
     }
     if true is not None:
-        worst["friction_margin_true_min"] = float(
-            np.nanmin([a["friction_margin_true_min"] for a in per_arm.values()])
-        )
+        values = np.array([a["friction_margin_true_min"] for a in per_arm.values()])
+        finite = values[np.isfinite(values)]
+        worst["friction_margin_true_min"] = float(np.min(finite)) if finite.size else math.nan
     return {**worst, "contacts": per_arm}
 
 

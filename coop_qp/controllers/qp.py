@@ -85,7 +85,7 @@ class QPParams(ObjectTracking):
         nonnegative=True,
         help="the QP keeps the internal wrench within (1 - margin) of its bounds, so that the "
         "wrench measured at the (soft, stabilized) MuJoCo welds stays within them; unset: "
-        "0.01, or 0.08 where an arm has dry friction (its unmodelled torque at rest)",
+        "0.01, or 0.12 where an arm has dry friction (its unmodelled torque at rest)",
     )
     squeeze: float | None = param(
         None, unit="N", help="desired squeeze towards the grasp centroid (equality); off if unset"
@@ -172,11 +172,12 @@ class MinimaxQPParams(QPParams):
 
 INTERNAL_MARGIN = 0.01
 """Default ``internal_margin``: the soft welds' share of the measured internal wrench."""
-INTERNAL_MARGIN_DRY_FRICTION = 0.08
+INTERNAL_MARGIN_DRY_FRICTION = 0.12
 """Default ``internal_margin`` of a team with dry friction: the friction torque at rest (up
-to 1 N m per xArm7 joint) is not in the QP's model and loads the grasps; measured on two
-Pandas and an xArm7 under 20 N / 5 N m bounds, ``qp`` peaks 2.6 % over its plan and
-``qp_minimax`` 6.6 % over it (docs/qp.md, "Internal bounds as measured")."""
+to 1 N m per xArm7 joint) is not in the QP's model and loads the grasps: measured against
+20 N / 5 N m bounds, the realized internal wrench exceeds the plan by up to 0.5 N (``qp``,
+two Pandas and an xArm7) and 0.54 N m (``qp_minimax`` on ``three_arm_box``), about a tenth
+of the moment bound (docs/qp.md, "Internal bounds as measured")."""
 
 
 def settings_from_params(

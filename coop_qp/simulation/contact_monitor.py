@@ -23,14 +23,16 @@ class SlidingCheck:
     A contact point is on its limit when it uses at least ``usage_min`` of MuJoCo's own
     elliptic cone (:attr:`coop_qp.simulation.contacts.PadContacts.cone_usage`); only such a
     point can slide. A pad that turns about one stuck corner has its other corners on the
-    limit; one whose points all stick does not move but by the contacts' micrometre
-    elasticity. A pad at rest on its limit (held by the no-slip pass) is not sliding; one that
-    creeps at 0.2 mrad/s has lost its grasp, only slowly, whatever its total slip.
+    limit. Even with no point on its limit a pad creeps while the load changes (MuJoCo's
+    friction is a soft velocity constraint: up to 0.02 mm/s and 0.05 mrad/s on the shipped
+    pad tasks during their motion, kept after it); the rates are twice that. A pad at rest on
+    its limit (held by the no-slip pass) is not sliding; one that creeps at 0.2 mrad/s has
+    lost its grasp, only slowly, whatever its total slip.
     """
 
     window: float = 0.5  # [s]
-    rate_max: float = 2e-5  # [m/s] 10 um over the window
-    rate_rot_max: float = 5e-5  # [rad/s] 25 urad over the window
+    rate_max: float = 5e-5  # [m/s] 25 um over the window
+    rate_rot_max: float = 1e-4  # [rad/s] 50 urad over the window
     usage_min: float = 0.99  # [-]
 
 

@@ -86,8 +86,8 @@ def _monitor(ticks: int) -> ContactMonitor:
 
 
 def test_a_pad_at_rest_on_its_limit_is_not_sliding() -> None:
-    """On the limit for the whole window but not moving: no slide; moving 0.1 mrad/s on the
-    limit: sliding at that rate; moving as fast but off the limit: elastic, no slide."""
+    """On the limit for the whole window but not moving: no slide; turning 0.2 mrad/s on the
+    limit: sliding at that rate; on the limit for less than the window: no slide yet."""
     mon = _monitor(400)
     w = mon.window
     assert w == 100
@@ -96,11 +96,11 @@ def test_a_pad_at_rest_on_its_limit_is_not_sliding() -> None:
     mon.at_limit[:, 0] = True
     mon.limit_run[0] = k + 1
     assert mon.slide_rate(k, 0) is None
-    for j in range(400):  # turning about z at 1e-4 rad/s
-        mon.pad_in_object[j, 0, :3, :3] = pin.exp3(np.array([0.0, 0.0, 1e-4 * j * 1e-3]))
+    for j in range(400):  # turning about z at 2e-4 rad/s
+        mon.pad_in_object[j, 0, :3, :3] = pin.exp3(np.array([0.0, 0.0, 2e-4 * j * 1e-3]))
     rate = mon.slide_rate(k, 0)
     assert rate is not None
     assert rate[0] == pytest.approx(0.0, abs=1e-12)
-    assert rate[1] == pytest.approx(1e-4, rel=1e-9)
+    assert rate[1] == pytest.approx(2e-4, rel=1e-9)
     mon.limit_run[0] = w  # on the limit for less than the window
     assert mon.slide_rate(k, 0) is None
