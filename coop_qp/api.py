@@ -6,6 +6,7 @@ import dataclasses
 import datetime
 import enum
 import sys
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -189,14 +190,20 @@ def run(
     """
     scenario = task if isinstance(task, Scenario) else load_scenario(task)
     check_overrides(scenario, controller, allocator, duration)
-    if progress:
-        _say_if_compiling()
-    assembly = assemble(scenario, controller, allocator)
-    scene = make_scene(assembly)
-    settings = LoopSettings(duration=scenario.duration if duration is None else duration)
     bar = None
     if progress:
-        bar = _DeferredBar(int(round(settings.duration / scenario.dt)), scenario.name)
+        # From here to the first tick's end, a first run compiles the kernels (20-60 s).
+        bar = _DeferredBar(int(round(scenario.duration / scenario.dt)), scenario.name)
+    try:
+        assembly = assemble(scenario, controller, allocator)
+        scene = make_scene(assembly)
+    except BaseException:
+        if bar is not None:
+            bar.close()
+        raise
+    settings = LoopSettings(duration=scenario.duration if duration is None else duration)
+    if bar is not None:
+        bar.total = int(round(settings.duration / scenario.dt))
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
     try:
         log = run_closed_loop(
@@ -219,38 +226,39 @@ def run(
     return RunResult(metrics=metrics, log=log, assembly=assembly)
 
 
-def _say_if_compiling() -> None:
-    """One line on stderr before a first run compiles the kernels (instead of a progress bar
-    whose first tick, the compilation, predicts hours)."""
-    import coop_qp.kernels.adaptive  # noqa: F401  (every kernel module, registered)
-    import coop_qp.kernels.augmented  # noqa: F401
-    import coop_qp.kernels.kkt  # noqa: F401
-    import coop_qp.kernels.qp_build  # noqa: F401
-    import coop_qp.kernels.readout  # noqa: F401
-    import coop_qp.kernels.sines  # noqa: F401
-    from coop_qp.kernels import JIT, cache_is_warm
-
-    if JIT and not cache_is_warm():
-        print(
-            "compiling the control kernels (once; cached for later runs) ...",
-            file=sys.stderr,
-            flush=True,
-        )
+COMPILE_NOTICE_AFTER = 3.0
+"""[s] without a first tick by then, the run says it is compiling the control kernels."""
 
 
 class _DeferredBar:
-    """A ``tqdm`` bar that starts after the first tick, so that the time of the first tick
-    (kernel compilation, loading) does not enter its rate and its ETA."""
+    """A ``tqdm`` bar that starts after the first tick, so that the time before it (the
+    kernels' compilation on a first run: 20-60 s) does not enter its rate and its ETA; if
+    that takes longer than :data:`COMPILE_NOTICE_AFTER`, one line on stderr says why."""
 
     def __init__(self, total: int, desc: str) -> None:
         self.total = total
         self.desc = desc
         self.bar: Any = None
         self.done = 0
+        self.notice = threading.Timer(COMPILE_NOTICE_AFTER, self._notice)
+        self.notice.daemon = True
+        self.notice.start()
+
+    @staticmethod
+    def _notice() -> None:
+        from coop_qp.kernels import JIT
+
+        if JIT:
+            print(
+                "compiling the control kernels (once; cached for later runs) ...",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def update(self, n: float | None = 1) -> bool | None:
         self.done += int(n or 0)
         if self.bar is None:
+            self.notice.cancel()
             from tqdm import tqdm
 
             self.bar = tqdm(
@@ -260,5 +268,6 @@ class _DeferredBar:
         return self.bar.update(n)  # type: ignore[no-any-return]
 
     def close(self) -> None:
+        self.notice.cancel()
         if self.bar is not None:
             self.bar.close()

@@ -28,8 +28,6 @@ if not _DISABLED:
 JIT: bool = _numba is not None
 """True when the kernels are compiled (numba present and not disabled)."""
 
-_KERNELS: list[Any] = []  # every compiled dispatcher, for :func:`cache_is_warm`
-
 
 def jit(fn: F) -> F:
     """``numba.njit(cache=True)`` of ``fn`` when :data:`JIT`, else ``fn`` itself.
@@ -38,20 +36,4 @@ def jit(fn: F) -> F:
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    dispatcher = _numba.njit(cache=True)(fn)
-    _KERNELS.append(dispatcher)
-    return dispatcher  # type: ignore[no-any-return]
-
-
-def cache_is_warm() -> bool:
-    """False when some kernel imported so far has no on-disk cache yet (the first run on a
-    machine compiles it, ~20-60 s); True without numba or when every one is cached.
-
-    A cache made stale by an edited kernel is not detected: numba recompiles it silently.
-    """
-    for dispatcher in _KERNELS:
-        path = getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None),
-                       "_index_path", None)  # fmt: skip
-        if path is not None and not os.path.exists(path):
-            return False
-    return True
+    return _numba.njit(cache=True)(fn)  # type: ignore[no-any-return]

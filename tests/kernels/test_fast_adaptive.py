@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from coop_qp.controllers import fast_adaptive
-from coop_qp.controllers.adaptive import AdaptiveController, AdaptiveParams
+from coop_qp.controllers.adaptive import AdaptiveController, AdaptiveParams, MassSupport
 from coop_qp.exceptions import StateError
 from coop_qp.kernels import JIT
 from coop_qp.models.grasp import InternalSplit, MotionSplitRule
@@ -87,6 +87,13 @@ def test_fast_equals_reference_over_ticks(task: str) -> None:
         {"force_control": False, "adaptation": False},
         {"projection": False, "freeze_when_saturated": False, "gamma": 500.0},
         {"f_d_amplitude": 5.0, "f_d_ramp": 0.0, "friction_compensation": False},
+        {
+            "mass_support": MassSupport.ELLIPSOID,
+            "support_semi_axes": np.array([0.1, 0.12, 0.08]),
+            "density_max": 500.0,
+            "gamma": 500.0,
+        },
+        {"mass_support": MassSupport.ANY, "density_max": None, "gamma": 500.0},
     ],
 )
 def test_fast_equals_reference_options(params: dict) -> None:

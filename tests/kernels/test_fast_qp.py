@@ -236,10 +236,12 @@ def test_time_budget_bounds_a_hostile_task(solver: Backend):
     r = run(sc, duration=0.06)
     m = r.metrics
     # A tick the budget cut before any relaxation level solved commands the fallback and
-    # counts as a failed QP tick: the status says so (controller_failed), the run goes on.
+    # counts as a failed QP tick: the status says so (controller_failed), the run goes on;
+    # the 0.01 N bound, relaxed on every tick, is broken as measured (bound_exceeded, listed).
     assert m.ticks == 60
     assert m.status == "ok" or (
-        m.status == "controller_failed" and m.status_detail.endswith("failed QP ticks")
+        m.status == "controller_failed"
+        and m.status_detail.split("; ")[0].endswith("failed QP ticks")
     )
     assert m.extra["budget_exceeded_ticks"] >= 0.9 * m.ticks
     solve = r.log.extra["qp_solve_time_us"].reshape(-1)[1:]
