@@ -203,10 +203,11 @@ def box_support(
     total mass at most ``mass_max`` [kg].
 
     Box: one degenerate quadric per axis, ``a_j^2 - x_j^2 >= 0``: ``m a_j^2 - Sigma_jj >= 0``.
-    With ``J >= 0`` it keeps the centre of mass in the box (``h_j^2 <= m Sigma_jj <= m^2
-    a_j^2``, Cauchy-Schwarz on the 2x2 minor) and the inertia realizable by a density in the
-    slab of each axis. Ellipsoid (Wensing, Kim and Slotine 2018, eq. 20):
-    ``Q = diag(-1/s^2, 1)``. Mass: ``-m >= -mass_max``.
+    Every density inside the box meets these (necessary, not sufficient, conditions); with
+    ``J >= 0`` they keep the centre of mass in the box (``h_j^2 <= m Sigma_jj <= m^2 a_j^2``,
+    Cauchy-Schwarz on the 2x2 minor) and each second moment ``Sigma_jj`` within the box's
+    ``m a_j^2``. Ellipsoid (Wensing, Kim and Slotine 2018): ``Q = diag(-1/s^2, 1)``.
+    Mass: ``-m >= -mass_max``.
 
     Args:
         half_extents: (3,) ``a`` [m] (half the box's edge lengths).
