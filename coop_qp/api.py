@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
+import sys
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,24 +251,25 @@ def run(
     belief = None
     if streams is not None:
         scenario, belief = perturb_belief(scenario, streams)
-    assembly = assemble(scenario, controller, allocator)
-    scene = make_scene(assembly)
+    bar = None
+    if progress:
+        # From here to the first tick's end, a first run compiles the kernels (20-60 s).
+        bar = _DeferredBar(int(round(scenario.duration / scenario.dt)), scenario.name)
+    try:
+        assembly = assemble(scenario, controller, allocator)
+        scene = make_scene(assembly)
+    except BaseException:
+        if bar is not None:
+            bar.close()
+        raise
     settings = LoopSettings(duration=scenario.duration if duration is None else duration)
+    if bar is not None:
+        bar.total = int(round(settings.duration / scenario.dt))
     world = None
     if streams is not None:
         ticks = tick_count(settings.duration, scenario.dt)
         world = PerturbedLoop(
             scenario.perturbations, streams, scene, ticks, reference=assembly.trajectory
-        )
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=int(round(settings.duration / scenario.dt)),
-            unit="tick",
-            desc=scenario.name,
-            leave=False,
         )
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
     try:
@@ -291,3 +294,50 @@ def run(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )
     return RunResult(metrics=metrics, log=log, assembly=assembly)
+
+
+COMPILE_NOTICE_AFTER = 3.0
+"""[s] without a first tick by then, the run says it is compiling the control kernels."""
+
+
+class _DeferredBar:
+    """A ``tqdm`` bar that starts after the first tick, so that the time before it (the
+    kernels' compilation on a first run: 20-60 s) does not enter its rate and its ETA; if
+    that takes longer than :data:`COMPILE_NOTICE_AFTER`, one line on stderr says why."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total = total
+        self.desc = desc
+        self.bar: Any = None
+        self.done = 0
+        self.notice = threading.Timer(COMPILE_NOTICE_AFTER, self._notice)
+        self.notice.daemon = True
+        self.notice.start()
+
+    @staticmethod
+    def _notice() -> None:
+        from coop_qp.kernels import JIT
+
+        if JIT:
+            print(
+                "compiling the control kernels (once; cached for later runs) ...",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def update(self, n: float | None = 1) -> bool | None:
+        self.done += int(n or 0)
+        if self.bar is None:
+            self.notice.cancel()
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=self.total, initial=self.done, unit="tick", desc=self.desc, leave=False
+            )
+            return None
+        return self.bar.update(n)  # type: ignore[no-any-return]
+
+    def close(self) -> None:
+        self.notice.cancel()
+        if self.bar is not None:
+            self.bar.close()

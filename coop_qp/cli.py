@@ -1,6 +1,6 @@
 """The ``coop-qp`` command line.
 
-coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save RUN.npz]
+coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH|-] [--save RUN.npz]
             [--plot DIR] [--html OUT.html] [--view] [--duration S] [--seed N]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
@@ -26,13 +26,14 @@ import os
 import sys
 import tempfile
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from coop_qp.exceptions import CoopQPError
 from coop_qp.metrics import to_json
 from coop_qp.outputs import atomic_write_text, check_distinct, check_output_path
+from coop_qp.status import status_help
 from coop_qp.terminal import resume_hint, say, sigterm_as_interrupt, silence
 from coop_qp.text import safe_text
 
@@ -71,12 +72,23 @@ def _task_input(task: str | None) -> dict[str, Path]:
     return {"TASK": path}
 
 
+def _write_stdout(text: str) -> None:
+    """Write ``text`` as it is to stdout (``--json -``); a reader that went away (``| head``)
+    is not an error."""
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        silence(sys.stdout)
+
+
 def _run_outputs(args: argparse.Namespace, task: Path | None) -> dict[str, Path]:
     """Check (and create the folders of) every output path of ``run`` before simulating."""
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
-    for key, given in (("json", args.json), ("save", args.save), ("html", args.html)):
+    json_file = None if args.json == "-" else args.json
+    for key, given in (("json", json_file), ("save", args.save), ("html", args.html)):
         if given is None:
             continue
         path = RunLog.save_path(given) if key == "save" and given.strip() else given
@@ -125,13 +137,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         seed=args.seed,
     )
-    say(format_summary(result.metrics))
+    # With '--json -' the JSON alone goes to stdout, what is for a reader to stderr.
+    echo: Callable[[str], None] = say if args.json != "-" else (lambda text: say(text, sys.stderr))
+    echo(format_summary(result.metrics))
+    if args.json == "-":
+        _write_stdout(to_json(result.to_dict()))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
-        say(f"metrics written to {outputs['json']}")
+        echo(f"metrics written to {outputs['json']}")
     if "save" in outputs:
         path = result.log.save(outputs["save"])
-        say(f"run log written to {path}")
+        echo(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
         say(
             "coop-qp: the run stopped before its first tick: no plot or replay to write.",
@@ -142,12 +158,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from coop_qp.plotting import run_figures, write_figures
 
             for path in write_figures(run_figures(result.log), outputs["plot"]):
-                say(f"plot written to {path}")
+                echo(f"plot written to {path}")
         if "html" in outputs:
             from coop_qp.visualization import write_html
 
             path = write_html(result.log, outputs["html"])
-            say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+            echo(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.
         viewer.play(result.log)
@@ -492,7 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coop-qp",
         description="Cooperative manipulation: several arms carrying one object, in MuJoCo.",
-        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"coop-qp {__version__}")
@@ -501,7 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="simulate one task with its controller in the loop",
-        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("task", nargs="?", default=DEFAULT_TASK, help="task name in tasks/ or a path")
@@ -512,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_float,
         help="override the task's duration [s] (positive, at least one step)",
     )
-    p.add_argument("--json", help="write the metrics to this JSON file")
+    p.add_argument("--json", help="write the metrics to this JSON file ('-': stdout)")
     p.add_argument(
         "--save",
         help="write the run log to this file: RUN.npz (the full log, for replay), RUN.parquet "
