@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,6 +86,31 @@ def check_overrides(
             raise OptionError(labels[2], str(exc)) from exc
 
 
+def resolve_task(
+    task: str | Path | Scenario, overrides: Mapping[str, Any] | None = None
+) -> Scenario:
+    """The scenario of ``task`` (a name, a path or a Scenario) with ``overrides`` set.
+
+    A Scenario read from a file is read again with its own overrides and these (later ones
+    win); one built without a file cannot take overrides.
+
+    Raises:
+        ScenarioError: see :func:`~coop_qp.scenario.task_file.load_scenario`.
+        OptionError: overrides on a Scenario that has no file.
+    """
+    if not isinstance(task, Scenario):
+        return load_scenario(task, overrides)
+    if not overrides:
+        return task
+    if task.path is None:
+        raise OptionError(
+            "overrides",
+            f"the scenario {task.name!r} was not read from a file; give the task by name or "
+            f"path, or apply the overrides with load_scenario(path, overrides=...).",
+        )
+    return load_scenario(task.path, {**dict(task.overrides), **overrides})
+
+
 def _plain(value: Any) -> Any:
     """Parameters as JSON-able values (dataclasses, enums and arrays unpacked)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -106,8 +131,9 @@ def _plain(value: Any) -> Any:
 
 
 def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
-    """What produced a run: task file (path and text), controller and allocator with their
-    parameters, dt and duration [s], package and simulator versions, UTC time."""
+    """What produced a run: task file (path and text) and the overrides set over it
+    (dotted field: value), controller and allocator with their parameters, dt and duration
+    [s], package and simulator versions, UTC time."""
     import mujoco
     import pinocchio
 
@@ -125,6 +151,7 @@ def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
         "task": sc.name,
         "task_file": str(sc.path) if sc.path is not None else None,
         "task_file_text": text,
+        "overrides": {k: _plain(v) for k, v in sc.overrides},
         "controller": assembly.controller.name,
         "controller_params": _plain(assembly.params),
         "allocator": getattr(allocator, "name", None),
@@ -163,6 +190,7 @@ def run(
     observers: Sequence[RunObserver] = (),
     progress: bool = False,
     limits: StatusLimits | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
 
@@ -174,11 +202,17 @@ def run(
         observers: run observers (e.g. a live viewer).
         progress: show a progress bar.
         limits: thresholds of the run status (default: the task's ``[limits]``).
+        overrides: task fields to set over the file's, by dotted path (the paths of
+            ``coop-qp stress --vary``; ``*`` for every entry of a list), e.g.
+            ``{"object.mass": 3.5, "controller.kp": 200.0}``; the task with them is
+            validated like a file (the same messages) and they are recorded in
+            ``log.provenance["overrides"]``. ``--set FIELD=VALUE`` on the command line.
 
     Raises:
         OptionError: a bad ``controller``, ``allocator`` or ``duration`` (see
             :func:`check_overrides`), before anything is simulated.
-        ScenarioError: the task file is invalid or cannot be assembled.
+        ScenarioError: the task file is invalid or cannot be assembled, or an override is
+            refused (the message names the field and the overrides).
 
     Returns:
         The metrics, the log and the assembled objects. A run that saturates, loses
@@ -186,7 +220,7 @@ def run(
         ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
         ``metrics.status_detail`` why.
     """
-    scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    scenario = resolve_task(task, overrides)
     check_overrides(scenario, controller, allocator, duration)
     assembly = assemble(scenario, controller, allocator)
     scene = make_scene(assembly)

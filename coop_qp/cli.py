@@ -1,7 +1,7 @@
 """The ``coop-qp`` command line.
 
 coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save RUN.npz]
-            [--plot DIR] [--html OUT.html] [--view] [--duration S]
+            [--plot DIR] [--html OUT.html] [--view] [--duration S] [--set FIELD=VALUE ...]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
 coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRESS]
@@ -98,7 +98,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.scenario.task_file import load_scenario
     from coop_qp.simulation.observer import RunObserver
 
-    scenario = load_scenario(args.task)
+    scenario = load_scenario(args.task, _overrides(args))
+    _say_sources(scenario)
     check_overrides(
         scenario,
         args.controller,
@@ -152,6 +153,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if result.metrics.status == "ok" else EXIT_RUN_FAILED
 
 
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``--set FIELD=VALUE`` options, parsed (values as TOML), in order."""
+    from coop_qp.scenario.overrides import parse_assignments
+
+    return parse_assignments(getattr(args, "set", None))
+
+
+def _say_sources(scenario: Any) -> None:
+    """Name the task file and the robot files a run reads (on stderr: stdout may be data)."""
+    from coop_qp.arms.catalog import robot_definition
+
+    robots = {}
+    for arm in scenario.arms:
+        robots.setdefault(arm.model, robot_definition(arm.model).source)
+    used = ", ".join(f"{name} from {path}" for name, path in robots.items())
+    print(f"coop-qp: task {scenario.name} from {scenario.path}; robots {used}", file=sys.stderr)
+
+
+def _add_set_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="set a task field over the file's (repeatable): a dotted path as in stress "
+        "--vary (robots.0.base.xyz.2, robots.*.grasp.friction) and a TOML value, e.g. "
+        "--set object.mass=3.5 --set controller.type=qp",
+    )
+
+
 def _limits(args: argparse.Namespace) -> Any:
     """The status thresholds given on the command line (None: the task's ``[limits]``)."""
     from coop_qp.status import StatusLimits
@@ -165,7 +195,9 @@ def _limits(args: argparse.Namespace) -> Any:
         return None
     from coop_qp.scenario.task_file import load_scenario
 
-    return load_scenario(args.task).limits.replace(**given) if args.task else StatusLimits()
+    if not args.task:
+        return StatusLimits()
+    return load_scenario(args.task, _overrides(args)).limits.replace(**given)
 
 
 def _positive(text: str) -> float:
@@ -244,6 +276,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         limits=limits,
         progress=not args.quiet,
         on_run=line,
+        overrides=_overrides(args),
     )
     print(result.table(), file=out)
     if args.json:
@@ -282,6 +315,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             workers=args.workers,
             cluster=args.cluster,
             progress=not args.quiet,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)
@@ -329,6 +363,7 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             workers=args.workers,
             cluster=args.cluster,
             progress=not args.quiet,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -454,6 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write PNG plots of the run into this folder")
     p.add_argument("--html", help="write a self-contained HTML replay of the run")
     p.add_argument("--view", action="store_true", help="stream the run to a Meshcat page")
+    _add_set_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -466,6 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the task's duration [s]")
     p.add_argument("--json", help="write the metrics of every run to this JSON file ('-': stdout)")
     p.add_argument("--plot", help="write comparison figures (PNG) into this folder")
+    _add_set_option(p)
     _add_limit_options(p)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_compare)
@@ -522,6 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="ADDRESS",
             help='a Dask scheduler (tcp://host:8786) to run on; pip install "coop_qp[cluster]"',
         )
+        _add_set_option(p)
         _add_limit_options(p)
         p.add_argument("-q", "--quiet", action="store_true")
         p.set_defaults(func=_cmd_sweep if name == "sweep" else _cmd_stress)

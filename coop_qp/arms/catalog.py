@@ -22,15 +22,37 @@ from coop_qp.exceptions import RobotDefinitionError, UnknownRobotError
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 
 
+def source_checkout_folder(name: str) -> Path | None:
+    """The ``tasks/`` or ``robots/`` folder of the source checkout coop_qp runs from (an
+    editable install), or None when coop_qp is installed (the folder beside the package is
+    then ``site-packages``, whose stray files must not shadow the packaged ones)."""
+    root = _PACKAGE_DIR.parent
+    folder = root / name
+    if (root / "pyproject.toml").is_file() and folder.is_dir():
+        return folder
+    return None
+
+
+def package_data_folder(name: str) -> Path | None:
+    """The copy of ``tasks/`` or ``robots/`` that a wheel ships inside the package."""
+    folder = _PACKAGE_DIR / "_data" / name
+    return folder if folder.is_dir() else None
+
+
+def env_folders(variable: str) -> list[Path]:
+    """The folders of an ``os.pathsep``-separated environment variable, in order."""
+    return [Path(p) for p in os.environ.get(variable, "").split(os.pathsep) if p]
+
+
 def robot_search_path() -> list[Path]:
     """Folders searched for robot definitions, first match wins.
 
-    ``COOP_QP_ROBOT_PATH`` (``os.pathsep``-separated), then the repository's ``robots/``,
-    then the copy packaged in a wheel.
+    The user's folders first (``COOP_QP_ROBOT_PATH``, ``os.pathsep``-separated), then the
+    source checkout's ``robots/`` (editable install), then the copy packaged in the wheel.
     """
-    paths = [Path(p) for p in os.environ.get("COOP_QP_ROBOT_PATH", "").split(os.pathsep) if p]
-    for candidate in (_PACKAGE_DIR.parent / "robots", _PACKAGE_DIR / "_data" / "robots"):
-        if candidate.is_dir():
+    paths = env_folders("COOP_QP_ROBOT_PATH")
+    for candidate in (source_checkout_folder("robots"), package_data_folder("robots")):
+        if candidate is not None:
             paths.append(candidate)
     return paths
 

@@ -8,8 +8,10 @@ See ``docs/tasks.md`` for every field with its unit.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,14 +22,13 @@ import pinocchio as pin
 from coop_qp.allocators.registry import allocator_entry
 from coop_qp.arms.catalog import known_robots
 from coop_qp.controllers.registry import controller_entry
-from coop_qp.exceptions import CoopQPError, ScenarioError, UnknownNameError
+from coop_qp.exceptions import ScenarioError, UnknownNameError
 from coop_qp.models.contact import DEFAULT_PAD_FRICTION, DEFAULT_PAD_SIZE, ContactPad
 from coop_qp.models.rigid_object import InertialParameters, RigidObject, box_inertia
 from coop_qp.params import convert, from_table, unknown_keys
 from coop_qp.spatial import se3
 from coop_qp.status import StatusLimits
 
-_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # coop_qp/
 DEFAULT_TASK = "two_panda_box"
 MAX_TICKS = 1_000_000
 MAX_DISTANCE = 100.0  # [m] bound on every position in a task (a typo, not a workspace)
@@ -62,29 +63,46 @@ def tick_count(duration: float, dt: float) -> int:
 
 
 def task_search_path() -> list[Path]:
-    """Folders where a task given by name (not path) is looked up."""
-    return [
-        p for p in (_PACKAGE_DIR.parent / "tasks", _PACKAGE_DIR / "_data" / "tasks") if p.is_dir()
-    ]
+    """Folders where a task given by name (not path) is looked up, first match wins.
+
+    The user's folders first (``COOP_QP_TASK_PATH``, ``os.pathsep``-separated), then the
+    source checkout's ``tasks/`` (editable install), then the copy packaged in the wheel. A
+    name is looked up in the current folder before all of them (:func:`find_task`).
+    """
+    from coop_qp.arms.catalog import env_folders, package_data_folder, source_checkout_folder
+
+    paths = env_folders("COOP_QP_TASK_PATH")
+    for candidate in (source_checkout_folder("tasks"), package_data_folder("tasks")):
+        if candidate is not None:
+            paths.append(candidate)
+    return paths
 
 
 def known_tasks() -> list[str]:
-    return sorted({f.stem for d in task_search_path() for f in d.glob("*.toml")})
+    """The names of the tasks in :func:`task_search_path`."""
+    return sorted({f.stem for d in task_search_path() if d.is_dir() for f in d.glob("*.toml")})
 
 
 def find_task(name_or_path: str | Path) -> Path:
-    """A task file from a path, or from a name in ``tasks/``."""
+    """A task file from a path, or from a name: ``NAME.toml`` in the current folder, then in
+    the folders of :func:`task_search_path`.
+
+    Raises:
+        ScenarioError: no such file; the message lists the known names and the folders.
+    """
     path = Path(name_or_path)
     if path.is_file():
         return path
-    for folder in task_search_path():
+    for folder in [Path.cwd(), *task_search_path()]:
         candidate = folder / f"{name_or_path}.toml"
         if candidate.is_file():
             return candidate
+    folders = ", ".join(str(p) for p in task_search_path())
     raise ScenarioError(
         str(name_or_path),
         "",
-        f"no such task file. Give a path to a .toml file or one of: {', '.join(known_tasks())}.",
+        f"no such task file. Give a path to a .toml file or one of: {', '.join(known_tasks())} "
+        f"(from {folders}; add folders with COOP_QP_TASK_PATH).",
     )
 
 
@@ -166,6 +184,7 @@ class Scenario:
     belief: InertialParameters  # what the controller assumes (default: the truth)
     path: Path | None = None
     limits: StatusLimits = StatusLimits()  # what the run status checks ([limits])
+    overrides: tuple[tuple[str, Any], ...] = ()  # (dotted field, value) set over the file's
 
     @property
     def ticks(self) -> int:
@@ -451,8 +470,36 @@ def _belief(b: _Reader, truth: InertialParameters) -> InertialParameters:
     return _inertial(b, bmass, bcom, binertia)
 
 
-def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenario:
-    """Validate a parsed TOML document into a :class:`Scenario` (one reader per table)."""
+def parse_scenario(
+    data: dict[str, Any],
+    path: str | Path = "<task>",
+    overrides: Mapping[str, Any] | None = None,
+) -> Scenario:
+    """Validate a parsed TOML document into a :class:`Scenario` (one reader per table).
+
+    Args:
+        data: the parsed TOML, with ``overrides`` already applied
+            (:func:`coop_qp.scenario.overrides.apply_overrides`).
+        path: the task file, for messages and provenance.
+        overrides: the dotted fields and values set over the file, recorded in the scenario
+            and named in every error message.
+
+    Raises:
+        ScenarioError: a field is missing, unknown or out of its domain; the message names
+            the file, the field and what is allowed (and the overrides, if any).
+    """
+    if not overrides:
+        return _parse(data, path)
+    try:
+        scenario = _parse(data, path)
+    except ScenarioError as exc:
+        from coop_qp.scenario.overrides import with_overrides_named
+
+        raise with_overrides_named(exc, overrides) from exc
+    return dataclasses.replace(scenario, overrides=tuple(overrides.items()))
+
+
+def _parse(data: dict[str, Any], path: str | Path) -> Scenario:
     top = _Reader(path, data, "")
     top.done(
         {
@@ -499,18 +546,39 @@ def parse_scenario(data: dict[str, Any], path: str | Path = "<task>") -> Scenari
     return scenario
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read and validate a task file given by path or by name in ``tasks/``."""
-    path = find_task(name_or_path)
+def read_task_data(path: Path) -> dict[str, Any]:
+    """The parsed TOML of a task file (not yet validated).
+
+    Raises:
+        ScenarioError: the file cannot be read or is not valid TOML.
+    """
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(
             path, "", f"not valid TOML: {exc}. Fix the syntax at that line."
         ) from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, "", f"cannot read the file: {exc}.") from exc
-    try:
-        return parse_scenario(data, path)
-    except CoopQPError:
-        raise
+
+
+def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read and validate a task file given by path or by name (:func:`find_task`).
+
+    Args:
+        name_or_path: a path to a ``.toml`` file, or a task name.
+        overrides: dotted fields and values set over the file's, e.g.
+            ``{"object.mass": 3.5, "controller.type": "qp"}`` (``--set`` on the command
+            line; the paths of ``stress --vary``, ``*`` for every entry of a list); the task
+            with them is validated like a file and they are recorded in the scenario.
+
+    Raises:
+        ScenarioError: no such task, the file cannot be read, or the task is invalid.
+    """
+    path = find_task(name_or_path)
+    data = read_task_data(path)
+    if overrides:
+        from coop_qp.scenario.overrides import apply_overrides
+
+        data = apply_overrides(data, overrides, path)
+    return parse_scenario(data, path, overrides)

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from coop_qp.api import RunResult, check_overrides, run
+from coop_qp.api import RunResult, check_overrides, resolve_task, run
 from coop_qp.exceptions import CoopQPError
-from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
+from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.sweep import Strategy, resolve_strategies
 
@@ -75,6 +75,7 @@ def compare(
     limits: StatusLimits | None = None,
     progress: bool = False,
     on_run: Callable[[int, int, Strategy, dict[str, Any]], None] | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> CompareResult:
     """Run the task once per strategy.
 
@@ -86,13 +87,16 @@ def compare(
         limits: status thresholds (default: the task's).
         progress: a progress bar per run.
         on_run: called after each run with (index from 1, count, strategy, row).
+        overrides: task fields set over the file's, by dotted path (see
+            :func:`coop_qp.run`).
 
     Raises:
+        ScenarioError: the task (with the overrides) is invalid.
         UnknownNameError: a name is unknown (checked for every name before any run).
         OptionError: ``duration`` is not a positive number of steps.
         SweepSpecError: allocators were given but no controller allocates.
     """
-    scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    scenario = resolve_task(task, overrides)
     check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators)
     rows: list[dict[str, Any]] = []

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -157,6 +157,7 @@ def stress(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    overrides: Mapping[str, Any] | None = None,
 ) -> StressResult:
     """Find, per strategy, the hardest value of ``field`` in [lo, hi] at which a run is ok.
 
@@ -177,6 +178,8 @@ def stress(
         cluster: a Dask scheduler address (``tcp://...``) to run on instead.
         progress: show a progress bar with the time left.
         run_fn: what runs a point (must be picklable for a pool or a cluster; for tests).
+        overrides: task fields set over the file's before the search, by dotted path (see
+            :func:`coop_qp.run`); ``field`` is varied over them.
 
     Raises:
         ScenarioError: the field is not a number of the task.
@@ -191,9 +194,9 @@ def stress(
         raise SweepSpecError("--tol", str(tolerance), "must be a positive number.")
     if grid is not None and grid < 2:
         raise SweepSpecError("--grid", str(grid), "must be a whole number >= 2.")
-    path, data = load_task_data(task)
+    path, data = load_task_data(task, overrides)
     check_field(data, field, path)
-    scenario = parse_scenario(data, path)
+    scenario = parse_scenario(data, path, overrides)
     check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators)
     searches = {s.name: _Search(s) for s in strategies}
@@ -229,6 +232,7 @@ def stress(
                     duration,
                     limits,
                     search.strategy.name,
+                    tuple((overrides or {}).items()),
                 )
                 specs[spec.key] = (search.strategy.name, s)
                 search.waiting += 1

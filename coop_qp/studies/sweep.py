@@ -11,10 +11,8 @@ Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, re
 
 from __future__ import annotations
 
-import copy
 import math
-import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,8 +21,9 @@ import numpy as np
 
 from coop_qp.allocators.registry import allocator_entry, allocator_registry
 from coop_qp.controllers.registry import controller_entry
-from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
-from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario
+from coop_qp.exceptions import CoopQPError, SweepSpecError
+from coop_qp.scenario.overrides import apply_overrides, check_field, set_number
+from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario, read_task_data
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
 from coop_qp.studies.workers import Dispatcher, open_executor
@@ -173,123 +172,27 @@ def parse_vary(text: str) -> tuple[str, float, float]:
     return field.strip(), lo, hi
 
 
-def _is_number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
-
-
-def expand_field(data: dict[str, Any], field: str, path: str | Path) -> list[str]:
-    """The concrete fields of ``field``, whose list positions may be ``*`` (every entry):
-    ``robots.*.grasp.friction`` is every arm's pad friction, varied together.
-
-    Raises:
-        ScenarioError: a ``*`` stands where there is no list.
-    """
-    parts = field.split(".")
-    if "*" not in parts:
-        return [field]
-    k = parts.index("*")
-    node: Any = data
-    for part in parts[:k]:
-        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        elif isinstance(node, dict) and part in node:
-            node = node[part]
-        else:
-            return [field]  # check_field names what is missing
-    if not isinstance(node, list):
-        raise ScenarioError(
-            path, ".".join(parts[: k + 1]), "'*' stands for every entry of a list; this is not one."
-        )
-    out: list[str] = []
-    for i in range(len(node)):
-        out += expand_field(data, ".".join([*parts[:k], str(i), *parts[k + 1 :]]), path)
-    return out
-
-
-def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
-    """Raise unless ``field`` (dotted; ``*`` for every entry of a list) names numbers of the
-    task.
-
-    Raises:
-        ScenarioError: the field does not exist, an index is out of range, or it names a
-            table, a list or a string; the message names the field and what is there.
-    """
-    concrete = expand_field(data, field, path)
-    if concrete != [field]:
-        for one in concrete:
-            check_field(data, one, path)
-        return
-    node: Any = data
-    parts = field.split(".")
-    if not field or not all(parts):
-        raise ScenarioError(path, field, "no such field to sweep in this task.")
-    for k, part in enumerate(parts):
-        here = ".".join(parts[: k + 1])
-        if isinstance(node, list):
-            if not part.isdigit():
-                raise ScenarioError(
-                    path,
-                    here,
-                    f"is a list position: give an index from 0 to {len(node) - 1}, or * for every "
-                    "entry.",
-                )
-            index = int(part)
-            if index >= len(node):
-                raise ScenarioError(
-                    path,
-                    here,
-                    f"index {index} is out of range: {'.'.join(parts[:k]) or 'the list'} has "
-                    f"{len(node)} entries (0 to {len(node) - 1}).",
-                )
-            node = node[index]
-        elif isinstance(node, dict):
-            if part not in node:
-                raise ScenarioError(
-                    path,
-                    ".".join(parts[: k + 1]),
-                    "no such field to sweep in this task."
-                    + (f" Here: {', '.join(sorted(node))}." if node else ""),
-                )
-            node = node[part]
-        else:
-            raise ScenarioError(path, here, "no such field to sweep in this task.")
-    if not _is_number(node):
-        shown = (
-            "a table"
-            if isinstance(node, dict)
-            else "a list"
-            if isinstance(node, list)
-            else repr(node)
-        )
-        raise ScenarioError(
-            path, field, f"is {shown}, not a number; only a numeric field can be varied."
-        )
-
-
 def override(data: dict[str, Any], field: str, value: float, path: str | Path) -> dict[str, Any]:
-    """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass``,
-    ``robots.0.base.xyz.2``, or ``robots.*.grasp.friction`` for every arm) set to ``value``;
-    an integer field stays an integer when the value is whole."""
-    check_field(data, field, path)
-    out = copy.deepcopy(data)
-    for one in expand_field(data, field, path):
-        node: Any = out
-        parts = one.split(".")
-        for part in parts[:-1]:
-            node = node[int(part)] if isinstance(node, list) else node[part]
-        last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
-        old = node[last]
-        node[last] = int(value) if isinstance(old, int) and float(value).is_integer() else value
-    return out
+    """A copy of a parsed task with the number at ``field`` set to ``value``
+    (:func:`coop_qp.scenario.overrides.set_number`, the one home of dotted fields)."""
+    return set_number(data, field, value, path)
 
 
-def load_task_data(task: str | Path) -> tuple[Path, dict[str, Any]]:
-    """The path and parsed TOML of a task given by name or path."""
+def load_task_data(
+    task: str | Path, overrides: Mapping[str, Any] | None = None
+) -> tuple[Path, dict[str, Any]]:
+    """The path and parsed TOML of a task given by name or path, with ``overrides``
+    (dotted field: value, as ``--set``) applied and the result validated as a task.
+
+    Raises:
+        ScenarioError: the file cannot be read, or the task with the overrides is invalid.
+    """
     path = find_task(task)
-    try:
-        return path, tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(path, "", f"cannot read the task: {exc}.") from exc
+    data = read_task_data(path)
+    if overrides:
+        data = apply_overrides(data, overrides, path)
+        parse_scenario(data, path, overrides)  # the reader's messages, naming the overrides
+    return path, data
 
 
 # --- one run from plain data ---------------------------------------------------------------
@@ -308,6 +211,8 @@ class RunSpec:
         duration: override of the task's duration [s] (None: the task's).
         limits: thresholds of the status (None: the task's ``[limits]``).
         strategy: the strategy's name, recorded with the run.
+        overrides: the (dotted field, value) pairs already set in ``task_data`` (``--set``),
+            recorded with the run and named in its error messages.
     """
 
     task_data: dict[str, Any]
@@ -319,6 +224,7 @@ class RunSpec:
     duration: float | None = None
     limits: StatusLimits | None = None
     strategy: str = ""
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def task_hash(self) -> str:
@@ -340,7 +246,7 @@ class RunSpec:
             if self.field
             else self.task_data
         )
-        return parse_scenario(data, self.task_path)
+        return parse_scenario(data, self.task_path, dict(self.overrides))
 
 
 def execute(spec: RunSpec) -> dict[str, Any]:
@@ -356,6 +262,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         "strategy": spec.strategy,
         "requested_controller": spec.controller,
         "requested_allocator": spec.allocator,
+        "overrides": dict(spec.overrides),
     }
     try:
         result = run(
@@ -402,6 +309,7 @@ def run_sweep(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    overrides: Mapping[str, Any] | None = None,
 ) -> SweepResult:
     """Run every (value, strategy) point not yet in ``store``; return this sweep's records.
 
@@ -417,17 +325,28 @@ def run_sweep(
         cluster: a Dask scheduler address to send the runs to instead.
         progress: show a progress bar.
         run_fn: what runs a point (in this process only; for tests).
+        overrides: task fields set over the file's before the sweep, by dotted path (see
+            :func:`coop_qp.run`); ``field`` is varied over them.
     """
-    path, data = load_task_data(task)
+    path, data = load_task_data(task, overrides)
     check_field(data, field, path)
-    scenario = parse_scenario(data, path)
+    scenario = parse_scenario(data, path, overrides)
     from coop_qp.api import check_overrides
 
     check_overrides(scenario, duration=duration)
     strategies = resolve_strategies(scenario, controllers, allocators, every_allocator=False)
     specs = [
         RunSpec(
-            data, str(path), field, float(v), s.controller, s.allocator, duration, limits, s.name
+            data,
+            str(path),
+            field,
+            float(v),
+            s.controller,
+            s.allocator,
+            duration,
+            limits,
+            s.name,
+            tuple((overrides or {}).items()),
         )
         for v in values
         for s in strategies

@@ -12,7 +12,10 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import multiprocessing
+import multiprocessing.context
 import os
+import sys
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -22,6 +25,57 @@ from coop_qp.studies.store import RunStore
 CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
 
 CLUSTER_TIMEOUT = 10.0  # [s] to connect to a Dask scheduler
+
+
+_MAIN_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _main_hidden() -> Iterator[None]:
+    """While a worker is being started, ``__main__`` looks like an interactive session
+    (no ``__spec__``, no ``__file__``), so multiprocessing does not tell the worker to
+    import it: a script without an ``if __name__ == "__main__":`` guard would run again in
+    every worker and fail there ("bootstrapping phase", then ``BrokenProcessPool``)."""
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    missing = object()
+    with _MAIN_LOCK:
+        spec = getattr(main, "__spec__", None)
+        file = main.__dict__.get("__file__", missing)
+        main.__spec__ = None
+        if file is not missing:
+            del main.__file__
+        try:
+            yield
+        finally:
+            main.__spec__ = spec
+            if file is not missing:
+                main.__file__ = file  # type: ignore[assignment]
+
+
+class _NoMainSpawnProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker process that does not import the parent's ``__main__``.
+
+    The runs it executes are functions of coop_qp (or of another importable module) on
+    plain data, so the parent's script is not needed there; this is what lets the Python API
+    run from a plain script, ``python -c`` and a notebook alike.
+    """
+
+    @staticmethod
+    def _Popen(process_obj: Any) -> Any:  # noqa: N802 - multiprocessing's name
+        with _main_hidden():
+            return multiprocessing.context.SpawnProcess._Popen(process_obj)  # type: ignore[attr-defined]
+
+
+class _NoMainSpawnContext(multiprocessing.context.SpawnContext):
+    """The spawn start method with :class:`_NoMainSpawnProcess` workers."""
+
+    Process = _NoMainSpawnProcess  # type: ignore[assignment]
+
+
+_NO_MAIN_SPAWN = _NoMainSpawnContext()
 
 
 class SerialExecutor(cf.Executor):
@@ -99,8 +153,8 @@ def open_executor(
         yield SerialExecutor(), 1
         return
     # spawn, not fork: a forked MuJoCo/OpenMP state is not safe, and the workers build
-    # everything from plain data anyway.
-    pool = cf.ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+    # everything from plain data anyway. The workers do not re-import __main__ (_NoMainSpawn).
+    pool = cf.ProcessPoolExecutor(n, mp_context=_NO_MAIN_SPAWN)
     try:
         yield pool, n
     finally:
@@ -122,6 +176,13 @@ class Dispatcher:
         fn: Callable[[Any], dict[str, Any]],
         progress: Any = None,
     ) -> None:
+        module = getattr(fn, "__module__", None)
+        if module == "__main__" and isinstance(executor, cf.ProcessPoolExecutor):
+            raise OptionError(
+                "run_fn",
+                f"{getattr(fn, '__name__', fn)!r} is defined in the script (__main__), which the "
+                f"worker processes do not import; define it in a module, or use workers=1.",
+            )
         self.store = store
         self.executor = executor
         self.fn = fn

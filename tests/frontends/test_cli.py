@@ -243,3 +243,45 @@ def test_robots_lists_the_good_and_names_the_broken(tmp_path, monkeypatch, capsy
         "table [limits] with any of ['position_lower', 'position_upper', 'torque', "
         "'velocity'], got 5.\n"
     )
+
+
+def test_set_overrides_a_task_field_and_is_recorded(tmp_path, capsys):
+    """--set FIELD=VALUE (repeatable, TOML values) changes the task and lands in the provenance;
+    the task and robot files read are named on stderr."""
+    out = tmp_path / "m.json"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--json", str(out), "--set", "object.mass=2.5"]
+        + ["--set", "controller.allocator=equal", "--set", "trajectory.time=1.5"]
+    )
+    assert code == 0
+    metrics = json.loads(out.read_text())
+    assert metrics["allocator"] == "equal"
+    assert metrics["provenance"]["overrides"] == {
+        "object.mass": 2.5,
+        "controller.allocator": "equal",
+        "trajectory.time": 1.5,
+    }
+    err = capsys.readouterr().err
+    assert "coop-qp: task two_panda_box from " in err and "robots panda from " in err
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run"],
+        ["compare"],
+        ["sweep", "two_panda_box", "object.com.0", "0,0.01", "--out", "OUT"],
+        ["stress", "two_panda_box", "--vary", "object.com.0=0:0.01", "--out", "OUT"],
+    ],
+)
+def test_set_is_validated_like_the_task_file_on_every_command(tmp_path, capsys, command):
+    """A bad --set value is bad input (exit 2) on run, compare, sweep and stress, with the
+    task-file reader's message and the override named, before anything runs."""
+    argv = [str(tmp_path / "s.jsonl") if a == "OUT" else a for a in command]
+    assert main([*argv, "--set", "object.mass=-1", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "field 'object.mass': must be positive [kg], got -1. (with the overrides object.mass = -1)"
+        in err
+    )
+    assert not (tmp_path / "s.jsonl").exists()

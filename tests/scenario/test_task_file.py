@@ -227,3 +227,47 @@ def test_adaptive_controller_refuses_friction_grasps(tmp_path):
     """The adaptive controller assumes welds: on pads the error names it and the choices."""
     msg = _error(tmp_path, CONTACT.replace('type = "augmented_object"', 'type = "adaptive"'))
     assert "field 'controller.type': the adaptive controller assumes rigid (weld) grasps" in msg
+
+
+def test_user_folders_come_before_package_data_and_site_packages_is_not_searched(
+    tmp_path, monkeypatch
+):
+    """Installed (no pyproject.toml beside the package), a name is looked up in the current
+    folder, then COOP_QP_TASK_PATH, then the packaged copy; a stray tasks/ folder in
+    site-packages is ignored."""
+    import shutil
+
+    from coop_qp.arms import catalog
+    from coop_qp.scenario.task_file import find_task, task_search_path
+
+    src = Path(__file__).resolve().parents[2] / "tasks" / "two_panda_box.toml"
+    site = tmp_path / "site-packages"
+    (site / "coop_qp" / "_data" / "tasks").mkdir(parents=True)
+    (site / "tasks").mkdir()
+    shutil.copy(src, site / "coop_qp" / "_data" / "tasks" / "two_panda_box.toml")
+    shutil.copy(src, site / "tasks" / "two_panda_box.toml")  # the stray file
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.setattr(catalog, "_PACKAGE_DIR", site / "coop_qp")
+    monkeypatch.chdir(here)
+    monkeypatch.delenv("COOP_QP_TASK_PATH", raising=False)
+    assert task_search_path() == [site / "coop_qp" / "_data" / "tasks"]
+    assert find_task("two_panda_box") == site / "coop_qp" / "_data" / "tasks" / "two_panda_box.toml"
+    monkeypatch.setenv("COOP_QP_TASK_PATH", str(mine))
+    shutil.copy(src, mine / "two_panda_box.toml")
+    assert find_task("two_panda_box") == mine / "two_panda_box.toml"
+    shutil.copy(src, here / "two_panda_box.toml")
+    assert find_task("two_panda_box").resolve() == (here / "two_panda_box.toml").resolve()
+    with pytest.raises(ScenarioError, match="add folders with COOP_QP_TASK_PATH"):
+        find_task("no_such_task")
+
+
+def test_robot_folders_of_the_user_come_first(tmp_path, monkeypatch):
+    """COOP_QP_ROBOT_PATH comes before the checkout's robots/ and the packaged copy."""
+    from coop_qp.arms.catalog import robot_search_path
+
+    monkeypatch.setenv("COOP_QP_ROBOT_PATH", str(tmp_path))
+    path = robot_search_path()
+    assert path[0] == tmp_path and path[1] == Path(__file__).resolve().parents[2] / "robots"

@@ -1,0 +1,136 @@
+"""The Python API (``coop_qp.run``, ``compare``, ``stress``, ``sweep``): overrides reach the
+simulation and the provenance, and the API runs from a plain script and ``python -c``."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import coop_qp
+from coop_qp.api import make_scene
+from coop_qp.exceptions import OptionError
+from coop_qp.scenario.task_file import parse_scenario, read_task_data
+from coop_qp.studies.stress import stress
+from coop_qp.studies.sweep import RunSpec, run_sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_run_overrides_reach_mujoco_and_the_provenance():
+    """overrides={...} change the simulated task (MuJoCo's box mass) and are recorded."""
+    result = coop_qp.run(
+        "two_panda_box",
+        duration=0.02,
+        overrides={"object.mass": 2.5, "controller.allocator": "equal"},
+    )
+    scene = make_scene(result.assembly)
+    assert scene.model.body_mass[scene.object_body] == pytest.approx(2.5)
+    assert result.metrics.allocator == "equal"
+    assert result.log.provenance["overrides"] == {
+        "object.mass": 2.5,
+        "controller.allocator": "equal",
+    }
+    assert coop_qp.run("two_panda_box", duration=0.02).log.provenance["overrides"] == {}
+
+
+def test_overrides_on_a_scenario_without_a_file_are_refused():
+    """A Scenario built in memory has no file to apply overrides to: the error says what to do."""
+    path = ROOT / "tasks" / "two_panda_box.toml"
+    sc = parse_scenario(read_task_data(path))
+    with pytest.raises(OptionError, match="was not read from a file; give the task by name"):
+        coop_qp.run(sc, overrides={"object.mass": 3.0})
+
+
+def _record(spec: RunSpec) -> dict[str, Any]:
+    """A stand-in run: the value the worker's task has, read back from the parsed scenario."""
+    sc = spec.scenario()
+    ok = sc.object.inertial.mass <= 3.0
+    return {
+        "store_key": spec.key,
+        "status": "ok" if ok else "saturated",
+        "time": sc.trajectory.time,
+        "overrides": dict(spec.overrides),
+    }
+
+
+def test_stress_and_sweep_vary_the_task_with_its_overrides(tmp_path):
+    """The varied field is set over the overridden task, and each run record names the
+    overrides; an override changes the store key (a different task)."""
+    over = {"trajectory.time": 1.5}
+    found = stress(
+        "two_panda_box",
+        "object.mass",
+        1.0,
+        5.0,
+        tmp_path / "s.jsonl",
+        allocators=["alpha"],
+        grid=3,
+        workers=1,
+        progress=False,
+        run_fn=_record,
+        overrides=over,
+    )
+    assert found.limits == {"alpha": 3.0}
+    assert all(r["time"] == 1.5 and r["overrides"] == over for r in found.runs)
+    swept = run_sweep(
+        "two_panda_box",
+        "object.mass",
+        [2.0],
+        tmp_path / "w.jsonl",
+        progress=False,
+        run_fn=_record,
+        overrides=over,
+    )
+    plain = run_sweep(
+        "two_panda_box",
+        "object.mass",
+        [2.0],
+        tmp_path / "w.jsonl",
+        progress=False,
+        run_fn=_record,
+    )
+    assert swept.records[0]["time"] == 1.5 and plain.records[0]["time"] == 2.0
+    assert swept.records[0]["store_key"] != plain.records[0]["store_key"]
+
+
+SCRIPT = """
+import coop_qp
+
+found = coop_qp.stress(
+    "two_panda_box", "object.mass", 1.0, 2.0, "runs.jsonl", allocators=["alpha"], grid=2,
+    duration=0.01, workers=2, progress=False, overrides={"trajectory.time": 1.5},
+)
+print("limits", found.limits, "new", found.new)
+"""
+
+
+def _fresh_python(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    return subprocess.run(
+        [sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["script", "-c"])
+def test_worker_processes_run_from_a_script_without_a_main_guard(tmp_path, how):
+    """A plain script (no ``if __name__ == "__main__":``) and ``python -c`` run a stress
+    search on two worker processes: the workers do not re-run the script."""
+    if how == "script":
+        script = tmp_path / "study.py"
+        script.write_text(textwrap.dedent(SCRIPT))
+        done = _fresh_python([str(script)], tmp_path)
+    else:
+        done = _fresh_python(["-c", SCRIPT], tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip() == "limits {'alpha': 2.0} new 2"
+    assert "bootstrapping" not in done.stderr
