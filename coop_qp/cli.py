@@ -81,6 +81,10 @@ def _run_outputs(args: argparse.Namespace) -> dict[str, Path]:
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
+    if args.plot:
+        _require("matplotlib", "--plot", "plots")
+    if args.html or args.view:
+        _require("meshcat", "--html" if args.html else "--view", "viewer")
     if args.json:
         out["json"] = check_output_path(args.json, "--json")
     if args.save:
@@ -100,6 +104,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.task, _overrides(args))
     _say_sources(scenario)
+    _say_jit()
     check_overrides(
         scenario,
         args.controller,
@@ -158,6 +163,36 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     from coop_qp.scenario.overrides import parse_assignments
 
     return parse_assignments(getattr(args, "set", None))
+
+
+def _require(module: str, option: str, extra: str) -> None:
+    """Refuse an option whose optional dependency is missing, naming the extra to install.
+
+    Raises:
+        OptionalDependencyError: ``module`` cannot be imported.
+    """
+    import importlib.util
+
+    from coop_qp.exceptions import OptionalDependencyError
+
+    if importlib.util.find_spec(module) is None:
+        raise OptionalDependencyError(
+            f"{option} needs {module}, which is not installed: pip install \"coop_qp[{extra}]\""
+        )
+
+
+def _say_jit() -> None:
+    """Say (on stderr) that the ticks run the reference code because numba is missing."""
+    import importlib.util
+
+    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec(
+        "numba"
+    ):
+        print(
+            "coop-qp: numba is not installed: the control ticks run the readable reference "
+            'code (the same results, slower); pip install "coop_qp[jit]" compiles them.',
+            file=sys.stderr,
+        )
 
 
 def _say_sources(scenario: Any) -> None:
@@ -239,6 +274,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     if getattr(args, "json", None) and args.json != "-":
         check_output_path(args.json, "--json")
     if getattr(args, "plot", None):
+        _require("matplotlib", "--plot", "plots")
         check_output_path(args.plot, "--plot", folder=True)
     if getattr(args, "out", None):
         check_output_path(args.out, "--out")

@@ -9,11 +9,11 @@ from types import ModuleType
 
 from coop_qp.exceptions import OptionalDependencyError
 
-INSTALL_HINT = "pip install meshcat"
+INSTALL_HINT = 'pip install "coop_qp[viewer]" (or pip install meshcat)'
 
 
 def require_meshcat(feature: str) -> ModuleType:
-    """The ``meshcat`` module, or :class:`OptionalDependencyError` naming ``pip install meshcat``.
+    """The ``meshcat`` module, or :class:`OptionalDependencyError` naming the ``[viewer]`` extra.
 
     Args:
         feature: what needs it, for the message (e.g. "the live viewer").

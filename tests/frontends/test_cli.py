@@ -285,3 +285,23 @@ def test_set_is_validated_like_the_task_file_on_every_command(tmp_path, capsys, 
         in err
     )
     assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_an_option_whose_extra_is_missing_names_the_extra(monkeypatch, capsys, tmp_path):
+    """Without matplotlib, --plot is bad input naming coop_qp[plots]; without meshcat, --html
+    names coop_qp[viewer]; both before anything runs."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    missing = {"matplotlib", "meshcat"}
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in missing else real(name, *a)
+    )
+    assert main(["run", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert '--plot needs matplotlib, which is not installed: pip install "coop_qp[plots]"' in (
+        capsys.readouterr().err
+    )
+    assert main(["run", "-q", "--html", str(tmp_path / "r.html")]) == 2
+    assert 'pip install "coop_qp[viewer]"' in capsys.readouterr().err
+    assert main(["compare", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert not (tmp_path / "p").exists()

@@ -45,7 +45,7 @@ from coop_qp.visualization.meshes import ShapeKind, geometry_shapes, load_stl
 
 MISSING_MESHCAT = (
     "the live viewer needs the optional dependency 'meshcat', which is not installed. "
-    "Install it with: pip install meshcat"
+    'Install it with: pip install "coop_qp[viewer]" (or pip install meshcat)'
 )
 
 
@@ -82,12 +82,12 @@ def test_import_does_not_need_meshcat() -> None:
 
 
 def test_missing_meshcat_names_pip_install(monkeypatch: pytest.MonkeyPatch, log: RunLog) -> None:
-    """Without meshcat, the viewers raise OptionalDependencyError naming `pip install meshcat`."""
+    """Without meshcat, the viewers raise OptionalDependencyError naming the [viewer] extra."""
     monkeypatch.setitem(sys.modules, "meshcat", None)
     with pytest.raises(OptionalDependencyError) as err:
         LiveViewer()
     assert str(err.value) == MISSING_MESHCAT
-    with pytest.raises(OptionalDependencyError, match=r"pip install meshcat"):
+    with pytest.raises(OptionalDependencyError, match=r'pip install "coop_qp\[viewer\]"'):
         render_html(log)
     with pytest.raises(OptionalDependencyError, match=r"^writing a replay page needs"):
         require_meshcat("writing a replay page")
