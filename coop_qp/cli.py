@@ -177,7 +177,7 @@ def _require(module: str, option: str, extra: str) -> None:
 
     if importlib.util.find_spec(module) is None:
         raise OptionalDependencyError(
-            f"{option} needs {module}, which is not installed: pip install \"coop_qp[{extra}]\""
+            f'{option} needs {module}, which is not installed: pip install "coop_qp[{extra}]"'
         )
 
 
@@ -185,9 +185,7 @@ def _say_jit() -> None:
     """Say (on stderr) that the ticks run the reference code because numba is missing."""
     import importlib.util
 
-    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec(
-        "numba"
-    ):
+    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec("numba"):
         print(
             "coop-qp: numba is not installed: the control ticks run the readable reference "
             'code (the same results, slower); pip install "coop_qp[jit]" compiles them.',
@@ -199,7 +197,7 @@ def _say_sources(scenario: Any) -> None:
     """Name the task file and the robot files a run reads (on stderr: stdout may be data)."""
     from coop_qp.arms.catalog import robot_definition
 
-    robots = {}
+    robots: dict[str, Any] = {}
     for arm in scenario.arms:
         robots.setdefault(arm.model, robot_definition(arm.model).source)
     used = ", ".join(f"{name} from {path}" for name, path in robots.items())

@@ -58,7 +58,7 @@ class MinTorqueAllocator(Allocator):
                     f"arm {i}",
                 ) from None
             compliances.append(scipy.linalg.cho_solve(factor, rhs, check_finite=False))
-        total = sum(C for C in compliances)
+        total: np.ndarray = sum(compliances, np.zeros_like(compliances[0]))
         lam = scipy.linalg.cho_solve(
             scipy.linalg.cho_factor(total[:, :6], check_finite=False),
             problem.F_o + total[:, 6],

@@ -165,7 +165,8 @@ def stress(
         task: a task name or path.
         field: a dotted numeric field (``object.mass``, ``trajectory.time``,
             ``object.com.0``, ``robots.1.base.xyz.0``) [its unit].
-        lo, hi: the range, lo < hi.
+        lo: the easy end of the range when ``direction`` is up, the hard end when down.
+        hi: the other end of the range, ``lo < hi``.
         store: the JSON-lines store of runs (rerun to resume).
         controllers: controller types (default: the task's).
         allocators: allocators for allocating controllers (default: every registered one).

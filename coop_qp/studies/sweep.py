@@ -318,7 +318,8 @@ def run_sweep(
         field: the dotted field to vary, e.g. ``object.mass`` [its unit].
         values: the values of the field.
         store: the JSON-lines store (created; rerun the same sweep to resume).
-        controllers, allocators: the strategies (default: the task's controller and allocator).
+        controllers: the controller types (default: the task's).
+        allocators: the allocators of the allocating controllers (default: the task's).
         duration: override of the task's duration [s].
         limits: thresholds of the status (default: the task's).
         workers: worker processes (1: in this process; None: every core).
