@@ -103,8 +103,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.simulation.observer import RunObserver
 
     scenario = load_scenario(args.task, _overrides(args))
-    _say_sources(scenario)
-    _say_jit()
     check_overrides(
         scenario,
         args.controller,
@@ -113,6 +111,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         labels=("--controller", "--allocator", "--duration"),
     )
     outputs = _run_outputs(args)
+    _say_jit()
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -129,6 +128,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     _say(format_summary(result.metrics))
+    _say(_sources(scenario))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
         _say(f"metrics written to {outputs['json']}")
@@ -193,15 +193,15 @@ def _say_jit() -> None:
         )
 
 
-def _say_sources(scenario: Any) -> None:
-    """Name the task file and the robot files a run reads (on stderr: stdout may be data)."""
+def _sources(scenario: Any) -> str:
+    """The line that names the task file and the robot files a run read."""
     from coop_qp.arms.catalog import robot_definition
 
     robots: dict[str, Any] = {}
     for arm in scenario.arms:
         robots.setdefault(arm.model, robot_definition(arm.model).source)
     used = ", ".join(f"{name} from {path}" for name, path in robots.items())
-    print(f"coop-qp: task {scenario.name} from {scenario.path}; robots {used}", file=sys.stderr)
+    return f"  task file {scenario.path}; robots {used}"
 
 
 def _add_set_option(p: argparse.ArgumentParser) -> None:

@@ -134,3 +134,40 @@ def test_worker_processes_run_from_a_script_without_a_main_guard(tmp_path, how):
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip() == "limits {'alpha': 2.0} new 2"
     assert "bootstrapping" not in done.stderr
+
+
+@pytest.mark.slow
+def test_worker_processes_run_from_a_notebook(tmp_path):
+    """The same stress search in a notebook cell, executed headless by nbclient."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell(f"import sys\nsys.path.insert(0, {str(ROOT)!r})\n{SCRIPT}")
+    ]
+    nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    ).execute()
+    text = "".join(o.get("text", "") for o in nb.cells[0].outputs)
+    assert text.strip() == "limits {'alpha': 2.0} new 2"
+
+
+def _in_main(spec: RunSpec) -> dict[str, Any]:
+    return {}
+
+
+def test_a_run_function_of_the_script_is_refused_for_worker_processes(tmp_path, monkeypatch):
+    """Worker processes do not import the script, so a run_fn defined there is refused
+    before anything runs, with the fix."""
+    monkeypatch.setattr(_in_main, "__module__", "__main__")
+    with pytest.raises(OptionError, match=r"defined in the script \(__main__\).*workers=1"):
+        run_sweep(
+            "two_panda_box",
+            "object.mass",
+            [2.0, 3.0],
+            tmp_path / "w.jsonl",
+            workers=2,
+            progress=False,
+            run_fn=_in_main,
+        )

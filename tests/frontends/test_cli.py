@@ -247,7 +247,7 @@ def test_robots_lists_the_good_and_names_the_broken(tmp_path, monkeypatch, capsy
 
 def test_set_overrides_a_task_field_and_is_recorded(tmp_path, capsys):
     """--set FIELD=VALUE (repeatable, TOML values) changes the task and lands in the provenance;
-    the task and robot files read are named on stderr."""
+    the task and robot files read are named in the output."""
     out = tmp_path / "m.json"
     code = main(
         ["run", "--duration", "0.02", "-q", "--json", str(out), "--set", "object.mass=2.5"]
@@ -261,8 +261,8 @@ def test_set_overrides_a_task_field_and_is_recorded(tmp_path, capsys):
         "controller.allocator": "equal",
         "trajectory.time": 1.5,
     }
-    err = capsys.readouterr().err
-    assert "coop-qp: task two_panda_box from " in err and "robots panda from " in err
+    out = capsys.readouterr().out
+    assert "  task file " in out and "two_panda_box.toml; robots panda from " in out
 
 
 @pytest.mark.parametrize(
