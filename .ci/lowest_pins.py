@@ -15,6 +15,11 @@ import tomllib
 from pathlib import Path
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+
+# Transitive pins the lowest versions need: pin 3.4's wheels link urdfdom 4 and tinyxml2 10
+# but do not cap them (pin 4 moved to urdfdom 6, tinyxml2 11), so without these pip pairs
+# pin 3.4 with libraries it cannot load.
+TRANSITIVE = ["cmeel-urdfdom<5", "cmeel-tinyxml2<11"]
 _REQ = re.compile(r"^\s*([A-Za-z0-9_.\-]+)(\[[^\]]*\])?\s*(.*)$")
 
 
@@ -35,7 +40,7 @@ def main(extras: list[str]) -> None:
     for extra in extras:
         for name, pin in lowest(project["optional-dependencies"][extra]).items():
             pins.setdefault(name, pin)
-    print("\n".join(pins[k] for k in sorted(pins)))
+    print("\n".join([*(pins[k] for k in sorted(pins)), *TRANSITIVE]))
 
 
 if __name__ == "__main__":
