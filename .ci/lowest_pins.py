@@ -16,10 +16,8 @@ from pathlib import Path
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 
-# Transitive pins the lowest versions need: pin 3.4's wheels link urdfdom 4 and tinyxml2 10
-# but do not cap them (pin 4 moved to urdfdom 6, tinyxml2 11), so without these pip pairs
-# pin 3.4 with libraries it cannot load.
-TRANSITIVE = ["cmeel-urdfdom<5", "cmeel-tinyxml2<11"]
+# Constraints on indirect dependencies that the lowest versions need (none at present).
+TRANSITIVE: list[str] = []
 _REQ = re.compile(r"^\s*([A-Za-z0-9_.\-]+)(\[[^\]]*\])?\s*(.*)$")
 
 
