@@ -21,24 +21,30 @@ TRANSITIVE: list[str] = []
 _REQ = re.compile(r"^\s*([A-Za-z0-9_.\-]+)(\[[^\]]*\])?\s*(.*)$")
 
 
-def lowest(requirements: list[str]) -> dict[str, str]:
-    """``{name: "name==X"}`` for every requirement with a lower bound ``>=X``."""
-    out: dict[str, str] = {}
+def _key(version: str) -> tuple[int, ...]:
+    return tuple(int(n) for n in re.findall(r"\d+", version))
+
+
+def lowest(requirements: list[str], pins: dict[str, tuple[str, str]]) -> None:
+    """Add ``name: (name, X)`` to ``pins`` for every requirement with a lower bound ``>=X``;
+    a name required twice (the core and an extra) keeps the higher bound."""
     for req in requirements:
         name, _, spec = _REQ.match(req).groups()  # type: ignore[union-attr]
         bound = re.search(r">=\s*([0-9][^,;\s]*)", spec)
         if bound:
-            out[name.lower()] = f"{name}=={bound.group(1)}"
-    return out
+            old = pins.get(name.lower())
+            if old is None or _key(bound.group(1)) > _key(old[1]):
+                pins[name.lower()] = (name, bound.group(1))
 
 
 def main(extras: list[str]) -> None:
     project = tomllib.loads(PYPROJECT.read_text())["project"]
-    pins = lowest(project["dependencies"])
+    pins: dict[str, tuple[str, str]] = {}
+    lowest(project["dependencies"], pins)
     for extra in extras:
-        for name, pin in lowest(project["optional-dependencies"][extra]).items():
-            pins.setdefault(name, pin)
-    print("\n".join([*(pins[k] for k in sorted(pins)), *TRANSITIVE]))
+        lowest(project["optional-dependencies"][extra], pins)
+    lines = [f"{name}=={version}" for name, version in (pins[k] for k in sorted(pins))]
+    print("\n".join([*lines, *TRANSITIVE]))
 
 
 if __name__ == "__main__":
