@@ -20,15 +20,19 @@ validation:
 nav:
   - Home: index.md
   - Tutorial: tutorial.md
+  - Command line: cli.md
   - Task files: tasks.md
   - Robots: robots.md
   - The control law: control.md
   - Allocators: allocators.md
   - Adaptive control: adaptive.md
   - Whole-body QP: qp.md
+  - Friction grasps: friction.md
   - Stress tests and sweeps: stress.md
   - Visualization: visualization.md
-  - Performance: performance.md
+  - Performance and benchmarks: performance.md
+  - Architecture: architecture.md
+  - The papers and their errata: papers.md
   - API reference: api.md
 plugins:
   - search
