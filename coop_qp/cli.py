@@ -2,6 +2,7 @@
 
 coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH|-] [--save RUN.npz]
             [--plot DIR] [--html OUT.html] [--view] [--duration S] [--seed N]
+            [--set FIELD=VALUE ...]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
 coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRESS]
@@ -87,6 +88,10 @@ def _run_outputs(args: argparse.Namespace, task: Path | None) -> dict[str, Path]
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
+    if args.plot:
+        _require("matplotlib", "--plot", "plots")
+    if args.html or args.view:
+        _require("meshcat", "--html" if args.html else "--view", "viewer")
     json_file = None if args.json == "-" else args.json
     for key, given in (("json", json_file), ("save", args.save), ("html", args.html)):
         if given is None:
@@ -112,7 +117,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.simulation.observer import RunObserver
 
     task = _task_input(args.task).get("TASK")
-    scenario = load_scenario(task if task is not None else args.task)
+    scenario = load_scenario(task if task is not None else args.task, _overrides(args))
     check_overrides(
         scenario,
         args.controller,
@@ -121,6 +126,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         labels=("--controller", "--allocator", "--duration"),
     )
     outputs = _run_outputs(args, task)
+    _say_jit()
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -142,6 +148,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     echo(format_summary(result.metrics))
     if args.json == "-":
         _write_stdout(to_json(result.to_dict()))
+    echo(_sources(scenario))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
         echo(f"metrics written to {outputs['json']}")
@@ -171,6 +178,63 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if result.metrics.status == "ok" else EXIT_RUN_FAILED
 
 
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``--set FIELD=VALUE`` options, parsed (values as TOML), in order."""
+    from coop_qp.scenario.overrides import parse_assignments
+
+    return parse_assignments(getattr(args, "set", None))
+
+
+def _require(module: str, option: str, extra: str) -> None:
+    """Refuse an option whose optional dependency is missing, naming the extra to install.
+
+    Raises:
+        OptionalDependencyError: ``module`` cannot be imported.
+    """
+    import importlib.util
+
+    from coop_qp.exceptions import OptionalDependencyError
+
+    if importlib.util.find_spec(module) is None:
+        raise OptionalDependencyError(
+            f'{option} needs {module}, which is not installed: pip install "coop_qp[{extra}]"'
+        )
+
+
+def _say_jit() -> None:
+    """Say (on stderr) that the ticks run the reference code because numba is missing."""
+    import importlib.util
+
+    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec("numba"):
+        say(
+            "coop-qp: numba is not installed: the control ticks run the readable reference "
+            'code (the same results, slower); pip install "coop_qp[jit]" compiles them.',
+            sys.stderr,
+        )
+
+
+def _sources(scenario: Any) -> str:
+    """The line that names the task file and the robot files a run read."""
+    from coop_qp.arms.catalog import robot_definition
+
+    robots: dict[str, Any] = {}
+    for arm in scenario.arms:
+        robots.setdefault(arm.model, robot_definition(arm.model).source)
+    used = ", ".join(f"{name} from {path}" for name, path in robots.items())
+    return f"  task file {scenario.path}; robots {used}"
+
+
+def _add_set_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="set a task field over the file's (repeatable): a dotted path as in stress "
+        "--vary (robots.0.base.xyz.2, robots.*.grasp.friction) and a TOML value, e.g. "
+        "--set object.mass=3.5 --set controller.type=qp",
+    )
+
+
 def _limits(args: argparse.Namespace) -> Any:
     """The status thresholds given on the command line (None: the task's ``[limits]``)."""
     from coop_qp.status import StatusLimits
@@ -184,7 +248,9 @@ def _limits(args: argparse.Namespace) -> Any:
         return None
     from coop_qp.scenario.task_file import load_scenario
 
-    return load_scenario(args.task).limits.replace(**given) if args.task else StatusLimits()
+    if not args.task:
+        return StatusLimits()
+    return load_scenario(args.task, _overrides(args)).limits.replace(**given)
 
 
 def _positive(text: str) -> float:
@@ -246,6 +312,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     if json_path is not None and json_path != "-":
         check_output_path(json_path, "--json")
     if getattr(args, "plot", None) is not None:
+        _require("matplotlib", "--plot", "plots")
         check_output_path(args.plot, "--plot", folder=True)
     if getattr(args, "out", None) is not None:
         check_output_path(args.out, "--out")
@@ -287,6 +354,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         on_run=line,
         seed=args.seed,
+        overrides=_overrides(args),
     )
     say(result.table(), out)
     if args.json:
@@ -335,6 +403,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             cluster=args.cluster,
             progress=not args.quiet,
             seed=args.seed,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)
@@ -391,6 +460,7 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             cluster=args.cluster,
             progress=not args.quiet,
             seed=args.seed,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -538,6 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", help="write a self-contained HTML replay of the run")
     p.add_argument("--view", action="store_true", help="stream the run to a Meshcat page")
     _add_seed_option(p)
+    _add_set_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -550,6 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the task's duration [s]")
     p.add_argument("--json", help="write the metrics of every run to this JSON file ('-': stdout)")
     p.add_argument("--plot", help="write comparison figures (PNG) into this folder")
+    _add_set_option(p)
     _add_limit_options(p)
     _add_seed_option(p)
     p.add_argument("-q", "--quiet", action="store_true")
@@ -607,6 +679,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="ADDRESS",
             help='a Dask scheduler (tcp://host:8786) to run on; pip install "coop_qp[cluster]"',
         )
+        _add_set_option(p)
         _add_limit_options(p)
         _add_seed_option(p)
         p.add_argument("-q", "--quiet", action="store_true")

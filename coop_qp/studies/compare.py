@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from coop_qp.api import RunResult, check_overrides, run, with_seed
+from coop_qp.api import RunResult, check_overrides, resolve_task, run, with_seed
 from coop_qp.exceptions import CoopQPError
-from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario, load_scenario
+from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.sweep import Strategy, resolve_strategies
 
@@ -91,6 +91,7 @@ def compare(
     progress: bool = False,
     on_run: Callable[[int, int, Strategy, dict[str, Any]], None] | None = None,
     seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> CompareResult:
     """Run the task once per strategy.
 
@@ -104,14 +105,17 @@ def compare(
         on_run: called after each run with (index from 1, count, strategy, row).
         seed: the seed of the task's ``[perturbations]`` (None: the task's): every strategy
             sees the same draws (belief, link masses, noise streams, pushes).
+        overrides: task fields set over the file's, by dotted path (see
+            :func:`coop_qp.run`).
 
     Raises:
+        ScenarioError: the task (with the overrides) is invalid.
         UnknownNameError: a name is unknown (checked for every name before any run).
         OptionError: ``duration`` is not a positive number of steps, or ``seed`` is not a
             non-negative integer.
         SweepSpecError: allocators were given but no controller allocates.
     """
-    scenario = task if isinstance(task, Scenario) else load_scenario(task)
+    scenario = resolve_task(task, overrides)
     check_overrides(scenario, duration=duration)
     scenario = with_seed(scenario, seed)
     strategies = resolve_strategies(scenario, controllers, allocators)

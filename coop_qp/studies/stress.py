@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -189,6 +189,7 @@ def stress(
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
     seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> StressResult:
     """Find, per strategy, the hardest value of ``field`` in [lo, hi] at which a run is ok.
 
@@ -196,7 +197,8 @@ def stress(
         task: a task name or path.
         field: a dotted numeric field (``object.mass``, ``trajectory.time``,
             ``object.com.0``, ``robots.1.base.xyz.0``) [its unit].
-        lo, hi: the range, lo < hi.
+        lo: the easy end of the range when ``direction`` is up, the hard end when down.
+        hi: the other end of the range, ``lo < hi``.
         store: the JSON-lines store of runs (rerun to resume).
         controllers: controller types (default: the task's).
         allocators: allocators for allocating controllers (default: every registered one).
@@ -211,6 +213,8 @@ def stress(
         run_fn: what runs a point (must be picklable for a pool or a cluster; for tests).
         seed: the seed of the task's ``[perturbations]`` (None: the task's); every strategy
             and every point sees the same draws.
+        overrides: task fields set over the file's before the search, by dotted path (see
+            :func:`coop_qp.run`); ``field`` is varied over them.
 
     Raises:
         ScenarioError: the field is not a number of the task.
@@ -245,9 +249,9 @@ def stress(
         grid = check_count("--grid", grid, 2, MAX_VALUES)
     field = instance_arg(field, str, "field", "a dotted field name (a str)")
     store = path_arg(store, "store")
-    path, data = load_task_data(task)
+    path, data = load_task_data(task, overrides)
     check_field(data, field, path)
-    scenario = parse_scenario(data, path)
+    scenario = parse_scenario(data, path, overrides)
     check_overrides(scenario, duration=duration)
     with_seed(scenario, seed)  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators)
@@ -289,6 +293,7 @@ def stress(
                     limits,
                     search.strategy.name,
                     seed,
+                    tuple((overrides or {}).items()),
                 )
                 specs[spec.key] = (search.strategy.name, s)
                 search.waiting += 1

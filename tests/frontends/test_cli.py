@@ -455,3 +455,65 @@ def test_any_option_values_end_with_exit_0_1_or_2_never_3(tmp_path, monkeypatch,
         code = exc.code if isinstance(exc.code, int) else 2
     assert code in (0, 1, 2), argv
     assert not (tmp_path / "two_panda_box.toml").exists()
+
+
+def test_set_overrides_a_task_field_and_is_recorded(tmp_path, capsys):
+    """--set FIELD=VALUE (repeatable, TOML values) changes the task and lands in the provenance;
+    the task and robot files read are named in the output."""
+    out = tmp_path / "m.json"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--json", str(out), "--set", "object.mass=2.5"]
+        + ["--set", "controller.allocator=equal", "--set", "trajectory.time=1.5"]
+    )
+    assert code == 0
+    metrics = json.loads(out.read_text())
+    assert metrics["allocator"] == "equal"
+    assert metrics["provenance"]["overrides"] == {
+        "object.mass": 2.5,
+        "controller.allocator": "equal",
+        "trajectory.time": 1.5,
+    }
+    out = capsys.readouterr().out
+    assert "  task file " in out and "two_panda_box.toml; robots panda from " in out
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run"],
+        ["compare"],
+        ["sweep", "two_panda_box", "object.com.0", "0,0.01", "--out", "OUT"],
+        ["stress", "two_panda_box", "--vary", "object.com.0=0:0.01", "--out", "OUT"],
+    ],
+)
+def test_set_is_validated_like_the_task_file_on_every_command(tmp_path, capsys, command):
+    """A bad --set value is bad input (exit 2) on run, compare, sweep and stress, with the
+    task-file reader's message and the override named, before anything runs."""
+    argv = [str(tmp_path / "s.jsonl") if a == "OUT" else a for a in command]
+    assert main([*argv, "--set", "object.mass=-1", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "field 'object.mass': must be positive [kg], got -1. (with the overrides object.mass = -1)"
+        in err
+    )
+    assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_an_option_whose_extra_is_missing_names_the_extra(monkeypatch, capsys, tmp_path):
+    """Without matplotlib, --plot is bad input naming coop_qp[plots]; without meshcat, --html
+    names coop_qp[viewer]; both before anything runs."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    missing = {"matplotlib", "meshcat"}
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in missing else real(name, *a)
+    )
+    assert main(["run", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert '--plot needs matplotlib, which is not installed: pip install "coop_qp[plots]"' in (
+        capsys.readouterr().err
+    )
+    assert main(["run", "-q", "--html", str(tmp_path / "r.html")]) == 2
+    assert 'pip install "coop_qp[viewer]"' in capsys.readouterr().err
+    assert main(["compare", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert not (tmp_path / "p").exists()
