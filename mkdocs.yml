@@ -28,7 +28,9 @@ nav:
   - Adaptive control: adaptive.md
   - Whole-body QP: qp.md
   - Friction grasps: friction.md
+  - The real robot's imperfections: perturbations.md
   - Stress tests and sweeps: stress.md
+  - Notebooks and logs: notebooks.md
   - Visualization: visualization.md
   - Performance and benchmarks: performance.md
   - Architecture: architecture.md
