@@ -24,6 +24,7 @@ from typing import Any
 
 from coop_qp.bounds import WORKERS_PER_CORE, check_count
 from coop_qp.exceptions import OptionalDependencyError, OptionError, WorkerLostError
+from coop_qp.simulation.log_formats import import_pandas  # noqa: F401 - the studies' to_frame()
 from coop_qp.studies.store import RunStore
 
 CLUSTER_EXTRA = 'pip install "coop_qp[cluster]"'
@@ -96,15 +97,6 @@ class SerialExecutor(cf.Executor):
         return future
 
 
-def import_pandas() -> Any:
-    """pandas, for ``to_frame()`` (imported only when asked for)."""
-    try:
-        import pandas
-    except ImportError as exc:
-        raise OptionalDependencyError(
-            'to_frame() needs pandas: pip install "coop_qp[frames]"'
-        ) from exc
-    return pandas
 
 
 def default_workers() -> int:
