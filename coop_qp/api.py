@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
-from collections.abc import Sequence
+import sys
+import threading
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,6 +120,31 @@ def check_overrides(
             raise OptionError(labels[2], str(exc)) from exc
 
 
+def resolve_task(
+    task: str | Path | Scenario, overrides: Mapping[str, Any] | None = None
+) -> Scenario:
+    """The scenario of ``task`` (a name, a path or a Scenario) with ``overrides`` set.
+
+    A Scenario read from a file is read again with its own overrides and these (later ones
+    win); one built without a file cannot take overrides.
+
+    Raises:
+        ScenarioError: see :func:`~coop_qp.scenario.task_file.load_scenario`.
+        OptionError: overrides on a Scenario that has no file.
+    """
+    if not isinstance(task, Scenario):
+        return load_scenario(task, overrides)
+    if not overrides:
+        return task
+    if task.path is None:
+        raise OptionError(
+            "overrides",
+            f"the scenario {task.name!r} was not read from a file; give the task by name or "
+            f"path, or apply the overrides with load_scenario(path, overrides=...).",
+        )
+    return load_scenario(task.path, {**dict(task.overrides), **overrides})
+
+
 def _plain(value: Any) -> Any:
     """Parameters as JSON-able values (dataclasses, enums and arrays unpacked)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -138,8 +165,9 @@ def _plain(value: Any) -> Any:
 
 
 def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
-    """What produced a run: task file (path and text), controller and allocator with their
-    parameters, dt and duration [s], package and simulator versions, UTC time."""
+    """What produced a run: task file (path and text) and the overrides set over it
+    (dotted field: value), controller and allocator with their parameters, dt and duration
+    [s], package and simulator versions, UTC time."""
     import mujoco
     import pinocchio
 
@@ -157,6 +185,7 @@ def provenance(assembly: Assembly, duration: float) -> dict[str, Any]:
         "task": sc.name,
         "task_file": str(sc.path) if sc.path is not None else None,
         "task_file_text": text,
+        "overrides": {k: _plain(v) for k, v in sc.overrides},
         "controller": assembly.controller.name,
         "controller_params": _plain(assembly.params),
         "allocator": getattr(allocator, "name", None),
@@ -211,6 +240,7 @@ def run(
     progress: bool = False,
     limits: StatusLimits | None = None,
     seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> RunResult:
     """Simulate a task in MuJoCo with its controller in the loop.
 
@@ -224,12 +254,18 @@ def run(
         limits: thresholds of the run status (default: the task's ``[limits]``).
         seed: the seed of every random draw of the task's ``[perturbations]`` (default:
             its ``seed``, else 0); a run is reproduced exactly from (task, strategy, seed).
+        overrides: task fields to set over the file's, by dotted path (the paths of
+            ``coop-qp stress --vary``; ``*`` for every entry of a list), e.g.
+            ``{"object.mass": 3.5, "controller.kp": 200.0}``; the task with them is
+            validated like a file (the same messages) and they are recorded in
+            ``log.provenance["overrides"]``. ``--set FIELD=VALUE`` on the command line.
 
     Raises:
         OptionError: a bad ``controller``, ``allocator``, ``duration`` (see
             :func:`check_overrides`) or ``seed`` (:func:`with_seed`), before anything is
             simulated.
-        ScenarioError: the task file is invalid or cannot be assembled.
+        ScenarioError: the task file is invalid or cannot be assembled, or an override is
+            refused (the message names the field and the overrides).
 
     Returns:
         The metrics, the log and the assembled objects. A run that saturates, loses
@@ -237,7 +273,9 @@ def run(
         ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
         ``metrics.status_detail`` why.
     """
-    scenario = task if isinstance(task, Scenario) else load_scenario(path_arg(task, "task"))
+    if not isinstance(task, Scenario):
+        task = path_arg(task, "task")
+    scenario = resolve_task(task, overrides)
     name_arg(controller, "controller")
     name_arg(allocator, "allocator")
     observers = observers_arg(observers)
@@ -249,24 +287,25 @@ def run(
     belief = None
     if streams is not None:
         scenario, belief = perturb_belief(scenario, streams)
-    assembly = assemble(scenario, controller, allocator)
-    scene = make_scene(assembly)
+    bar = None
+    if progress:
+        # From here to the first tick's end, a first run compiles the kernels (20-60 s).
+        bar = _DeferredBar(int(round(scenario.duration / scenario.dt)), scenario.name)
+    try:
+        assembly = assemble(scenario, controller, allocator)
+        scene = make_scene(assembly)
+    except BaseException:
+        if bar is not None:
+            bar.close()
+        raise
     settings = LoopSettings(duration=scenario.duration if duration is None else duration)
+    if bar is not None:
+        bar.total = int(round(settings.duration / scenario.dt))
     world = None
     if streams is not None:
         ticks = tick_count(settings.duration, scenario.dt)
         world = PerturbedLoop(
             scenario.perturbations, streams, scene, ticks, reference=assembly.trajectory
-        )
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=int(round(settings.duration / scenario.dt)),
-            unit="tick",
-            desc=scenario.name,
-            leave=False,
         )
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
     try:
@@ -291,3 +330,50 @@ def run(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )
     return RunResult(metrics=metrics, log=log, assembly=assembly)
+
+
+COMPILE_NOTICE_AFTER = 3.0
+"""[s] without a first tick by then, the run says it is compiling the control kernels."""
+
+
+class _DeferredBar:
+    """A ``tqdm`` bar that starts after the first tick, so that the time before it (the
+    kernels' compilation on a first run: 20-60 s) does not enter its rate and its ETA; if
+    that takes longer than :data:`COMPILE_NOTICE_AFTER`, one line on stderr says why."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total = total
+        self.desc = desc
+        self.bar: Any = None
+        self.done = 0
+        self.notice = threading.Timer(COMPILE_NOTICE_AFTER, self._notice)
+        self.notice.daemon = True
+        self.notice.start()
+
+    @staticmethod
+    def _notice() -> None:
+        from coop_qp.kernels import JIT
+
+        if JIT:
+            print(
+                "compiling the control kernels (once; cached for later runs) ...",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def update(self, n: float | None = 1) -> bool | None:
+        self.done += int(n or 0)
+        if self.bar is None:
+            self.notice.cancel()
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=self.total, initial=self.done, unit="tick", desc=self.desc, leave=False
+            )
+            return None
+        return self.bar.update(n)  # type: ignore[no-any-return]
+
+    def close(self) -> None:
+        self.notice.cancel()
+        if self.bar is not None:
+            self.bar.close()

@@ -1,7 +1,8 @@
 """The ``coop-qp`` command line.
 
-coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH] [--save RUN.npz]
+coop-qp run [TASK] [--controller NAME] [--allocator NAME] [--json PATH|-] [--save RUN.npz]
             [--plot DIR] [--html OUT.html] [--view] [--duration S] [--seed N]
+            [--set FIELD=VALUE ...]
 coop-qp compare [TASK] [--allocators a,b] [--controllers c,d] [--duration S] [--json PATH]
                 [--plot DIR]
 coop-qp sweep TASK FIELD VALUES --out STORE.jsonl [--workers N] [--cluster ADDRESS]
@@ -29,13 +30,14 @@ import os
 import sys
 import tempfile
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from coop_qp.exceptions import CoopQPError
 from coop_qp.metrics import to_json
 from coop_qp.outputs import atomic_write_text, check_distinct, check_output_path
+from coop_qp.status import status_help
 from coop_qp.terminal import resume_hint, say, sigterm_as_interrupt, silence
 from coop_qp.text import safe_text
 
@@ -74,12 +76,27 @@ def _task_input(task: str | None) -> dict[str, Path]:
     return {"TASK": path}
 
 
+def _write_stdout(text: str) -> None:
+    """Write ``text`` as it is to stdout (``--json -``); a reader that went away (``| head``)
+    is not an error."""
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        silence(sys.stdout)
+
+
 def _run_outputs(args: argparse.Namespace, task: Path | None) -> dict[str, Path]:
     """Check (and create the folders of) every output path of ``run`` before simulating."""
     from coop_qp.simulation.log import RunLog
 
     out: dict[str, Path] = {}
-    for key, given in (("json", args.json), ("save", args.save), ("html", args.html)):
+    if args.plot:
+        _require("matplotlib", "--plot", "plots")
+    if args.html or args.view:
+        _require("meshcat", "--html" if args.html else "--view", "viewer")
+    json_file = None if args.json == "-" else args.json
+    for key, given in (("json", json_file), ("save", args.save), ("html", args.html)):
         if given is None:
             continue
         path = RunLog.save_path(given) if key == "save" and given.strip() else given
@@ -103,7 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.simulation.observer import RunObserver
 
     task = _task_input(args.task).get("TASK")
-    scenario = load_scenario(task if task is not None else args.task)
+    scenario = load_scenario(task if task is not None else args.task, _overrides(args))
     check_overrides(
         scenario,
         args.controller,
@@ -112,6 +129,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         labels=("--controller", "--allocator", "--duration"),
     )
     outputs = _run_outputs(args, task)
+    _say_jit()
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -128,13 +146,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         seed=args.seed,
     )
-    say(format_summary(result.metrics))
+    # With '--json -' the JSON alone goes to stdout, what is for a reader to stderr.
+    echo: Callable[[str], None] = say if args.json != "-" else (lambda text: say(text, sys.stderr))
+    echo(format_summary(result.metrics))
+    if args.json == "-":
+        _write_stdout(to_json(result.to_dict()))
+    echo(_sources(scenario))
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
-        say(f"metrics written to {outputs['json']}")
+        echo(f"metrics written to {outputs['json']}")
     if "save" in outputs:
         path = result.log.save(outputs["save"])
-        say(f"run log written to {path}")
+        echo(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
         say(
             "coop-qp: the run stopped before its first tick: no plot or replay to write.",
@@ -145,17 +168,74 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from coop_qp.plotting import run_figures, write_figures
 
             for path in write_figures(run_figures(result.log), outputs["plot"]):
-                say(f"plot written to {path}")
+                echo(f"plot written to {path}")
         if "html" in outputs:
             from coop_qp.visualization import write_html
 
             path = write_html(result.log, outputs["html"])
-            say(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
+            echo(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.
         viewer.play(result.log)
         input("The run is on the Meshcat page; press Enter to quit. ")
     return EXIT_OK if result.metrics.status == "ok" else EXIT_RUN_FAILED
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``--set FIELD=VALUE`` options, parsed (values as TOML), in order."""
+    from coop_qp.scenario.overrides import parse_assignments
+
+    return parse_assignments(getattr(args, "set", None))
+
+
+def _require(module: str, option: str, extra: str) -> None:
+    """Refuse an option whose optional dependency is missing, naming the extra to install.
+
+    Raises:
+        OptionalDependencyError: ``module`` cannot be imported.
+    """
+    import importlib.util
+
+    from coop_qp.exceptions import OptionalDependencyError
+
+    if importlib.util.find_spec(module) is None:
+        raise OptionalDependencyError(
+            f'{option} needs {module}, which is not installed: pip install "coop_qp[{extra}]"'
+        )
+
+
+def _say_jit() -> None:
+    """Say (on stderr) that the ticks run the reference code because numba is missing."""
+    import importlib.util
+
+    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec("numba"):
+        say(
+            "coop-qp: numba is not installed: the control ticks run the readable reference "
+            'code (the same results, slower); pip install "coop_qp[jit]" compiles them.',
+            sys.stderr,
+        )
+
+
+def _sources(scenario: Any) -> str:
+    """The line that names the task file and the robot files a run read."""
+    from coop_qp.arms.catalog import robot_definition
+
+    robots: dict[str, Any] = {}
+    for arm in scenario.arms:
+        robots.setdefault(arm.model, robot_definition(arm.model).source)
+    used = ", ".join(f"{name} from {path}" for name, path in robots.items())
+    return f"  task file {scenario.path}; robots {used}"
+
+
+def _add_set_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="set a task field over the file's (repeatable): a dotted path as in stress "
+        "--vary (robots.0.base.xyz.2, robots.*.grasp.friction) and a TOML value, e.g. "
+        "--set object.mass=3.5 --set controller.type=qp",
+    )
 
 
 def _limits(args: argparse.Namespace) -> Any:
@@ -171,7 +251,9 @@ def _limits(args: argparse.Namespace) -> Any:
         return None
     from coop_qp.scenario.task_file import load_scenario
 
-    return load_scenario(args.task).limits.replace(**given) if args.task else StatusLimits()
+    if not args.task:
+        return StatusLimits()
+    return load_scenario(args.task, _overrides(args)).limits.replace(**given)
 
 
 def _positive(text: str) -> float:
@@ -233,6 +315,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     if json_path is not None and json_path != "-":
         check_output_path(json_path, "--json")
     if getattr(args, "plot", None) is not None:
+        _require("matplotlib", "--plot", "plots")
         check_output_path(args.plot, "--plot", folder=True)
     if getattr(args, "out", None) is not None:
         check_output_path(args.out, "--out")
@@ -282,6 +365,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         on_run=line,
         seed=args.seed,
+        overrides=_overrides(args),
     )
     say(result.table(), out)
     if args.json:
@@ -330,6 +414,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             cluster=args.cluster,
             progress=not args.quiet,
             seed=args.seed,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)
@@ -388,6 +473,7 @@ def _cmd_stress(args: argparse.Namespace) -> int:
             seed=args.seed,
             trials=args.trials,
             success=args.success,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -427,6 +513,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             workers=args.workers,
             cluster=args.cluster,
             progress=not args.quiet,
+            overrides=_overrides(args),
         )
     except KeyboardInterrupt:
         return _interrupted(store)
@@ -568,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coop-qp",
         description="Cooperative manipulation: several arms carrying one object, in MuJoCo.",
-        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"coop-qp {__version__}")
@@ -577,7 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="simulate one task with its controller in the loop",
-        epilog=f"{_choices_help_or_problem()}\n\n{EXIT_CODES_HELP}",
+        epilog=f"{_choices_help_or_problem()}\n\n{status_help()}\n\n{EXIT_CODES_HELP}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("task", nargs="?", default=DEFAULT_TASK, help="task name in tasks/ or a path")
@@ -588,7 +675,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_float,
         help="override the task's duration [s] (positive, at least one step)",
     )
-    p.add_argument("--json", help="write the metrics to this JSON file")
+    p.add_argument("--json", help="write the metrics to this JSON file ('-': stdout)")
     p.add_argument(
         "--save",
         help="write the run log to this file: RUN.npz (the full log, for replay), RUN.parquet "
@@ -598,6 +685,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", help="write a self-contained HTML replay of the run")
     p.add_argument("--view", action="store_true", help="stream the run to a Meshcat page")
     _add_seed_option(p)
+    _add_set_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -610,6 +698,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the task's duration [s]")
     p.add_argument("--json", help="write the metrics of every run to this JSON file ('-': stdout)")
     p.add_argument("--plot", help="write comparison figures (PNG) into this folder")
+    _add_set_option(p)
     _add_limit_options(p)
     _add_seed_option(p)
     p.add_argument("-q", "--quiet", action="store_true")
@@ -680,6 +769,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="ADDRESS",
             help='a Dask scheduler (tcp://host:8786) to run on; pip install "coop_qp[cluster]"',
         )
+        _add_set_option(p)
         _add_limit_options(p)
         _add_seed_option(p)
         p.add_argument("-q", "--quiet", action="store_true")
@@ -722,6 +812,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="base seed: trial k uses S + k (default: the task's [perturbations] seed, else 0)",
     )
     _add_limit_options(p)
+    _add_set_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_campaign)
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -424,6 +424,7 @@ def campaign(
     cluster: str | None = None,
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
+    overrides: Mapping[str, Any] | None = None,
 ) -> CampaignResult:
     """Run ``trials`` paired trials of every strategy, each run in ``store``; the statistics.
 
@@ -440,6 +441,8 @@ def campaign(
         cluster: a Dask scheduler address to send the runs to instead.
         progress: show a progress bar.
         run_fn: what runs a trial (in this process only; for tests).
+        overrides: task fields set over the file's before the campaign, by dotted path (see
+            :func:`coop_qp.run`); ``{"perturbations.latency_ticks": 2}`` changes the world.
 
     Raises:
         OptionError: ``trials``, ``seed``, ``duration`` or ``workers`` out of range.
@@ -448,8 +451,8 @@ def campaign(
         StoreError: ``store`` is not a store of coop_qp.
     """
     store = path_arg(store, "store")
-    path, data = load_task_data(task)
-    scenario = parse_scenario(data, path)
+    path, data = load_task_data(task, overrides)
+    scenario = parse_scenario(data, path, overrides)
     from coop_qp.api import check_overrides, with_seed
 
     check_overrides(scenario, duration=duration)
@@ -472,6 +475,7 @@ def campaign(
                 limits,
                 s.name,
                 base + k,
+                tuple((overrides or {}).items()),
             ),
         )
         for k in range(trials)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from dataclasses import field as dataclass_field
 from pathlib import Path
@@ -265,6 +265,7 @@ def stress(
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
     seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
     trials: int | None = None,
     success: float | None = None,
 ) -> StressResult:
@@ -274,7 +275,8 @@ def stress(
         task: a task name or path.
         field: a dotted numeric field (``object.mass``, ``trajectory.time``,
             ``object.com.0``, ``robots.1.base.xyz.0``) [its unit].
-        lo, hi: the range, lo < hi.
+        lo: the easy end of the range when ``direction`` is up, the hard end when down.
+        hi: the other end of the range, ``lo < hi``.
         store: the JSON-lines store of runs (rerun to resume).
         controllers: controller types (default: the task's).
         allocators: allocators for allocating controllers (default: every registered one).
@@ -290,6 +292,8 @@ def stress(
         seed: the seed of the task's ``[perturbations]`` (None: the task's); every strategy
             and every point sees the same draws. With ``trials``, the base seed: trial k
             uses ``seed + k``.
+        overrides: task fields set over the file's before the search, by dotted path (see
+            :func:`coop_qp.run`); ``field`` is varied over them.
         trials: runs per point, on the seeds ``base + k`` (None: one run per point, as
             without uncertainty); see the module docstring.
         success: with ``trials``, the fraction in (0, 1] of a point's trials that must be
@@ -343,9 +347,9 @@ def stress(
         p_success = float(success)
     field = instance_arg(field, str, "field", "a dotted field name (a str)")
     store = path_arg(store, "store")
-    path, data = load_task_data(task)
+    path, data = load_task_data(task, overrides)
     check_field(data, field, path)
-    scenario = parse_scenario(data, path)
+    scenario = parse_scenario(data, path, overrides)
     check_overrides(scenario, duration=duration)
     base = with_seed(scenario, seed).perturbations.seed  # checks it
     strategies = resolve_strategies(scenario, controllers, allocators)
@@ -390,6 +394,7 @@ def stress(
                         limits,
                         search.strategy.name,
                         trial_seed,
+                        tuple((overrides or {}).items()),
                     )
                     specs[spec.key] = (search.strategy.name, s)
                     search.waiting += 1

@@ -11,10 +11,8 @@ Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, re
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,8 +23,8 @@ from coop_qp.allocators.registry import allocator_entry, allocator_registry
 from coop_qp.arguments import instance_arg, numbers_arg, path_arg
 from coop_qp.bounds import MAX_VALUES
 from coop_qp.controllers.registry import controller_entry
-from coop_qp.exceptions import CoopQPError, ScenarioError, SweepSpecError
-from coop_qp.scenario.perturbations import Perturbations
+from coop_qp.exceptions import CoopQPError, SweepSpecError
+from coop_qp.scenario.overrides import apply_overrides, check_field, set_number
 from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario, read_task_data
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
@@ -206,142 +204,27 @@ def parse_vary(text: str) -> tuple[str, float, float]:
     return field.strip(), lo, hi
 
 
-def _is_number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
-
-
-def expand_field(data: dict[str, Any], field: str, path: str | Path) -> list[str]:
-    """The concrete fields of ``field``, whose list positions may be ``*`` (every entry):
-    ``robots.*.grasp.friction`` is every arm's pad friction, varied together.
-
-    Raises:
-        ScenarioError: a ``*`` stands where there is no list.
-    """
-    parts = field.split(".")
-    if "*" not in parts:
-        return [field]
-    k = parts.index("*")
-    node: Any = data
-    for part in parts[:k]:
-        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        elif isinstance(node, dict) and part in node:
-            node = node[part]
-        else:
-            return [field]  # check_field names what is missing
-    if not isinstance(node, list):
-        raise ScenarioError(
-            path, ".".join(parts[: k + 1]), "'*' stands for every entry of a list; this is not one."
-        )
-    out: list[str] = []
-    for i in range(len(node)):
-        out += expand_field(data, ".".join([*parts[:k], str(i), *parts[k + 1 :]]), path)
-    return out
-
-
-def with_perturbation_default(data: dict[str, Any], field: str) -> dict[str, Any]:
-    """The task, with a numeric ``perturbations.NAME`` field it leaves out set to its default
-    (zero: the model off), so that any task's perturbations can be swept from the ideal run;
-    the task itself otherwise (not copied)."""
-    parts = field.split(".")
-    if len(parts) != 2 or parts[0] != "perturbations":
-        return data
-    table = data.get("perturbations", {})
-    if not isinstance(table, dict) or parts[1] in table:
-        return data
-    defaults = {
-        f.name: f.default
-        for f in dataclasses.fields(Perturbations)
-        if isinstance(f.default, int | float) and not isinstance(f.default, bool)
-    }
-    if parts[1] not in defaults:
-        return data
-    return {**data, "perturbations": {**table, parts[1]: defaults[parts[1]]}}
-
-
-def check_field(data: dict[str, Any], field: str, path: str | Path) -> None:
-    """Raise unless ``field`` (dotted; ``*`` for every entry of a list) names numbers of the
-    task (a numeric ``perturbations.NAME`` the task leaves out counts, at its default).
-
-    Raises:
-        ScenarioError: the field does not exist, an index is out of range, or it names a
-            table, a list or a string; the message names the field and what is there.
-    """
-    data = with_perturbation_default(data, field)
-    concrete = expand_field(data, field, path)
-    if concrete != [field]:
-        for one in concrete:
-            check_field(data, one, path)
-        return
-    node: Any = data
-    parts = field.split(".")
-    if not field or not all(parts):
-        raise ScenarioError(path, field, "no such field to sweep in this task.")
-    for k, part in enumerate(parts):
-        here = ".".join(parts[: k + 1])
-        if isinstance(node, list):
-            if not part.isdigit():
-                raise ScenarioError(
-                    path,
-                    here,
-                    f"is a list position: give an index from 0 to {len(node) - 1}, or * for every "
-                    "entry.",
-                )
-            index = int(part)
-            if index >= len(node):
-                raise ScenarioError(
-                    path,
-                    here,
-                    f"index {index} is out of range: {'.'.join(parts[:k]) or 'the list'} has "
-                    f"{len(node)} entries (0 to {len(node) - 1}).",
-                )
-            node = node[index]
-        elif isinstance(node, dict):
-            if part not in node:
-                raise ScenarioError(
-                    path,
-                    ".".join(parts[: k + 1]),
-                    "no such field to sweep in this task."
-                    + (f" Here: {', '.join(sorted(node))}." if node else ""),
-                )
-            node = node[part]
-        else:
-            raise ScenarioError(path, here, "no such field to sweep in this task.")
-    if not _is_number(node):
-        shown = (
-            "a table"
-            if isinstance(node, dict)
-            else "a list"
-            if isinstance(node, list)
-            else repr(node)
-        )
-        raise ScenarioError(
-            path, field, f"is {shown}, not a number; only a numeric field can be varied."
-        )
-
-
 def override(data: dict[str, Any], field: str, value: float, path: str | Path) -> dict[str, Any]:
-    """A copy of a parsed task with the number at ``field`` (dotted, e.g. ``object.mass``,
-    ``robots.0.base.xyz.2``, or ``robots.*.grasp.friction`` for every arm) set to ``value``;
-    an integer field stays an integer when the value is whole."""
-    data = with_perturbation_default(data, field)
-    check_field(data, field, path)
-    out = copy.deepcopy(data)
-    for one in expand_field(data, field, path):
-        node: Any = out
-        parts = one.split(".")
-        for part in parts[:-1]:
-            node = node[int(part)] if isinstance(node, list) else node[part]
-        last: Any = int(parts[-1]) if isinstance(node, list) else parts[-1]
-        old = node[last]
-        node[last] = int(value) if isinstance(old, int) and float(value).is_integer() else value
-    return out
+    """A copy of a parsed task with the number at ``field`` set to ``value``
+    (:func:`coop_qp.scenario.overrides.set_number`, the one home of dotted fields)."""
+    return set_number(data, field, value, path)
 
 
-def load_task_data(task: str | Path) -> tuple[Path, dict[str, Any]]:
-    """The path and parsed TOML of a task given by name or path."""
+def load_task_data(
+    task: str | Path, overrides: Mapping[str, Any] | None = None
+) -> tuple[Path, dict[str, Any]]:
+    """The path and parsed TOML of a task given by name or path, with ``overrides``
+    (dotted field: value, as ``--set``) applied and the result validated as a task.
+
+    Raises:
+        ScenarioError: the file cannot be read, or the task with the overrides is invalid.
+    """
     path = find_task(task)
-    return path, read_task_data(path)
+    data = read_task_data(path)
+    if overrides:
+        data = apply_overrides(data, overrides, path)
+        parse_scenario(data, path, overrides)  # the reader's messages, naming the overrides
+    return path, data
 
 
 # --- one run from plain data ---------------------------------------------------------------
@@ -362,6 +245,8 @@ class RunSpec:
         strategy: the strategy's name, recorded with the run.
         seed: the seed of the task's ``[perturbations]`` (None: the task's); part of the
             key (only when given, so that the keys of runs without one are unchanged).
+        overrides: the (dotted field, value) pairs already set in ``task_data`` (``--set``),
+            recorded with the run and named in its error messages.
     """
 
     task_data: dict[str, Any]
@@ -374,6 +259,7 @@ class RunSpec:
     limits: StatusLimits | None = None
     strategy: str = ""
     seed: int | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def task_hash(self) -> str:
@@ -397,7 +283,7 @@ class RunSpec:
             if self.field
             else self.task_data
         )
-        return parse_scenario(data, self.task_path)
+        return parse_scenario(data, self.task_path, dict(self.overrides))
 
 
 def execute(spec: RunSpec) -> dict[str, Any]:
@@ -414,6 +300,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         "requested_controller": spec.controller,
         "requested_allocator": spec.allocator,
         "seed": spec.seed,
+        "overrides": dict(spec.overrides),
     }
     try:
         result = run(
@@ -486,6 +373,7 @@ def run_sweep(
     progress: bool = True,
     run_fn: Callable[[RunSpec], dict[str, Any]] = execute,
     seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> SweepResult:
     """Run every (value, strategy) point not yet in ``store``; return this sweep's records.
 
@@ -494,7 +382,8 @@ def run_sweep(
         field: the dotted field to vary, e.g. ``object.mass`` [its unit].
         values: the values of the field.
         store: the JSON-lines store (created; rerun the same sweep to resume).
-        controllers, allocators: the strategies (default: the task's controller and allocator).
+        controllers: the controller types (default: the task's).
+        allocators: the allocators of the allocating controllers (default: the task's).
         duration: override of the task's duration [s].
         limits: thresholds of the status (default: the task's).
         workers: worker processes (1: in this process; None: every core).
@@ -502,13 +391,15 @@ def run_sweep(
         progress: show a progress bar.
         run_fn: what runs a point (in this process only; for tests).
         seed: the seed of the task's ``[perturbations]`` (None: the task's).
+        overrides: task fields set over the file's before the sweep, by dotted path (see
+            :func:`coop_qp.run`); ``field`` is varied over them.
     """
     field = instance_arg(field, str, "field", "a dotted field name (a str)")
     values = parse_values(values) if isinstance(values, str) else numbers_arg(values, "values")
     store = path_arg(store, "store")
-    path, data = load_task_data(task)
+    path, data = load_task_data(task, overrides)
     check_field(data, field, path)
-    scenario = parse_scenario(data, path)
+    scenario = parse_scenario(data, path, overrides)
     from coop_qp.api import check_overrides, with_seed
 
     check_overrides(scenario, duration=duration)
@@ -526,6 +417,7 @@ def run_sweep(
             limits,
             s.name,
             seed,
+            tuple((overrides or {}).items()),
         )
         for v in values
         for s in strategies

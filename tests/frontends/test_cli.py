@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -88,6 +89,32 @@ def test_console_script_is_installed():
         [sys.executable, "-m", "coop_qp.cli", "robots"], capture_output=True, text=True, check=False
     )
     assert res.returncode == 0 and "panda" in res.stdout
+
+
+def test_run_json_dash_writes_the_json_alone_to_stdout(capsys):
+    """'run --json -' writes the metrics (with the internal-wrench peaks) to stdout as strict
+    JSON, the summary to stderr, like compare and stress."""
+    code = main(["run", "two_panda_box", "--duration", "0.05", "-q", "--json", "-"])
+    assert code == 0
+    captured = capsys.readouterr()
+    metrics = json.loads(captured.out)
+    assert metrics["ticks"] == 50 and metrics["status"] == "ok"
+    assert metrics["internal_force_max_N"] >= metrics["internal_force_rms_N"] > 0.0
+    assert metrics["internal_torque_max_Nm"] >= metrics["internal_torque_rms_Nm"] > 0.0
+    assert "object position error" in captured.err
+    assert not (Path("-")).exists()
+
+
+def test_help_lists_every_status(capsys):
+    """--help lists every run status with its meaning (grasp_lost and bound_exceeded too)."""
+    from coop_qp.status import RunStatus
+
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    for status in RunStatus:
+        assert f"\n  {status.value} " in text
+    assert "slides on its friction limit" in text
 
 
 def test_version_and_help_list_the_registries(capsys):
@@ -428,3 +455,65 @@ def test_any_option_values_end_with_exit_0_1_or_2_never_3(tmp_path, monkeypatch,
         code = exc.code if isinstance(exc.code, int) else 2
     assert code in (0, 1, 2), argv
     assert not (tmp_path / "two_panda_box.toml").exists()
+
+
+def test_set_overrides_a_task_field_and_is_recorded(tmp_path, capsys):
+    """--set FIELD=VALUE (repeatable, TOML values) changes the task and lands in the provenance;
+    the task and robot files read are named in the output."""
+    out = tmp_path / "m.json"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--json", str(out), "--set", "object.mass=2.5"]
+        + ["--set", "controller.allocator=equal", "--set", "trajectory.time=1.5"]
+    )
+    assert code == 0
+    metrics = json.loads(out.read_text())
+    assert metrics["allocator"] == "equal"
+    assert metrics["provenance"]["overrides"] == {
+        "object.mass": 2.5,
+        "controller.allocator": "equal",
+        "trajectory.time": 1.5,
+    }
+    out = capsys.readouterr().out
+    assert "  task file " in out and "two_panda_box.toml; robots panda from " in out
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run"],
+        ["compare"],
+        ["sweep", "two_panda_box", "object.com.0", "0,0.01", "--out", "OUT"],
+        ["stress", "two_panda_box", "--vary", "object.com.0=0:0.01", "--out", "OUT"],
+    ],
+)
+def test_set_is_validated_like_the_task_file_on_every_command(tmp_path, capsys, command):
+    """A bad --set value is bad input (exit 2) on run, compare, sweep and stress, with the
+    task-file reader's message and the override named, before anything runs."""
+    argv = [str(tmp_path / "s.jsonl") if a == "OUT" else a for a in command]
+    assert main([*argv, "--set", "object.mass=-1", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "field 'object.mass': must be positive [kg], got -1. (with the overrides object.mass = -1)"
+        in err
+    )
+    assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_an_option_whose_extra_is_missing_names_the_extra(monkeypatch, capsys, tmp_path):
+    """Without matplotlib, --plot is bad input naming coop_qp[plots]; without meshcat, --html
+    names coop_qp[viewer]; both before anything runs."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    missing = {"matplotlib", "meshcat"}
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in missing else real(name, *a)
+    )
+    assert main(["run", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert '--plot needs matplotlib, which is not installed: pip install "coop_qp[plots]"' in (
+        capsys.readouterr().err
+    )
+    assert main(["run", "-q", "--html", str(tmp_path / "r.html")]) == 2
+    assert 'pip install "coop_qp[viewer]"' in capsys.readouterr().err
+    assert main(["compare", "-q", "--plot", str(tmp_path / "p")]) == 2
+    assert not (tmp_path / "p").exists()
