@@ -242,3 +242,27 @@ def test_a_campaign_in_a_pool_concludes_as_in_one_process(done, tmp_path):
     pooled = _campaign(tmp_path / "pool.jsonl", workers=2)
     assert pooled.new == TRIALS * len(STRATEGIES)
     assert _statistics(pooled) == _statistics(result)
+
+
+def test_set_overrides_are_checked_and_change_the_keys(done, tmp_path, capsys):
+    """--set names a field that is not in the task before any run; a real override (one
+    more tick of latency) is another world, so its trials are new keys, not the stored ones."""
+    argv = ["campaign", TASK, "--trials", "2", "--out", str(tmp_path / "s.jsonl"), "-q"]
+    assert main([*argv, "--set", "object.nonsense=1"]) == 2
+    assert "object.nonsense" in capsys.readouterr().err
+    assert not (tmp_path / "s.jsonl").exists()
+    result, _ = done
+    other = [
+        s.key
+        for specs in _campaign(
+            tmp_path / "o.jsonl", overrides={"perturbations.latency_ticks": 2}, run_fn=_no_run
+        ).specs.values()
+        for s in specs
+    ]
+    stored = {s.key for specs in result.specs.values() for s in specs}
+    assert stored.isdisjoint(other) and len(other) == len(stored)
+
+
+def _no_run(spec: Any) -> dict[str, Any]:
+    """A stand-in for a run (the test looks at the keys only)."""
+    return {"store_key": spec.key, "strategy": spec.strategy, "seed": spec.seed, "status": "ok"}
