@@ -140,25 +140,54 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
         # Logs saved before the friction cones have one column fewer.
         for k, prio in enumerate(RELAXATION_ORDER[: mask.shape[1]]):
             out[f"qp_relaxed_ticks_{prio.name.lower()}"] = int(np.sum(mask[:, k] > 0.5))
-    internal = log.internal_wrenches
-    if internal.size:
-        f_peak = float(np.max(np.abs(internal[:, :, :3])))
-        m_peak = float(np.max(np.abs(internal[:, :, 3:])))
-        out["internal_force_peak_N"] = f_peak
-        out["internal_moment_peak_Nm"] = m_peak
-        # With friction pads the cones replace the per-axis bounds (contact metrics).
-        if params.internal_wrench_bounds and "contact_margin" not in ex:
-            out["internal_force_bound_N"] = params.internal_force_max
-            out["internal_moment_bound_Nm"] = params.internal_moment_max
-            over = np.any(np.abs(internal[:, :, :3]) > params.internal_force_max, axis=(1, 2)) | (
-                np.any(np.abs(internal[:, :, 3:]) > params.internal_moment_max, axis=(1, 2))
-            )
-            out["internal_bound_exceeded_ticks"] = int(np.sum(over))
+    bounds = (params.internal_force_max, params.internal_moment_max)
+    out.update(internal_bound_report(log, bounds if params.internal_wrench_bounds else None))
     return out
 
 
+def internal_bound_report(log: RunLog, bounds: tuple[float, float] | None) -> dict[str, Any]:
+    """The internal wrench measured in MuJoCo (welds) against the per-axis bounds a QP
+    enforced: the peaks, the bounds and the ticks over them (what
+    :func:`~coop_qp.status.judge` turns into ``bound_exceeded``).
+
+    Args:
+        log: the run; its ``internal_wrenches`` are the measured non-squeezing split.
+        bounds: (force [N], moment [N m]) per component and grasp, or None (no bounds). With
+            friction pads the cones replace the per-axis bounds (contact metrics), so none
+            are reported.
+    """
+    internal = log.internal_wrenches
+    if not internal.size:
+        return {}
+    out: dict[str, Any] = {
+        "internal_force_peak_N": float(np.max(np.abs(internal[:, :, :3]))),
+        "internal_moment_peak_Nm": float(np.max(np.abs(internal[:, :, 3:]))),
+    }
+    if bounds is not None and "contact_margin" not in log.extra:
+        force, moment = bounds
+        out["internal_force_bound_N"] = force
+        out["internal_moment_bound_Nm"] = moment
+        over = np.any(np.abs(internal[:, :, :3]) > force, axis=(1, 2)) | np.any(
+            np.abs(internal[:, :, 3:]) > moment, axis=(1, 2)
+        )
+        out["internal_bound_exceeded_ticks"] = int(np.sum(over))
+    return out
+
+
+def _allocator_bounds(log: RunLog) -> tuple[float, float] | None:
+    """The per-axis internal bounds of a QP allocator, from the run's provenance (its
+    recorded settings), or None (not recorded, or off)."""
+    settings = (log.provenance or {}).get("allocator_params", {}).get("settings", {})
+    force, moment = settings.get("internal_force"), settings.get("internal_moment")
+    if isinstance(force, int | float) and isinstance(moment, int | float):
+        return float(force), float(moment)
+    return None
+
+
 def qp_allocator_report(log: RunLog) -> dict[str, Any]:
-    """Calls, relaxed and failed solves, iterations and solve time of a QP allocator."""
+    """Calls, relaxed and failed solves, iterations and solve time of a QP allocator, and
+    the internal wrench measured in MuJoCo against the allocator's bounds (read from the
+    run's provenance: the settings it ran with)."""
     ex = log.extra
     it = ex["qp_iterations"].reshape(-1)
     us = ex["qp_solve_time_us"].reshape(-1)
@@ -168,4 +197,5 @@ def qp_allocator_report(log: RunLog) -> dict[str, Any]:
         "qp_failed_ticks": int(np.sum(ex["qp_failed"] > 0.5)),
         "qp_iterations_median": float(np.median(it)) if it.size else float("nan"),
         "qp_solve_time_median_us": float(np.median(us)) if us.size else float("nan"),
+        **internal_bound_report(log, _allocator_bounds(log)),
     }

@@ -37,6 +37,8 @@ class AllocationProblem:
             welds.
         grasp_rotations: per arm (3, 3), the hand frame's axes in the world (a pad's
             contact axes); empty when no grasp is a pad.
+        dry_friction: an arm of the team has dry joint friction, whose torque at rest the
+            model does not carry (it loads the grasps: the QP allocators keep a margin).
     """
 
     F_o: np.ndarray
@@ -49,6 +51,7 @@ class AllocationProblem:
     base_torques: tuple[np.ndarray, ...] = ()
     pads: tuple[ContactPad | None, ...] = ()
     grasp_rotations: tuple[np.ndarray, ...] = ()
+    dry_friction: bool = False
 
     @property
     def n_arms(self) -> int:

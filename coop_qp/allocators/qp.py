@@ -29,7 +29,7 @@ import numpy as np
 
 from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
 from coop_qp.allocators.alpha import AlphaAllocator
-from coop_qp.models.grasp import non_squeezing_projector
+from coop_qp.models.grasp import INTERNAL_MARGIN_DRY_FRICTION, non_squeezing_projector
 from coop_qp.qp.builder import ProblemBuilder
 from coop_qp.qp.cooperative.constraints import internal_scales
 from coop_qp.qp.cooperative.contact_constraints import (
@@ -56,6 +56,10 @@ class GraspLimits:
     Attributes:
         internal_force: bound on each internal force component [N] (None: off).
         internal_moment: bound on each internal moment component [N m].
+        internal_margin: the allocation keeps the internal wrench within ``1 - margin`` of
+            its bounds [-]; None: :data:`~coop_qp.models.grasp.INTERNAL_MARGIN_DRY_FRICTION`
+            where an arm has dry friction (``AllocationProblem.dry_friction``: its torque at
+            rest loads the grasps), else 0 (on such teams the measured peaks hold to 0.1 %).
         cones: friction grasps: minimum/maximum normal force and margin.
         pad_centring: friction grasps: weight of the pads' moments [-].
         solver: backend.
@@ -64,6 +68,7 @@ class GraspLimits:
 
     internal_force: float | None = 20.0
     internal_moment: float | None = 5.0
+    internal_margin: float | None = None
     cones: ConeSettings = field(default_factory=ConeSettings)
     pad_centring: float = 1.0
     solver: Backend = Backend.PROXQP
@@ -156,8 +161,16 @@ def add_grasp_constraints(
         add_friction_cones(b, *args, settings.cones, weight)
         add_pad_centring(b, *args, settings.pad_centring, weight)
     elif settings.internal_force is not None and settings.internal_moment is not None:
+        margin = settings.internal_margin
+        if margin is None:
+            margin = INTERNAL_MARGIN_DRY_FRICTION if problem.dry_friction else 0.0
+        keep = 1.0 - margin
         add_internal_wrench_bounds(
-            b, problem, settings.internal_force, settings.internal_moment, internal_rows
+            b,
+            problem,
+            keep * settings.internal_force,
+            keep * settings.internal_moment,
+            internal_rows,
         )
 
 

@@ -218,6 +218,7 @@ class AugmentedObjectController(Controller):
         self.squeeze_integral = np.zeros(team.n_arms)  # [N]
         self._t_prev: float | None = None
         dry = any(bool(np.any(a.friction > 0)) for a in team.arms)
+        self.dry_friction = dry
         self.integral = ObjectIntegral(integral_gains(p, dry), np.full(6, p.integral_max))
         # The compiled tick where it covers this configuration (docs/performance.md).
         self.fast, self.fast_refusal = fast_augmented_path(
@@ -263,6 +264,7 @@ class AugmentedObjectController(Controller):
             base_torques=self.base_torques(effectors, state, nu_d),
             pads=team.pads if team.has_contacts else (),
             grasp_rotations=tuple(h.pose.rotation for h in hands) if team.has_contacts else (),
+            dry_friction=self.dry_friction,
         )
         cmd = ObjectCommand(F_star, F_o, problem, error, effectors, aug.Lambda)
         return cmd, ref, hands

@@ -19,7 +19,11 @@ from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.controllers.fast_qp import FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.contact import ContactPad
-from coop_qp.models.grasp import non_squeezing_projector
+from coop_qp.models.grasp import (
+    INTERNAL_MARGIN,
+    INTERNAL_MARGIN_DRY_FRICTION,
+    non_squeezing_projector,
+)
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Reference, Trajectory
 from coop_qp.params import param
@@ -168,16 +172,6 @@ class MinimaxQPParams(QPParams):
         help="wall time the QP and its relaxation may spend per tick: they stop there and "
         "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
     )
-
-
-INTERNAL_MARGIN = 0.01
-"""Default ``internal_margin``: the soft welds' share of the measured internal wrench."""
-INTERNAL_MARGIN_DRY_FRICTION = 0.12
-"""Default ``internal_margin`` of a team with dry friction: the friction torque at rest (up
-to 1 N m per xArm7 joint) is not in the QP's model and loads the grasps: measured against
-20 N / 5 N m bounds, the realized internal wrench exceeds the plan by up to 0.5 N (``qp``,
-two Pandas and an xArm7) and 0.54 N m (``qp_minimax`` on ``three_arm_box``), about a tenth
-of the moment bound (docs/qp.md, "Internal bounds as measured")."""
 
 
 def settings_from_params(

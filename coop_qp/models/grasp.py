@@ -29,6 +29,16 @@ import numpy.typing as npt
 
 from coop_qp.spatial import skew, wrench_shift
 
+INTERNAL_MARGIN = 0.01
+"""Default ``internal_margin`` of the QP controllers: the soft welds' share of the measured
+internal wrench."""
+INTERNAL_MARGIN_DRY_FRICTION = 0.12
+"""Default ``internal_margin`` of a team with dry friction: the friction torque at rest (up
+to 1 N m per xArm7 joint) is not in the QP's model and loads the grasps: measured against
+20 N / 5 N m bounds, the realized internal wrench exceeds the plan by up to 0.5 N (``qp``,
+two Pandas and an xArm7) and 0.54 N m (``qp_minimax`` on ``three_arm_box``), about a tenth
+of the moment bound (docs/qp.md, "Internal bounds as measured")."""
+
 
 def grasp_matrix(grasp_points: npt.ArrayLike, reference: npt.ArrayLike) -> np.ndarray:
     """``W`` (6, 6N): maps stacked grasp wrenches (about each grasp point) to the wrench at

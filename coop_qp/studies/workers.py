@@ -97,8 +97,6 @@ class SerialExecutor(cf.Executor):
         return future
 
 
-
-
 def default_workers() -> int:
     """Every core this process may use."""
     try:

@@ -41,3 +41,48 @@ def test_pinv_and_alpha_load_squeeze_less_than_alpha():
     pinv = run("two_panda_box", allocator="pinv", duration=1.5).metrics
     assert pinv.internal_force_rms_N < 0.1
     assert load.internal_force_rms_N < alpha.internal_force_rms_N
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("allocator", ["qp", "qp_minimax"])
+def test_qp_allocators_hold_their_internal_bounds_as_measured_on_three_mixed_arms(allocator):
+    """Panda, xArm7 (dry friction) and UR5 under the QP allocators' 20 N / 5 N m bounds: the
+    internal wrench measured at MuJoCo's welds stays within 1 % of them (the dry-friction
+    margin), the report carries the bounds, and the status is ok."""
+    from coop_qp import api
+
+    m = api.run("three_arm_box", controller="augmented_object", allocator=allocator).metrics
+    assert m.status == "ok", m.status_detail
+    assert m.extra["internal_force_bound_N"] == 20.0
+    assert m.extra["internal_moment_bound_Nm"] == 5.0
+    assert m.internal_force_max_N <= 1.01 * 20.0
+    assert m.internal_torque_max_Nm <= 1.01 * 5.0
+    assert max(m.internal_force_max_N / 20.0, m.internal_torque_max_Nm / 5.0) > 0.9  # active
+
+
+def test_a_qp_allocator_over_its_bounds_as_measured_is_bound_exceeded():
+    """The QP allocator's report reads its bounds from the run's provenance, so a run whose
+    measured internal wrench exceeds them by more than 1 % ends bound_exceeded, not ok."""
+    import numpy as np
+
+    from coop_qp.reports import qp_allocator_report
+    from coop_qp.status import StatusLimits, judge
+
+    class Log:
+        extra = {
+            "qp_iterations": np.ones(3),
+            "qp_solve_time_us": np.ones(3),
+            "qp_relaxed": np.zeros(3),
+            "qp_failed": np.zeros(3),
+        }
+        internal_wrenches = np.zeros((3, 3, 6))
+        provenance = {
+            "allocator_params": {"settings": {"internal_force": 20.0, "internal_moment": 5.0}}
+        }
+
+    Log.internal_wrenches[1, 2, 0] = 21.7
+    report = qp_allocator_report(Log())  # type: ignore[arg-type]
+    assert report["internal_force_peak_N"] == 21.7 and report["internal_bound_exceeded_ticks"] == 1
+    verdict = judge("ok", 0.0, 0.0, 0, 0.5, report, StatusLimits())
+    assert verdict.status.value == "bound_exceeded"
+    assert "internal force 21.700 N as measured > its bound 20 N" in verdict.detail
