@@ -97,7 +97,7 @@ def test_perturbations_section_comes_from_its_dataclasses():
     from coop_qp.scenario.reference import PUSH_FIELDS
 
     section = markdown().split("### `[perturbations]`")[1].split("### ")[0]
-    for key, default, unit, _ in describe(Perturbations):
+    for key, default, _unit, _ in describe(Perturbations):
         if key != "pushes":
             assert f"| `{key}` | `{default}` |" in section, key
     assert {f.key for f in PUSH_FIELDS} == {f.name for f in dataclasses.fields(PushSpec)}
