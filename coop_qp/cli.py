@@ -170,9 +170,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
             for path in write_figures(run_figures(result.log), outputs["plot"]):
                 echo(f"plot written to {path}")
         if "html" in outputs:
+            import dataclasses
+
             from coop_qp.visualization import write_html
 
-            path = write_html(result.log, outputs["html"])
+            # The log's status is the runner's (a run stopped early); the page shows the
+            # run's status, the one the summary and the exit code report.
+            judged = dataclasses.replace(result.log, status=result.metrics.status)
+            path = write_html(judged, outputs["html"])
             echo(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():
         # The page dies with the process: replay the run until the user is done looking.

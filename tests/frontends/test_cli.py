@@ -517,3 +517,15 @@ def test_an_option_whose_extra_is_missing_names_the_extra(monkeypatch, capsys, t
     assert 'pip install "coop_qp[viewer]"' in capsys.readouterr().err
     assert main(["compare", "-q", "--plot", str(tmp_path / "p")]) == 2
     assert not (tmp_path / "p").exists()
+
+
+def test_the_replay_page_shows_the_runs_status_not_the_runners(tmp_path):
+    """A run that ends saturated (a tight torque_ratio_max) writes a replay whose legend says
+    saturated, as the summary and the exit code do, not the runner's 'ok'."""
+    page = tmp_path / "run.html"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--html", str(page)]
+        + ["--set", "limits.torque_ratio_max=0.2"]
+    )
+    assert code == 1
+    assert "status: saturated" in page.read_text(encoding="utf-8")
