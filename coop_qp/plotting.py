@@ -132,6 +132,13 @@ def _figure(width: float, height: float) -> Figure:
     return _figure_class()(figsize=(width, height))
 
 
+def _written(figures: dict[str, Figure], directory: str | Path | None) -> list[Figure]:
+    """``figures`` as a list, written as PNGs into ``directory`` first if one is given."""
+    if directory is not None:
+        write_figures(figures, directory)
+    return list(figures.values())
+
+
 def write_figures(figures: Mapping[str, Figure], directory: str | Path) -> list[Path]:
     """Write each figure as ``<directory>/<name>.png``, atomically; return the paths.
 
@@ -163,10 +170,7 @@ def plot_run(
         directory: where to write ``<name>.png`` (created if needed); None writes nothing.
         name: the file's name without ``.png`` (default: task, controller and allocator).
     """
-    figures = run_figures(result_or_log, name)
-    if directory is not None:
-        write_figures(figures, directory)
-    return list(figures.values())
+    return _written(run_figures(result_or_log, name), directory)
 
 
 def run_figures(result_or_log: Any, name: str | None = None) -> dict[str, Figure]:
@@ -347,10 +351,7 @@ def plot_compare(result: Any, directory: str | Path | None = None) -> list[Figur
         result: a :class:`~coop_qp.studies.compare.CompareResult`.
         directory: where to write (created if needed); None writes nothing.
     """
-    figures = compare_figures(result)
-    if directory is not None:
-        write_figures(figures, directory)
-    return list(figures.values())
+    return _written(compare_figures(result), directory)
 
 
 def compare_figures(result: Any) -> dict[str, Figure]:
@@ -449,10 +450,7 @@ def plot_stress(result: Any, directory: str | Path | None = None) -> list[Figure
         result: a :class:`~coop_qp.studies.stress.StressResult`.
         directory: where to write (created if needed); None writes nothing.
     """
-    figures = stress_figures(result)
-    if directory is not None:
-        write_figures(figures, directory)
-    return list(figures.values())
+    return _written(stress_figures(result), directory)
 
 
 def stress_figures(result: Any) -> dict[str, Figure]:
@@ -545,10 +543,7 @@ def plot_campaign(result: Any, directory: str | Path | None = None) -> list[Figu
         result: a :class:`~coop_qp.studies.campaign.CampaignResult`.
         directory: where to write (created if needed); None writes nothing.
     """
-    figures = campaign_figures(result)
-    if directory is not None:
-        write_figures(figures, directory)
-    return list(figures.values())
+    return _written(campaign_figures(result), directory)
 
 
 def _ecdf(ax: Any, values: list[float], colour: str, label: str) -> None:

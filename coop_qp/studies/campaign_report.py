@@ -168,7 +168,6 @@ def _replay(
 ) -> tuple[str, str, list[str]]:
     """The replay page of one trial run again ("" for an invalid trial), its caption and
     the names of its arms."""
-    from coop_qp.api import run
     from coop_qp.visualization import render_html
 
     spec = result.specs[strategy][trial]
@@ -177,14 +176,7 @@ def _replay(
     if stored.get("status") == RunStatus.INVALID.value:
         detail = e(str(stored.get("status_detail")))
         return "", f"<b>{e(strategy)}</b>: invalid, no replay ({detail})", []
-    rerun = run(
-        spec.scenario(),
-        controller=spec.controller,
-        allocator=spec.allocator,
-        duration=spec.duration,
-        limits=spec.limits,
-        seed=spec.seed,
-    )
+    rerun = spec.run()
     status = rerun.metrics.status
     caption = (
         f"<b>{e(strategy)}</b>: {e(status)}, peak |tau|/limit "

@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from coop_qp.scenario.task_file import Scenario, find_task, parse_scenario, read
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.store import RunStore, content_hash, run_key
 from coop_qp.studies.workers import Dispatcher, open_executor
+
+if TYPE_CHECKING:
+    from coop_qp.api import RunResult
 
 VALUES_HELP = "give a:b:n (n values from a to b, e.g. 1:6:6) or v1,v2,... (e.g. 1,2.5,4)"
 
@@ -285,12 +288,27 @@ class RunSpec:
         )
         return parse_scenario(data, self.task_path, dict(self.overrides))
 
+    def run(self) -> RunResult:
+        """Simulate this run (:func:`coop_qp.run`); returns its ``RunResult``.
+
+        Raises:
+            CoopQPError: the point cannot be built (a bad value, an unreachable grasp).
+        """
+        from coop_qp.api import run
+
+        return run(
+            self.scenario(),
+            controller=self.controller,
+            allocator=self.allocator,
+            duration=self.duration,
+            limits=self.limits,
+            seed=self.seed,
+        )
+
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """Run one point; a point that cannot be built (a bad value, an unreachable grasp) gives
     a record with status ``invalid`` and the error, so a sweep goes on."""
-    from coop_qp.api import run
-
     record: dict[str, Any] = {
         "store_key": spec.key,
         "task_hash": spec.task_hash,
@@ -303,14 +321,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         "overrides": dict(spec.overrides),
     }
     try:
-        result = run(
-            spec.scenario(),
-            controller=spec.controller,
-            allocator=spec.allocator,
-            duration=spec.duration,
-            limits=spec.limits,
-            seed=spec.seed,
-        )
+        result = spec.run()
     except CoopQPError as exc:
         return {
             **record,
