@@ -1,16 +1,14 @@
-"""The QP controller's fast path: the same QP, built by one compiled kernel into
-preallocated arrays (:func:`coop_qp.kernels.qp_build.build_qp`), solved by the same checked,
-relaxing solver, decoded by a compiled kernel.
+"""The QP controller's compiled path: the weighted QP of one tick filled into preallocated
+arrays by :func:`coop_qp.qp.cooperative.blocks.build_weighted` (numba when present), solved by
+the same checked, relaxing solver, decoded by a compiled block.
 
-:func:`fast_qp_path` says whether it covers a controller's configuration, and why not:
-
-* the weighted variant (``qp``) with eliminated torques, no desired squeeze;
-* every arm without dry friction to compensate (the feed-forward ``qd_ref`` needs a
-  least-squares solve the kernel does not do) and with a full-rank 6-row hand Jacobian;
-* the kernels compiled (:data:`coop_qp.kernels.JIT`).
-
-Anything else runs the readable reference code (``QPController``'s own methods), which
-the tests compare this path with (matrices to 1e-12, torques to 1e-9).
+:func:`fast_qp_path_refusal` says whether it covers a controller's configuration, and why
+not. It covers the weighted variant (``qp``) with eliminated torques, welds and friction
+pads (cone rows, centring cost), the wrench feedback, dry friction compensated feed-forward;
+not a desired squeeze, explicit torques, the minimax variant or an arm of fewer than 6
+joints. Anything else runs the readable builder
+(:func:`coop_qp.qp.cooperative.formulation.build_problem`), which the tests compare this
+path with (matrices to 1e-12, torques to 1e-8 of the limits).
 """
 
 from __future__ import annotations
@@ -20,20 +18,33 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.arms.friction import FRICTION_VELOCITY
 from coop_qp.controllers.arm_buffers import ArmBuffers
 from coop_qp.kernels import JIT
-from coop_qp.kernels.qp_build import build_qp, decode_torques
+from coop_qp.models.contact import ContactPad
 from coop_qp.models.rigid_object import GRAVITY
 from coop_qp.models.team import Team, TeamState
 from coop_qp.models.trajectory import Reference, Trajectory
+from coop_qp.qp.cooperative import blocks
+from coop_qp.qp.cooperative.blocks import (
+    ArmArrays,
+    Internal,
+    ObjectArrays,
+    Pads,
+    QPArrays,
+    Target,
+    Weights,
+)
 from coop_qp.qp.cooperative.constraints import G0, internal_scales
 from coop_qp.qp.cooperative.formulation import FormulationSettings, Variant
 from coop_qp.qp.cooperative.layout import Layout
 from coop_qp.qp.problem import INF, Block, Priority, QPProblem, kkt_residuals
 
+PATH_NAME = "qp_blocks"  # the compiled path's name in the run's metrics (fast_path)
+
 
 def fast_qp_path_refusal(team: Team, settings: FormulationSettings, layout: Layout) -> str | None:
-    """Why the fast path does not cover this configuration, or None if it does."""
+    """Why the compiled path does not cover this configuration, or None if it does."""
     if not JIT:
         return "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)"
     if settings.variant is not Variant.WEIGHTED:
@@ -43,11 +54,32 @@ def fast_qp_path_refusal(team: Team, settings: FormulationSettings, layout: Layo
     if settings.squeeze is not None:
         return "a desired squeeze"
     for a in team.arms:
-        if np.any(a.friction):
-            return f"arm {a.name} has dry friction to compensate"
         if a.nv < 6:
             return f"arm {a.name} has fewer than 6 joints"
     return None
+
+
+def _pads(pads: Sequence[ContactPad | None], settings: FormulationSettings) -> Pads:
+    """The pads' record (empty arrays with welds)."""
+    arm, cones, lengths = [], [], []
+    for i, pad in enumerate(pads):
+        if pad is None:
+            continue
+        H = pad.cone().copy()
+        H[:, 2] += settings.cones.margin  # a_k . w - (1 - m) f_z <= 0
+        arm.append(i)
+        cones.append(H)
+        lengths.append(
+            [pad.half_y, pad.half_x, pad.pyramid_friction * (pad.half_x + pad.half_y)]
+        )
+    return Pads(
+        arm=np.array(arm, dtype=np.int64),
+        cones=np.array(cones, dtype=float).reshape(len(arm), 16, 6),
+        lengths=np.array(lengths, dtype=float).reshape(len(arm), 3),
+        min_force=float(settings.cones.min_force),
+        max_force=float(settings.cones.max_force),
+        centring=float(settings.pad_centring),
+    )
 
 
 class FastQP:
@@ -58,10 +90,11 @@ class FastQP:
         trajectory: desired object motion.
         settings: the formulation (must be covered: :func:`fast_qp_path_refusal`).
         layout: the variables' slices.
-        point: operational point in the object frame [m].
-        Kp, Kd: (6,) object tracking gains [1/s^2], [1/s].
-        internal_body: the internal-wrench projector in the object frame.
-        internal_rows: its bounded rows.
+        gains: ``(point, Kp, Kd)``: operational point in the object frame [m], (6,) object
+            tracking gains [1/s^2], [1/s].
+        internal: ``(internal_body, internal_rows)``: the internal-wrench projector in the
+            object frame and its bounded rows.
+        friction_compensation: compensate the arms' dry friction feed-forward.
     """
 
     def __init__(
@@ -70,166 +103,168 @@ class FastQP:
         trajectory: Trajectory,
         settings: FormulationSettings,
         layout: Layout,
-        point: np.ndarray,
-        Kp: np.ndarray,
-        Kd: np.ndarray,
-        internal_body: np.ndarray,
-        internal_rows: np.ndarray,
+        gains: tuple[np.ndarray, np.ndarray, np.ndarray],
+        internal: tuple[np.ndarray, np.ndarray],
+        friction_compensation: bool = True,
     ) -> None:
         self.team = team
         self.trajectory = trajectory
         N = team.n_arms
-        self.arms = buf = ArmBuffers(team.arms, every_twist=False)
-        self.point = np.array(point, dtype=float)
-        self.Kp, self.Kd = np.array(Kp, dtype=float), np.array(Kd, dtype=float)
-        obj = team.object.inertial
-        self.mass = float(obj.mass)
-        self.com = np.array(obj.com, dtype=float)
-        self.inertia = np.array(obj.inertia, dtype=float)
-        self.gravity = np.array(GRAVITY, dtype=float)
+        self.buffers = buf = ArmBuffers(team.arms, every_twist=False)
+        point, Kp, Kd = gains
+        arms = team.arms
+        taubar = buf.pad([a.limits.torque for a in arms])
+        taubar[taubar == 0.0] = 1.0  # padding only: never read for a real joint
+        friction = buf.pad([a.friction if friction_compensation else 0 * a.friction for a in arms])
+        self.arms = ArmArrays(
+            dofs=buf.dofs, M=buf.M, nle=buf.nle, J=buf.J, Jdot=buf.Jdot, R=buf.R, t=buf.t,
+            twist=buf.twist, q=buf.q, qd=buf.qd, posture=buf.posture, taubar=taubar,
+            vmax=buf.pad([a.limits.velocity for a in arms]),
+            qlo=buf.pad([a.limits.position_lower for a in arms]),
+            qhi=buf.pad([a.limits.position_upper for a in arms]),
+            damping=buf.pad([a.damping for a in arms]), friction=friction,
+        )  # fmt: skip
+        inertial = team.object.inertial
+        self._R = np.eye(3)
+        self._t = np.zeros(3)
+        self.object = ObjectArrays(
+            R=self._R, t=self._t, point=np.array(point, dtype=float),
+            com=np.array(inertial.com, dtype=float), inertia=np.array(inertial.inertia, dtype=float),
+            gravity=np.array(GRAVITY, dtype=float), mass=float(inertial.mass), g0=G0,
+        )  # fmt: skip
+        self._target = (np.array(Kp, dtype=float), np.array(Kd, dtype=float))
         self.grasp_inv0 = team.grasps[0].inverse()
-        self.P_body = np.ascontiguousarray(internal_body, dtype=float)
+        body, rows = internal
         bounded = settings.internal_force is not None and settings.internal_moment is not None
-        self.keep = (
-            np.array(internal_rows, dtype=np.int64) if bounded else np.zeros(0, dtype=np.int64)
-        )
         force = settings.internal_force if settings.internal_force is not None else 1.0
         moment = settings.internal_moment if settings.internal_moment is not None else 1.0
-        self.bound_scales = internal_scales(N, force, moment)
-        self.horizon = (
-            float(settings.joint_limit_horizon) if settings.joint_limit_horizon is not None else 0.0
+        self.offset = np.zeros(6 * N)
+        self.internal = Internal(
+            P_body=np.ascontiguousarray(body, dtype=float),
+            keep=np.array(rows, dtype=np.int64) if bounded else np.zeros(0, dtype=np.int64),
+            scales=internal_scales(N, force, moment),
+            offset=self.offset,
         )
+        self.pads = _pads(settings.pads or (None,) * N, settings)
         w = settings.weights
-        self.w = (np.array(w.tracking, dtype=float), w.effort, w.posture)
-        self.posture_gains = (w.posture_kp, w.posture_kd, w.regularization)
-
-        arms = team.arms
-        self.damping = buf.pad([a.damping for a in arms])
-        self.taubar = buf.pad([a.limits.torque for a in arms])
-        self.taubar[self.taubar == 0.0] = 1.0  # padding only: never read for a real joint
-        self.vmax = buf.pad([a.limits.velocity for a in arms])
-        self.qlo = buf.pad([a.limits.position_lower for a in arms])
-        self.qhi = buf.pad([a.limits.position_upper for a in arms])
+        horizon = settings.joint_limit_horizon
+        self.weights = Weights(
+            tracking=np.array(w.tracking, dtype=float), effort=float(w.effort),
+            posture=float(w.posture), posture_kp=float(w.posture_kp),
+            posture_kd=float(w.posture_kd), regularization=float(w.regularization),
+            horizon=float(horizon) if horizon is not None else 0.0,
+            friction_velocity=FRICTION_VELOCITY,
+        )  # fmt: skip
         n, nJ = layout.n, layout.n_joints
         n_eq = 6 * N + 6
-        n_in = nJ + self.keep.size + (nJ if self.horizon > 0 else 0)
-        self.H = np.zeros((n, n))
-        self.g = np.zeros(n)
-        self.A = np.zeros((n_eq, n))
-        self.b = np.zeros(n_eq)
-        self.C = np.zeros((n_in, n))
-        self.l = np.zeros(n_in)
-        self.u = np.zeros(n_in)
+        nk, n_cone = self.internal.keep.size, 17 * self.pads.arm.size
+        n_jl = nJ if self.weights.horizon > 0 else 0
+        n_in = nJ + nk + n_jl + n_cone
+        self.qp = QPArrays(
+            H=np.zeros((n, n)), g=np.zeros(n), A=np.zeros((n_eq, n)), b=np.zeros(n_eq),
+            C=np.zeros((n_in, n)), l=np.zeros(n_in), u=np.zeros(n_in),
+            bias=np.zeros(buf.q.shape), P=np.zeros((6 * N, 6 * N)), a_star=np.zeros(6),
+        )  # fmt: skip
         self.lb = np.full(n, -INF)  # no box: shared read-only by every problem
         self.ub = np.full(n, INF)
         self.lb.flags.writeable = False
         self.ub.flags.writeable = False
-        self.bias = np.zeros(buf.q.shape)
-        self.P = np.zeros((6 * N, 6 * N))
-        self.a_star = np.zeros(6)
         self.tau = np.zeros(buf.q.shape)
-        self.internal = np.zeros((N, 6))
+        self.internal_wrench = np.zeros((N, 6))
         self.eq_blocks = (
             Block("rigid_grasps", 0, 6 * N),
             Block("object_dynamics", 6 * N, n_eq),
         )
-        blocks = [Block("torque_limits", 0, nJ)]
-        if self.keep.size:
-            blocks.append(
-                Block("internal_wrench", nJ, nJ + self.keep.size, Priority.INTERNAL_WRENCH)
-            )
-        if self.horizon > 0:
-            k = nJ + self.keep.size
-            blocks.append(Block("joint_limits", k, k + nJ, Priority.JOINT_LIMITS))
-        self.in_blocks = tuple(blocks)
+        in_blocks = [Block("torque_limits", 0, nJ)]
+        k = nJ
+        if nk:
+            in_blocks.append(Block("internal_wrench", k, k + nk, Priority.INTERNAL_WRENCH))
+            k += nk
+        if n_jl:
+            in_blocks.append(Block("joint_limits", k, k + n_jl, Priority.JOINT_LIMITS))
+            k += n_jl
+        if n_cone:
+            in_blocks.append(Block("friction_cones", k, k + n_cone, Priority.FRICTION_CONE))
+        self.in_blocks = tuple(in_blocks)
         self.variables = layout.blocks
+        q = self.qp
         # The problem over the arrays above, rewritten in place by every :meth:`problem`
         # (the solvers copy what they keep); :meth:`snapshot` is a copy to keep.
         self.live = QPProblem(
-            H=self.H, g=self.g, A=self.A, b=self.b, C=self.C, l=self.l, u=self.u,
-            lb=self.lb, ub=self.ub, eq_blocks=self.eq_blocks, in_blocks=self.in_blocks,
-            variables=self.variables,
+            H=q.H, g=q.g, A=q.A, b=q.b, C=q.C, l=q.l, u=q.u, lb=self.lb, ub=self.ub,
+            eq_blocks=self.eq_blocks, in_blocks=self.in_blocks, variables=self.variables,
         )  # fmt: skip
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Load (or compile) the kernels now, at assembly, not in the first control tick."""
-        eye, zero3, zero6 = np.eye(3), np.zeros(3), np.zeros(6)
-        a = self.arms
+        """Load (or compile) the blocks now, at assembly, not in the first control tick."""
+        a = self.buffers
         for i, n in enumerate(a.dofs_list):
             a.M[i, :n, :n] = np.eye(n)
-        build_qp(
-            a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.t, a.q, a.qd, a.posture, self.damping,
-            self.taubar, self.vmax, self.qlo, self.qhi, a.twist[0], zero3, eye, zero3,
-            self.point, self.mass,
-            self.gravity, G0, self.com, self.inertia, eye, zero3, zero6, zero6, zero3,
-            self.Kp, self.Kd, self.P_body, self.keep, self.bound_scales, self.horizon,
-            self.w[0], self.w[1], self.w[2], *self.posture_gains, self.H, self.g, self.A,
-            self.b, self.C, self.l, self.u, self.bias, self.P, self.a_star,
-        )  # fmt: skip
-        self.decode(np.zeros(self.H.shape[0]))
-        kkt_residuals(self.live, np.zeros(self.g.size), np.zeros(self.b.size),
-                      np.zeros(self.l.size), np.zeros(self.g.size))  # fmt: skip
+            a.J[i, :, :n] = np.eye(6, n)
+        zero3, zero6 = np.zeros(3), np.zeros(6)
+        target = Target(np.eye(3), zero3, zero6, zero6, zero3, *self._target)
+        blocks.build_weighted(
+            self.arms, self.object, target, self.weights, self.internal, self.pads, self.qp
+        )
+        self.decode(np.zeros(self.qp.H.shape[0]))
+        n = self.qp.g.size
+        kkt_residuals(self.live, np.zeros(n), np.zeros(self.qp.b.size),
+                      np.zeros(self.qp.l.size), np.zeros(n))  # fmt: skip
 
     def problem(
-        self, t: float, state: TeamState, q_posture: Sequence[np.ndarray]
+        self,
+        t: float,
+        state: TeamState,
+        q_posture: Sequence[np.ndarray],
+        offset: np.ndarray | None = None,
     ) -> Reference | None:
-        """Fill the QP arrays (:attr:`live`) for time ``t`` [s] and ``state``; returns the
-        reference used, or None for a state of the wrong shape or not finite (the reference
-        code then runs, and raises its clear error)."""
-        hands = self.arms.load(state.q, state.qd, q_posture)
+        """Fill the QP arrays (:attr:`live`) for time ``t`` [s], ``state`` and the wrench
+        offset (6N,) [N; N m] (None: 0); returns the reference used, or None for a state of
+        the wrong shape or not finite (the readable builder then runs, and raises its clear
+        error)."""
+        hands = self.buffers.load(state.q, state.qd, q_posture)
         if hands is None:
             return None
         pose = hands[0] * self.grasp_inv0
+        self._R[...] = pose.rotation
+        self._t[...] = pose.translation
+        if offset is None:
+            self.offset[:] = 0.0
+        else:
+            self.offset[:] = offset
         ref = self.trajectory(t)
-        R = pose.rotation
-        rot_error = pin.log3(ref.pose.rotation @ R.T)
-        w_track, w_effort, w_posture = self.w
-        kp, kd, eps = self.posture_gains
-        a = self.arms
-        ok = build_qp(
-            a.dofs, a.M, a.nle, a.g, a.J, a.Jdot, a.t, a.q, a.qd, a.posture, self.damping,
-            self.taubar, self.vmax, self.qlo, self.qhi, a.twist[0], a.t[0], R,
-            pose.translation, self.point,
-            self.mass, self.gravity, G0, self.com, self.inertia, ref.pose.rotation,
-            ref.pose.translation, ref.twist, ref.acceleration, rot_error, self.Kp, self.Kd,
-            self.P_body, self.keep, self.bound_scales, self.horizon, w_track, w_effort,
-            w_posture, kp, kd, eps, self.H, self.g, self.A, self.b, self.C, self.l, self.u,
-            self.bias, self.P, self.a_star,
+        rot_error = pin.log3(ref.pose.rotation @ pose.rotation.T)
+        target = Target(
+            ref.pose.rotation, ref.pose.translation, ref.twist, ref.acceleration, rot_error,
+            *self._target,
         )  # fmt: skip
+        ok = blocks.build_weighted(
+            self.arms, self.object, target, self.weights, self.internal, self.pads, self.qp
+        )
         return ref if ok else None
 
     def snapshot(self) -> QPProblem:
         """The last :meth:`problem` as a :class:`QPProblem` that owns its arrays (copies: for
         a recorder, which keeps it; :attr:`live` is rewritten every tick)."""
+        q = self.qp
         return QPProblem(
-            H=self.H.copy(),
-            g=self.g.copy(),
-            A=self.A.copy(),
-            b=self.b.copy(),
-            C=self.C.copy(),
-            l=self.l.copy(),
-            u=self.u.copy(),
-            lb=self.lb,
-            ub=self.ub,
-            eq_blocks=self.eq_blocks,
-            in_blocks=self.in_blocks,
-            variables=self.variables,
-        )
+            H=q.H.copy(), g=q.g.copy(), A=q.A.copy(), b=q.b.copy(), C=q.C.copy(),
+            l=q.l.copy(), u=q.u.copy(), lb=self.lb, ub=self.ub, eq_blocks=self.eq_blocks,
+            in_blocks=self.in_blocks, variables=self.variables,
+        )  # fmt: skip
 
     def decode(self, x: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray, float]:
         """Clipped torques per arm [N m], the internal wrench (N, 6) [N; N m] and the peak
         ``|tau|/taubar`` of a solution ``x``."""
-        a = self.arms
-        peak = decode_torques(
-            a.dofs, a.M, a.J, self.bias, self.taubar, self.P, x, self.tau, self.internal
-        )
-        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(a.dofs_list))
-        return torques, self.internal.copy(), float(peak)
+        peak = blocks.decode_torques(self.arms, self.qp, x, self.tau, self.internal_wrench)
+        torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.buffers.dofs_list))
+        return torques, self.internal_wrench.copy(), float(peak)
 
     def fallback_base(self) -> tuple[np.ndarray, ...]:
-        """Gravity plus compensation torques of the last state [N m] (nothing solved yet)."""
-        a = self.arms
+        """Gravity plus compensation torques of the last state [N m] (nothing solved yet):
+        ``g + bias - nle``, the bias holding the compensation."""
+        a, bias = self.buffers, self.qp.bias
         return tuple(
-            a.g[i, :n] + self.damping[i, :n] * a.qd[i, :n] for i, n in enumerate(a.dofs_list)
+            a.g[i, :n] + bias[i, :n] - a.nle[i, :n] for i, n in enumerate(a.dofs_list)
         )

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
-from coop_qp.controllers.fast_qp import FastQP, fast_qp_path_refusal
+from coop_qp.controllers.fast_qp import PATH_NAME, FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.contact import ContactPad
 from coop_qp.models.grasp import (
@@ -258,17 +258,15 @@ class QPController(Controller):
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
         self.internal_rows = independent_rows(self.internal_body)
         # The compiled path where it covers the configuration (fast_qp.py), else None.
-        self.fast_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
-        if self.fast_refusal is None and team.has_contacts:
-            self.fast_refusal = "friction grasps (cone rows and the wrench feedback)"
-        if self.fast_refusal is None and (self.params.wrench_feedback or 0.0) > 0:
-            self.fast_refusal = "the wrench feedback on welds"
+        self.fast_path_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
         self.fast: FastQP | None = None
-        if self.fast_refusal is None:
+        if self.fast_path_refusal is None:
             self.fast = FastQP(
-                team, trajectory, self.settings, self.layout, self.point, self.Kp, self.Kd,
-                self.internal_body, self.internal_rows,
+                team, trajectory, self.settings, self.layout, (self.point, self.Kp, self.Kd),
+                (self.internal_body, self.internal_rows), p.friction_compensation,
             )  # fmt: skip
+        self.fast_path: str | None = PATH_NAME if self.fast is not None else None
+        self.reference_ticks = 0
         self.recorder: list[QPProblem] | None = None
         self.relaxations: list[tuple[float, int, tuple[str, ...]]] = []
         self.last: RelaxedSolution | None = None
@@ -284,6 +282,7 @@ class QPController(Controller):
         self._planned = None
         self.wrench_offset = np.zeros(6 * self.team.n_arms)
         self._t_prev = None
+        self.reference_ticks = 0
 
     def _update_offset(self, t: float, state: TeamState) -> np.ndarray | None:
         """Low-pass ``(measured - planned)`` grasp wrenches (the wrist sensors of this tick
@@ -327,12 +326,13 @@ class QPController(Controller):
         )
 
     def compute(self, t: float, state: TeamState) -> ControlOutput:
+        offset = self._update_offset(t, state)
         if self.fast is not None:
-            out = self._compute_fast(t, state)
+            out = self._compute_fast(t, state, offset)
             if out is not None:
                 return out
+            self.reference_ticks += 1
         tick = self.tick(t, state)
-        offset = self._update_offset(t, state)
         problem = build_problem(self.layout, tick, self.settings, offset)
         if self.recorder is not None:
             self.recorder.append(problem)
@@ -359,12 +359,15 @@ class QPController(Controller):
         )
         return self._output(t, result, torques, internal, planned, ratio, tick.reference, offset)
 
-    def _compute_fast(self, t: float, state: TeamState) -> ControlOutput | None:
+    def _compute_fast(
+        self, t: float, state: TeamState, offset: np.ndarray | None
+    ) -> ControlOutput | None:
         """:meth:`compute` by the compiled path (same QP, same solver, same outputs), or
-        None for a state it does not take (nothing has changed: the reference runs)."""
+        None for a state it does not take (nothing else has changed: the readable builder
+        runs)."""
         fast = self.fast
         assert fast is not None
-        reference = fast.problem(t, state, self.q_posture)
+        reference = fast.problem(t, state, self.q_posture, offset)
         if reference is None:
             return None
         problem = fast.live
@@ -375,6 +378,7 @@ class QPController(Controller):
         if result.found:
             torques, internal, ratio = fast.decode(result.solution.x)
             planned = result.solution.x[self.layout.wrenches].reshape(-1, 6).copy()
+            self._planned = planned.reshape(-1).copy()
             self._last_torques = torques
         else:
             planned = np.full((self.team.n_arms, 6), np.nan)
@@ -385,7 +389,7 @@ class QPController(Controller):
             ratio = max(
                 float(np.max(np.abs(tau) / lim)) for tau, lim in zip(torques, limits, strict=True)
             )
-        return self._output(t, result, torques, internal, planned, ratio, reference, None)
+        return self._output(t, result, torques, internal, planned, ratio, reference, offset)
 
     def _output(
         self,
