@@ -13,7 +13,8 @@ path with (matrices to 1e-12, torques to 1e-8 of the limits).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -57,6 +58,19 @@ def fast_qp_path_refusal(team: Team, settings: FormulationSettings, layout: Layo
         if a.nv < 6:
             return f"arm {a.name} has fewer than 6 joints"
     return None
+
+
+def compiled_entry(fn: Callable[..., Any], *args: object) -> Callable[..., Any]:
+    """The compiled overload of the :func:`~coop_qp.kernels.jit` function ``fn`` for the
+    types of ``args`` (compiled now if need be), to be called on arguments of exactly those
+    types: it skips numba's type dispatch of every call, about 10 us for the records
+    here (a NamedTuple's type is resolved in Python). ``fn`` itself when not compiled."""
+    if not JIT:
+        return fn
+    from numba import typeof
+
+    fn.compile(tuple(typeof(a) for a in args))  # type: ignore[attr-defined]
+    return fn.overloads[tuple(typeof(a) for a in args)].entry_point  # type: ignore[attr-defined,no-any-return]
 
 
 def _pads(pads: Sequence[ContactPad | None], settings: FormulationSettings) -> Pads:
@@ -132,7 +146,10 @@ class FastQP:
             com=np.array(inertial.com, dtype=float), inertia=np.array(inertial.inertia, dtype=float),
             gravity=np.array(GRAVITY, dtype=float), mass=float(inertial.mass), g0=G0,
         )  # fmt: skip
-        self._target = (np.array(Kp, dtype=float), np.array(Kd, dtype=float))
+        self.target = Target(
+            R=np.eye(3), t=np.zeros(3), twist=np.zeros(6), acceleration=np.zeros(6),
+            rot_error=np.zeros(3), Kp=np.array(Kp, dtype=float), Kd=np.array(Kd, dtype=float),
+        )  # fmt: skip
         self.grasp_inv0 = team.grasps[0].inverse()
         body, rows = internal
         bounded = settings.internal_force is not None and settings.internal_moment is not None
@@ -202,12 +219,14 @@ class FastQP:
         for i, n in enumerate(a.dofs_list):
             a.M[i, :n, :n] = np.eye(n)
             a.J[i, :, :n] = np.eye(6, n)
-        zero3, zero6 = np.zeros(3), np.zeros(6)
-        target = Target(np.eye(3), zero3, zero6, zero6, zero3, *self._target)
-        blocks.build_weighted(
-            self.arms, self.object, target, self.weights, self.internal, self.pads, self.qp
+        args = (self.arms, self.object, self.target, self.weights, self.internal, self.pads)
+        self._build = compiled_entry(blocks.build_weighted, *args, self.qp)
+        self._build(*args, self.qp)
+        x = np.zeros(self.qp.H.shape[0])
+        self._decode = compiled_entry(
+            blocks.decode_torques, self.arms, self.qp, x, self.tau, self.internal_wrench
         )
-        self.decode(np.zeros(self.qp.H.shape[0]))
+        self.decode(x)
         n = self.qp.g.size
         kkt_residuals(self.live, np.zeros(n), np.zeros(self.qp.b.size),
                       np.zeros(self.qp.l.size), np.zeros(n))  # fmt: skip
@@ -234,12 +253,13 @@ class FastQP:
         else:
             self.offset[:] = offset
         ref = self.trajectory(t)
-        rot_error = pin.log3(ref.pose.rotation @ pose.rotation.T)
-        target = Target(
-            ref.pose.rotation, ref.pose.translation, ref.twist, ref.acceleration, rot_error,
-            *self._target,
-        )  # fmt: skip
-        ok = blocks.build_weighted(
+        target = self.target
+        target.R[...] = ref.pose.rotation
+        target.t[...] = ref.pose.translation
+        target.twist[...] = ref.twist
+        target.acceleration[...] = ref.acceleration
+        target.rot_error[...] = pin.log3(ref.pose.rotation @ pose.rotation.T)
+        ok = self._build(
             self.arms, self.object, target, self.weights, self.internal, self.pads, self.qp
         )
         return ref if ok else None
@@ -257,7 +277,8 @@ class FastQP:
     def decode(self, x: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray, float]:
         """Clipped torques per arm [N m], the internal wrench (N, 6) [N; N m] and the peak
         ``|tau|/taubar`` of a solution ``x``."""
-        peak = blocks.decode_torques(self.arms, self.qp, x, self.tau, self.internal_wrench)
+        x = np.ascontiguousarray(x, dtype=float)  # the compiled entry's exact type
+        peak = self._decode(self.arms, self.qp, x, self.tau, self.internal_wrench)
         torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.buffers.dofs_list))
         return torques, self.internal_wrench.copy(), float(peak)
 

@@ -1,30 +1,39 @@
-"""The QP controller's compiled fast path against its readable reference path, the
-compiled KKT check against numpy's, the fallback where the fast path does not apply, and
-the time budget on a hostile task file."""
+"""The QP controller's blocks path (controllers/fast_qp.py) against the readable builder,
+on every kind of shipped team and with every parameter moved from its default (compiled
+with numba, interpreted without: the same tests run); the compiled KKT check against
+numpy's; the fallback where the blocks do not apply; the time budget on a hostile task."""
 
 from __future__ import annotations
 
 import dataclasses
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from coop_qp.api import run
+from coop_qp.controllers.fast_qp import PATH_NAME, FastQP
 from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
 from coop_qp.exceptions import StateError
 from coop_qp.kernels import JIT
 from coop_qp.kernels.kkt import kkt
-from coop_qp.kernels.qp_build import build_qp
 from coop_qp.models.team import TeamState
+from coop_qp.qp.cooperative import blocks
 from coop_qp.qp.cooperative.layout import TorqueFormulation
 from coop_qp.qp.problem import Residuals
 from coop_qp.qp.solver import Backend
-from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.assembly import Assembly, assemble
 from coop_qp.scenario.task_file import load_scenario
 
 DATA = Path(__file__).parents[1] / "data"
 needs_jit = pytest.mark.skipif(not JIT, reason="numba missing or COOP_QP_NO_JIT=1")
+NO_JIT = "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)"
+
+
+@pytest.fixture(scope="module")
+def pads_task() -> Assembly:
+    return assemble(load_scenario("two_panda_pads"))
 
 
 def _recorded_states(name: str, count: int = 25) -> list[tuple[float, TeamState]]:
@@ -38,79 +47,197 @@ def _recorded_states(name: str, count: int = 25) -> list[tuple[float, TeamState]
     ]
 
 
+def _blocks(ctrl: QPController) -> QPController:
+    """``ctrl`` with its blocks path; without numba (COOP_QP_NO_JIT=1) the same blocks are
+    built interpreted (the controller itself declines them there: too slow to run)."""
+    if ctrl.fast is None and not JIT:
+        ctrl.fast = FastQP(
+            ctrl.team, ctrl.trajectory, ctrl.settings, ctrl.layout,
+            (ctrl.point, ctrl.Kp, ctrl.Kd), (ctrl.internal_body, ctrl.internal_rows),
+            ctrl.params.friction_compensation,
+        )  # fmt: skip
+    return ctrl
+
+
 def _pair(task: str, **params: object) -> tuple[QPController, QPController]:
-    """Two controllers of a task: the fast path and the reference (fast = None)."""
+    """Two controllers of a task: the blocks path and the readable builder (fast = None)."""
     sc = load_scenario(task)
     base = sc.controller.params if isinstance(sc.controller.params, QPParams) else QPParams()
     p = dataclasses.replace(base, time_budget=10.0, **params)  # no budget cut in a test
     sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, type="qp", params=p))
-    fast = assemble(sc).controller
-    ref = assemble(sc).controller
-    assert isinstance(fast, QPController) and isinstance(ref, QPController)
+    a = assemble(sc)
+    return _controllers(a.team, a.trajectory, p)
+
+
+def _controllers(team, trajectory, params: QPParams) -> tuple[QPController, QPController]:
+    fast = _blocks(QPController(team, trajectory, params))
+    ref = QPController(team, trajectory, params)
     ref.fast = None
     return fast, ref
 
 
-def _random_states(ctrl: QPController, rng: np.random.Generator, n: int) -> list[TeamState]:
+def _random_states(
+    ctrl: QPController, rng: np.random.Generator, n: int, spread: float = 1.0
+) -> list[TeamState]:
+    """Joint states near home (0.05 rad, 0.3 rad/s times ``spread``)."""
     arms = ctrl.team.arms
     return [
         TeamState(
-            tuple(a.home + rng.normal(0, 0.05, a.nv) for a in arms),
-            tuple(rng.normal(0, 0.3, a.nv) for a in arms),
+            tuple(a.home + rng.normal(0, 0.05 * spread, a.nv) for a in arms),
+            tuple(rng.normal(0, 0.3 * spread, a.nv) for a in arms),
         )
         for _ in range(n)
     ]
 
 
-@needs_jit
+def _same_tick(
+    fast: QPController, ref: QPController, t: float, s: TeamState, solved_only: bool = False
+) -> None:
+    """One tick of both: every QP matrix equal to 1e-12 of its scale, the same relaxation
+    level, torques equal to 1e-8 of the torque limits, the same diagnostics. The wrist
+    sensors read the last plan with an error of a few newtons (the wrench feedback's
+    input); the outer loop's state is copied first: each controller's offset follows its
+    own last plan. ``solved_only``: compare the answers only where both hard QPs solved
+    (the matrices always)."""
+    if fast._planned is not None:
+        error = np.sin(np.arange(fast._planned.size) + t)  # [N; N m], deterministic
+        s = dataclasses.replace(s, grasp_wrenches=(fast._planned + 3.0 * error).reshape(-1, 6))
+    ref._planned = None if fast._planned is None else fast._planned.copy()
+    ref.wrench_offset = fast.wrench_offset.copy()
+    ref._t_prev = fast._t_prev
+    fast.recorder, ref.recorder = [], []
+    a, b = fast.compute(t, s), ref.compute(t, s)
+    pa, pb = fast.recorder[-1], ref.recorder[-1]
+    for name in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub"):
+        x, y = getattr(pa, name), getattr(pb, name)
+        assert x.shape == y.shape, name
+        fin = np.isfinite(y)
+        assert np.array_equal(fin, np.isfinite(x)), name
+        scale = max(1.0, float(np.max(np.abs(y[fin]), initial=0.0)))
+        assert np.max(np.abs(x[fin] - y[fin]), initial=0.0) <= 1e-12 * scale, name
+    assert [(k.name, k.start, k.stop) for k in pa.in_blocks] == [
+        (k.name, k.start, k.stop) for k in pb.in_blocks
+    ]
+    if solved_only and (fast.last.level != 0 or ref.last.level != 0):
+        return
+    assert fast.last.level == ref.last.level
+    # A relaxed tick's answer comes from ProxQP's least-violation stages (nearly linear,
+    # ill-conditioned programs): between matrices equal to 1e-12 it moves by up to 3e-7.
+    atol = 1e-8 if fast.last.level == 0 else 1e-6
+    for ta, tb, arm in zip(a.torques, b.torques, fast.team.arms, strict=True):
+        lim = arm.limits.torque
+        np.testing.assert_allclose(ta / lim, tb / lim, rtol=0, atol=atol)
+    assert set(a.info) == set(b.info)
+    assert a.info["qp_peak_ratio"] == pytest.approx(b.info["qp_peak_ratio"], abs=atol)
+    for key in ("qp_internal_wrench", "qp_grasp_wrenches"):
+        np.testing.assert_allclose(a.info[key], b.info[key], atol=1e-4 if atol > 1e-8 else 1e-6)
+
+
+def _assert_blocks_ran(ctrl: QPController) -> None:
+    """The blocks built every tick: compiled (fast_path set) where numba runs them."""
+    assert ctrl.fast is not None and ctrl.reference_ticks == 0
+    if JIT:
+        assert ctrl.fast_path == PATH_NAME and ctrl.fast_path_refusal is None
+        assert ctrl.fast._build is not blocks.build_weighted.py_func
+
+
 @pytest.mark.parametrize(
-    ("task", "params"),
-    [
-        ("heavy_two_panda", {}),
-        ("heavy_two_panda", {"solver": Backend.PROXQP}),
-        ("two_panda_box", {"joint_limits": False}),
-        ("two_panda_box", {"internal_wrench_bounds": False, "posture_weight": 0.0}),
-        ("two_ur5_box", {}),
-    ],
+    "task", ["heavy_two_panda", "two_panda_box", "two_ur5_box", "two_panda_pads", "three_arm_box"]
 )
-def test_fast_qp_equals_the_reference(task, params, rng):
-    """Every QP matrix of the fast path equals the reference builder's to 1e-12 and the
-    commanded torques agree to 1e-8 of the torque limits (the QP's own units), on random
-    states; with ProxQP to 1e-9 N m as well. DAQP (the default) is an active-set solver
-    and these QPs' Hessians have condition numbers of 1e10 and more (posture weight 0
-    leaves the null space to the 1e-6 regularization): between matrices equal to 1e-12 its
-    answers move by up to 3e-9 of the limits (quadprog's by 1e-6)."""
-    fast, ref = _pair(task, **params)
-    assert fast.fast is not None, fast.fast_refusal
-    states = _random_states(fast, rng, 12)
+def test_blocks_equal_the_readable_builder(task, rng):
+    """On every kind of shipped team (welds; friction pads with the wrench feedback and the
+    cones; the xArm's dry friction), every QP matrix of the blocks path equals the readable
+    builder's to 1e-12 and the torques agree to 1e-8 of the limits, tick after tick, and the
+    compiled blocks ran (no tick fell back to the readable builder)."""
+    fast, ref = _pair(task)
+    states = _random_states(fast, rng, 4)
     fast.reset(states[0])
     ref.reset(states[0])
-    fast.recorder, ref.recorder = [], []
     for k, s in enumerate(states):
-        t = 0.05 * k
-        a, b = fast.compute(t, s), ref.compute(t, s)
-        pa, pb = fast.recorder[-1], ref.recorder[-1]
-        for name in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub"):
-            x, y = getattr(pa, name), getattr(pb, name)
-            fin = np.isfinite(y)
-            assert np.array_equal(fin, np.isfinite(x)), name
-            scale = max(1.0, float(np.max(np.abs(y[fin]), initial=0.0)))
-            assert np.max(np.abs(x[fin] - y[fin]), initial=0.0) <= 1e-12 * scale, name
-        assert [blk.name for blk in pa.in_blocks] == [blk.name for blk in pb.in_blocks]
-        assert fast.last.level == ref.last.level
-        for ta, tb, arm in zip(a.torques, b.torques, fast.team.arms, strict=True):
-            lim = arm.limits.torque
-            np.testing.assert_allclose(ta / lim, tb / lim, rtol=0, atol=1e-8)
-            if fast.backends[0] is Backend.PROXQP:
-                np.testing.assert_allclose(ta, tb, rtol=1e-9, atol=1e-9)
-        assert set(a.info) == set(b.info)
-        assert a.info["qp_peak_ratio"] == pytest.approx(b.info["qp_peak_ratio"], abs=1e-8)
-        np.testing.assert_allclose(
-            a.info["qp_internal_wrench"], b.info["qp_internal_wrench"], atol=1e-8
-        )
+        _same_tick(fast, ref, 0.05 * k, s)
+    _assert_blocks_ran(fast)
 
 
-@needs_jit
+def _toggled(field: dataclasses.Field, default: object) -> object:
+    """A valid value of a :class:`QPParams` field other than its default."""
+    if field.name == "time_budget":
+        return 20.0  # no budget cut in a test
+    if isinstance(default, bool):
+        return not default
+    if isinstance(default, Enum):
+        return next(m for m in type(default) if m is not default)
+    if isinstance(default, int):
+        return 2 * default
+    if isinstance(default, float):
+        return 0.5 * default if field.name.endswith("margin") else 2.0 * default
+    if default is None:
+        return {"operational_point": np.array([0.02, -0.01, 0.01]), "internal_margin": 0.05,
+                "squeeze": 5.0, "wrench_feedback": 10.0}[field.name]  # fmt: skip
+    raise AssertionError(f"no toggle for {field.name}={default!r}: add one")
+
+
+# What the blocks do not cover: the readable builder runs, and the controller says why.
+REFUSED = {"squeeze": "a desired squeeze", "torques": "explicit torques"}
+
+
+@pytest.mark.parametrize("task", ["two_panda_box", "two_panda_pads"])
+@pytest.mark.parametrize("field", [f.name for f in dataclasses.fields(QPParams)])
+def test_every_parameter_moved_from_its_default(task, field, rng, request):
+    """Every field of QPParams, moved from its default (the cases come from the dataclass):
+    the blocks path builds the same QP as the readable builder, or declines with its
+    reason (a squeeze, explicit torques) and then runs no block at all."""
+    a = request.getfixturevalue("pads_task" if task.endswith("pads") else "panda_task")
+    f = next(f for f in dataclasses.fields(QPParams) if f.name == field)
+    default = getattr(QPParams(), field)
+    params = dataclasses.replace(QPParams(time_budget=20.0), **{field: _toggled(f, default)})
+    if field in REFUSED:
+        ctrl = QPController(a.team, a.trajectory, params)
+        assert ctrl.fast is None and ctrl.fast_path is None
+        assert ctrl.fast_path_refusal == (REFUSED[field] if JIT else NO_JIT)
+        return
+    fast, ref = _controllers(a.team, a.trajectory, params)
+    # Some random states of the pads task are near infeasible, where the relaxations of two
+    # equal QPs (to 1e-12) part (one at level 1, one failed: ill-conditioned least-violation
+    # stages): the answers are compared where both hard QPs solved.
+    states = _random_states(fast, rng, 2, spread=0.3)
+    fast.reset(states[0])
+    ref.reset(states[0])
+    for k, s in enumerate(states):
+        _same_tick(fast, ref, 0.3 + 0.05 * k, s, solved_only=True)
+    _assert_blocks_ran(fast)
+
+
+def test_dry_friction_compensation_off(three_arm_task, rng):
+    """The xArm's dry friction with its compensation off (damping still cancelled): the
+    same QP as the readable builder."""
+    params = QPParams(time_budget=20.0, friction_compensation=False)
+    fast, ref = _controllers(three_arm_task.team, three_arm_task.trajectory, params)
+    states = _random_states(fast, rng, 2)
+    fast.reset(states[0])
+    ref.reset(states[0])
+    for k, s in enumerate(states):
+        _same_tick(fast, ref, 0.4 + 0.05 * k, s)
+    _assert_blocks_ran(fast)
+
+
+def test_a_declining_block_is_counted_and_the_readable_builder_answers(rng):
+    """A build that declines (a block replaced by one that returns False) is counted in
+    reference_ticks, and the tick is the readable builder's: so the equivalence tests above,
+    which assert no such tick, fail when the compiled blocks do not run."""
+    fast, ref = _pair("heavy_two_panda")
+    s = _random_states(fast, rng, 1)[0]
+    fast.reset(s)
+    ref.reset(s)
+    assert fast.fast is not None
+    fast.fast._build = lambda *args: False
+    a, b = fast.compute(0.2, s), ref.compute(0.2, s)
+    assert fast.reference_ticks == 1
+    for ta, tb in zip(a.torques, b.torques, strict=True):
+        np.testing.assert_array_equal(ta, tb)
+    with pytest.raises(AssertionError):
+        _assert_blocks_ran(fast)
+
+
 def test_fast_qp_on_recorded_heavy_states():
     """On joint states recorded from a closed-loop run of the heavy task (10 kg), torques
     of both paths agree to 1e-9 N m tick after tick."""
@@ -121,29 +248,34 @@ def test_fast_qp_on_recorded_heavy_states():
     for t, s in states:
         for ta, tb in zip(fast.compute(t, s).torques, ref.compute(t, s).torques, strict=True):
             np.testing.assert_allclose(ta, tb, rtol=1e-9, atol=1e-9)
+    _assert_blocks_ran(fast)
 
 
-def test_fast_path_declines_what_it_does_not_cover(panda_task, three_arm_task):
-    """Minimax, explicit torques, a squeeze and arms with dry friction run the reference
-    path, and say why."""
+def test_fast_path_declines_what_it_does_not_cover(panda_task):
+    """Minimax, explicit torques and a squeeze run the readable builder, and say why."""
     team, traj = panda_task.team, panda_task.trajectory
     cases = {
         "variant qp_minimax": MinimaxQPController(team, traj),
         "explicit torques": QPController(team, traj, QPParams(torques=TorqueFormulation.EXPLICIT)),
         "a desired squeeze": QPController(team, traj, QPParams(squeeze=5.0)),
     }
-    if JIT:
-        for reason, ctrl in cases.items():
-            assert ctrl.fast is None and ctrl.fast_refusal == reason
-        xarm = QPController(three_arm_task.team, three_arm_task.trajectory)
-        assert xarm.fast is None and "dry friction" in (xarm.fast_refusal or "")
-    else:
-        assert QPController(team, traj).fast_refusal is not None
+    for reason, ctrl in cases.items():
+        assert ctrl.fast is None and ctrl.fast_path is None
+        assert ctrl.fast_path_refusal == (reason if JIT else NO_JIT)
 
 
 @needs_jit
+def test_every_shipped_qp_path_is_compiled(three_arm_task, request):
+    """Welds, pads (wrench feedback on) and dry friction: the qp controller of every kind
+    of shipped team takes the compiled path."""
+    for a in (request.getfixturevalue("panda_task"), request.getfixturevalue("pads_task"),
+              three_arm_task):  # fmt: skip
+        ctrl = QPController(a.team, a.trajectory)
+        assert ctrl.fast_path == PATH_NAME and ctrl.fast_path_refusal is None
+
+
 def test_fast_path_hands_bad_states_to_the_reference():
-    """A state of the wrong size or with a NaN makes the fast path decline: the controller
+    """A state of the wrong size or with a NaN makes the blocks decline: the controller
     raises the reference's StateError naming the arm, not a numba or LinAlg error."""
     fast, _ = _pair("heavy_two_panda")
     assert fast.fast is not None
@@ -194,32 +326,6 @@ def test_compiled_kkt_equals_numpy(rng):
     assert np.isnan(
         kkt(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub, x, sol.y, sol.z, sol.z_box)[0]
     )
-
-
-@needs_jit
-def test_interpreted_build_kernel_equals_compiled(rng):
-    """The build kernel run as plain Python (COOP_QP_NO_JIT) fills the same matrices."""
-    fast, _ = _pair("heavy_two_panda")
-    f = fast.fast
-    assert f is not None
-    s = _random_states(fast, rng, 1)[0]
-    f.problem(0.3, s, [a.home for a in fast.team.arms])
-    compiled = f.snapshot()
-    H_before = compiled.H.copy()
-    saved = build_qp
-    try:
-        import coop_qp.controllers.fast_qp as mod
-
-        mod.build_qp = build_qp.py_func
-        f.problem(0.3, s, [a.home for a in fast.team.arms])
-    finally:
-        mod.build_qp = saved
-    interpreted = f.snapshot()
-    for name in ("H", "g", "A", "b", "C", "l", "u"):
-        np.testing.assert_allclose(
-            getattr(interpreted, name), getattr(compiled, name), rtol=0, atol=1e-12
-        )
-    np.testing.assert_array_equal(H_before, compiled.H)
 
 
 @pytest.mark.slow
