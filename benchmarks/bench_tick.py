@@ -2,7 +2,8 @@
 
     python benchmarks/bench_tick.py [--json PATH] [--ticks 2000] [--arms 2,4,8]
 
-For each team (two Pandas: the ``heavy_two_panda`` task; 4 and 8 Pandas along a longer box,
+For each team (two Pandas: the ``heavy_two_panda`` task, and its pads variant
+``heavy_two_panda_pads`` for the ``qp (pads)`` row; 4 and 8 Pandas along a longer box,
 generated here by :func:`ring_task`), the joint states of a real closed-loop run are recorded first; every
 controller then replays ``--ticks`` of them after a warm-up, all in this one process, so
 ratios are taken within one run. Per row:
@@ -313,7 +314,7 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         ctrl.reset(states[0])
         qp_row = Timed(ctrl.compute, times, states, {"controller": name, "path": path},
                        timer=SolveTimer())  # fmt: skip
-        if path == "fast" or ctrl.fast_refusal is not None:
+        if path == "fast" or ctrl.fast_path_refusal is not None:
             ref = assemble(s).controller
             assert isinstance(ref, QPController)
             ref.reset(states[0])
@@ -336,6 +337,15 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
                 "path": "fast" if fast else "reference"}  # fmt: skip
         timed.append(Timed(ctrl.compute, times, states, meta))
     if n_arms == 2:
+        # The qp controller on friction pads (the heavy task's box held by two pads: cone
+        # rows, centring cost, the wrench feedback), on its own recorded states.
+        pads = with_controller(load_scenario("heavy_two_panda_pads"), "qp")
+        p_times, p_states, _ = record(pads, ticks)
+        ctrl = assemble(pads).controller
+        assert isinstance(ctrl, QPController)
+        ctrl.reset(p_states[0])
+        meta = {"controller": "qp (pads)", "path": "fast" if ctrl.fast else "reference"}
+        timed.append(Timed(ctrl.compute, p_times, p_states, meta, timer=SolveTimer()))
         ctrl = assemble(with_controller(sc, "qp_minimax")).controller
         ctrl.reset(states[0])
         meta = {"controller": "qp_minimax", "path": "reference"}
