@@ -83,9 +83,7 @@ def _pads(pads: Sequence[ContactPad | None], settings: FormulationSettings) -> P
         H[:, 2] += settings.cones.margin  # a_k . w - (1 - m) f_z <= 0
         arm.append(i)
         cones.append(H)
-        lengths.append(
-            [pad.half_y, pad.half_x, pad.pyramid_friction * (pad.half_x + pad.half_y)]
-        )
+        lengths.append([pad.half_y, pad.half_x, pad.pyramid_friction * (pad.half_x + pad.half_y)])
     return Pads(
         arm=np.array(arm, dtype=np.int64),
         cones=np.array(cones, dtype=float).reshape(len(arm), 16, 6),
@@ -143,7 +141,8 @@ class FastQP:
         self._t = np.zeros(3)
         self.object = ObjectArrays(
             R=self._R, t=self._t, point=np.array(point, dtype=float),
-            com=np.array(inertial.com, dtype=float), inertia=np.array(inertial.inertia, dtype=float),
+            com=np.array(inertial.com, dtype=float),
+            inertia=np.array(inertial.inertia, dtype=float),
             gravity=np.array(GRAVITY, dtype=float), mass=float(inertial.mass), g0=G0,
         )  # fmt: skip
         self.target = Target(
@@ -286,6 +285,4 @@ class FastQP:
         """Gravity plus compensation torques of the last state [N m] (nothing solved yet):
         ``g + bias - nle``, the bias holding the compensation."""
         a, bias = self.buffers, self.qp.bias
-        return tuple(
-            a.g[i, :n] + bias[i, :n] - a.nle[i, :n] for i, n in enumerate(a.dofs_list)
-        )
+        return tuple(a.g[i, :n] + bias[i, :n] - a.nle[i, :n] for i, n in enumerate(a.dofs_list))

@@ -11,7 +11,6 @@ from coop_qp.controllers.qp import QPController, QPParams
 from coop_qp.kernels import JIT
 from coop_qp.models.team import TeamState
 from coop_qp.qp.cooperative import blocks
-from coop_qp.qp.cooperative.formulation import build_problem
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import load_scenario
 from tests.kernels.test_fast_qp import _blocks

@@ -145,7 +145,7 @@ class QPArrays(NamedTuple):
     a_star: np.ndarray
 
 
-# -- the object and its reference -----------------------------------------------------------
+# -- the object and its reference ----------------------------------------------------------
 
 
 @jit
@@ -220,7 +220,7 @@ def object_terms(obj: ObjectArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return Lam, h
 
 
-# -- equalities ----------------------------------------------------------------------------
+# -- equalities ---------------------------------------------------------------------------
 
 
 @jit
@@ -256,7 +256,8 @@ def newton_euler_rows(
     arms: ArmArrays, p: np.ndarray, Lam: np.ndarray, h: np.ndarray, scale: float, qp: QPArrays
 ) -> None:
     """``(Lambda a - sum_i W(r_i) F_i) / scale = -(mu + p) / scale`` (the last 6 rows),
-    ``W = [[I, 0], [[r x], I]]`` (:func:`~coop_qp.qp.cooperative.constraints.add_object_dynamics`)."""
+    ``W = [[I, 0], [[r x], I]]``
+    (:func:`~coop_qp.qp.cooperative.constraints.add_object_dynamics`)."""
     N = arms.dofs.shape[0]
     iF = int(np.sum(arms.dofs))
     ia = iF + 6 * N
@@ -277,7 +278,7 @@ def newton_euler_rows(
         b[e0 + row] = -s * h[row]
 
 
-# -- torques ------------------------------------------------------------------------------------
+# -- torques ---------------------------------------------------------------------------------------
 
 
 @jit
@@ -358,7 +359,8 @@ def joint_limit_bounds(
     q: float, qd: float, vmax: float, qlo: float, qhi: float, h: float
 ) -> tuple[float, float]:
     """Acceleration bounds [rad/s^2] that keep, over ``h`` [s] at constant acceleration,
-    ``|qd| <= vmax`` and ``qlo <= q <= qhi`` (:func:`~coop_qp.qp.cooperative.constraints.joint_limit_accelerations`)."""
+    ``|qd| <= vmax`` and ``qlo <= q <= qhi``
+    (:func:`~coop_qp.qp.cooperative.constraints.joint_limit_accelerations`)."""
     lower = max((-vmax - qd) / h, 2.0 * (qlo - q - qd * h) / h**2)
     upper = min((vmax - qd) / h, 2.0 * (qhi - q - qd * h) / h**2)
     return lower, upper
@@ -382,7 +384,7 @@ def joint_limit_rows(arms: ArmArrays, horizon: float, row0: int, qp: QPArrays) -
         k += arms.dofs[i]
 
 
-# -- internal wrench and friction pads --------------------------------------------------------
+# -- internal wrench and friction pads -------------------------------------------------------
 
 
 @jit
@@ -476,7 +478,7 @@ def pad_centring_cost(arms: ArmArrays, pads: Pads, scale: float, qp: QPArrays) -
                 qp.H[c0 + r, c0 + c] += Hk[r, c]
 
 
-# -- costs ----------------------------------------------------------------------------------------
+# -- costs -----------------------------------------------------------------------------------------
 
 
 @jit
@@ -538,7 +540,7 @@ def tracking_cost(weights: Weights, mass: float, iF: int, qp: QPArrays) -> None:
             H[r2, r1] = s
 
 
-# -- the tick ---------------------------------------------------------------------------------------
+# -- the tick --------------------------------------------------------------------------------------
 
 
 @jit
