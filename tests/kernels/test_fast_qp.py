@@ -355,3 +355,16 @@ def test_time_budget_bounds_a_hostile_task(solver: Backend):
     # ProxQP, to about the budget with DAQP (measured over these 60 ticks: medians 0.7 and
     # 0.5 ms; generous here: the machine running the tests may be shared).
     assert np.median(solve) < (5000.0 if solver is Backend.PROXQP else 2000.0)
+
+
+@pytest.mark.slow
+@needs_jit
+@pytest.mark.parametrize("task", ["two_panda_pads", "three_arm_box", "heavy_two_panda"])
+def test_closed_loop_runs_no_reference_tick(task):
+    """In MuJoCo closed loop (pads with the wrench feedback, dry friction, welds) the qp
+    controller computes every tick by the compiled blocks, and the run is ok."""
+    r = run(task, controller="qp", duration=0.05)
+    ctrl = r.assembly.controller
+    assert isinstance(ctrl, QPController)
+    assert r.metrics.status == "ok"
+    assert ctrl.fast_path == PATH_NAME and ctrl.reference_ticks == 0
