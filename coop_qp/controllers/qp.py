@@ -331,7 +331,7 @@ class QPController(Controller):
             out = self._compute_fast(t, state, offset)
             if out is not None:
                 return out
-            self.reference_ticks += 1
+        self.reference_ticks += 1  # the readable builder computes this tick
         tick = self.tick(t, state)
         problem = build_problem(self.layout, tick, self.settings, offset)
         if self.recorder is not None:

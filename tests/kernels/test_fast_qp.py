@@ -252,16 +252,21 @@ def test_fast_qp_on_recorded_heavy_states():
 
 
 def test_fast_path_declines_what_it_does_not_cover(panda_task):
-    """Minimax, explicit torques and a squeeze run the readable builder, and say why."""
+    """Minimax, explicit torques and a squeeze run the readable builder, say why, and count
+    its ticks."""
     team, traj = panda_task.team, panda_task.trajectory
     cases = {
         "variant qp_minimax": MinimaxQPController(team, traj),
         "explicit torques": QPController(team, traj, QPParams(torques=TorqueFormulation.EXPLICIT)),
         "a desired squeeze": QPController(team, traj, QPParams(squeeze=5.0)),
     }
+    state = TeamState(tuple(panda_task.q0), tuple(np.zeros(q.size) for q in panda_task.q0))
     for reason, ctrl in cases.items():
         assert ctrl.fast is None and ctrl.fast_path is None
         assert ctrl.fast_path_refusal == (reason if JIT else NO_JIT)
+        ctrl.reset(state)
+        ctrl.compute(0.0, state)
+        assert ctrl.reference_ticks == 1  # every tick of the readable builder is counted
 
 
 @needs_jit
