@@ -195,7 +195,8 @@ def desired_acceleration(
 @jit
 def object_terms(obj: ObjectArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``Lambda`` (6, 6) and ``mu + p`` (6,) of the believed object at O, world axes
-    (:func:`coop_qp.models.rigid_object.object_terms`)."""
+    (:func:`coop_qp.models.rigid_object.object_terms`, whose block this becomes when that
+    module has its compiled form: one home for the object terms)."""
     tmp, tmp2 = np.empty(3), np.empty(3)
     R, m = obj.R, obj.mass
     I_w = mm(mm(R, obj.inertia), R.T)
