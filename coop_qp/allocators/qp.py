@@ -38,9 +38,10 @@ from coop_qp.qp.cooperative.contact_constraints import (
     add_pad_centring,
 )
 from coop_qp.qp.cooperative.model import independent_rows
-from coop_qp.qp.problem import Block, Priority, QPProblem
+from coop_qp.qp.daqp_solver import make_direct_solver
+from coop_qp.qp.problem import INF, Block, Priority, QPProblem
 from coop_qp.qp.relaxation import RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances, make_solver
+from coop_qp.qp.solver import Backend, Tolerances
 from coop_qp.spatial import wrench_shift
 
 # The torque rows are tightened by this fraction of the limit, so that a solution within
@@ -62,7 +63,8 @@ class GraspLimits:
             rest loads the grasps), else 0 (on such teams the measured peaks hold to 0.1 %).
         cones: friction grasps: minimum/maximum normal force and margin.
         pad_centring: friction grasps: weight of the pads' moments [-].
-        solver: backend.
+        solver: backend of every stage: DAQP (called directly; a strictly convex QP of
+            6N or 6N + 1 variables, solved in a few active-set iterations), or any other.
         tolerances: solver tolerances.
     """
 
@@ -71,7 +73,7 @@ class GraspLimits:
     internal_margin: float | None = None
     cones: ConeSettings = field(default_factory=ConeSettings)
     pad_centring: float = 1.0
-    solver: Backend = Backend.PROXQP
+    solver: Backend = Backend.DAQP
     tolerances: Tolerances = field(default_factory=Tolerances)
 
 
@@ -209,28 +211,154 @@ def allocation_problem(
     return b.build()
 
 
+class WeldQP:
+    """The allocation QP of a team on welds, rewritten in place every tick into arrays
+    allocated once (:attr:`live`): the rows and costs of :func:`allocation_problem` or
+    (``peak_weight`` set) :func:`~coop_qp.allocators.qp_minimax.minimax_problem`, from the
+    same formulas (:func:`torque_ratio_rows`, :func:`grasp_wrench_map`, the package's
+    internal-wrench projector), without the generic builder's per-tick assembly. The tests
+    compare it with those builders.
+
+    Args:
+        dofs: joints per arm.
+        keep: the bounded rows of the internal-wrench projector (empty: no bounds).
+        effort_weight: ``w_e`` [-]; regularization: ``eps`` [-].
+        peak_weight: ``w_t`` of the minimax variant (None: the effort QP).
+    """
+
+    def __init__(
+        self,
+        dofs: list[int],
+        keep: np.ndarray,
+        effort_weight: float,
+        regularization: float,
+        peak_weight: float | None = None,
+    ) -> None:
+        N, nJ = len(dofs), int(sum(dofs))
+        self.n_shares = ns = 6 * N
+        self.minimax = peak_weight is not None
+        n = ns + 1 if self.minimax else ns
+        self.keep = keep
+        self.weights = (effort_weight, regularization)
+        n_t = 2 * nJ if self.minimax else nJ
+        self.H, self.g = np.zeros((n, n)), np.zeros(n)
+        self.A, self.b = np.zeros((6, n)), np.zeros(6)
+        self.C = np.zeros((n_t + keep.size, n))
+        self.l, self.u = np.zeros(n_t + keep.size), np.zeros(n_t + keep.size)
+        self.lb, self.ub = np.full(n, -INF), np.full(n, INF)
+        blocks = [Block("torque_limits", 0, nJ)]
+        if self.minimax:
+            assert peak_weight is not None
+            self.H[ns, ns] = 2.0 * regularization
+            self.g[ns] = peak_weight
+            self.C[:nJ, ns] = -1.0
+            self.C[nJ:n_t, ns] = 1.0
+            self.l[:nJ] = -INF
+            self.u[nJ:n_t] = INF
+            self.lb[ns], self.ub[ns] = 0.0, 1.0 - TORQUE_MARGIN
+            blocks = [Block("peak_upper", 0, nJ), Block("peak_lower", nJ, n_t)]
+        if keep.size:
+            blocks.append(Block("internal_wrench", n_t, n_t + keep.size, Priority.INTERNAL_WRENCH))
+        self.n_joints = nJ
+        variables = share_blocks(N) + ((Block("t", ns, n),) if self.minimax else ())
+        self.live = QPProblem(
+            H=self.H, g=self.g, A=self.A, b=self.b, C=self.C, l=self.l, u=self.u,
+            lb=self.lb, ub=self.ub, eq_blocks=(Block("tracking", 0, 6, Priority.TRACKING),),
+            in_blocks=tuple(blocks), variables=variables,
+        )  # fmt: skip
+
+    def update(
+        self, problem: AllocationProblem, internal_margin: float, bounds: tuple[float, float]
+    ) -> None:
+        """Rewrite :attr:`live` for ``problem``; ``bounds`` the internal force [N] and moment
+        [N m] bounds before the margin ``internal_margin`` [-]."""
+        ns, nJ, n = self.n_shares, self.n_joints, self.g.size
+        w, eps = self.weights
+        f_ref = max(float(np.linalg.norm(problem.F_o[:3])), 1.0)
+        self.A[:, :ns] = np.tile(np.eye(6) / f_ref, problem.n_arms)
+        self.b[:] = problem.F_o / f_ref
+        M, r0 = torque_ratio_rows(problem, n)
+        H = 2.0 * M.T @ (w * M)
+        self.H[:ns, :ns] = 0.5 * (H[:ns, :ns] + H[:ns, :ns].T)
+        self.H[np.arange(ns), np.arange(ns)] += 2.0 * eps / f_ref**2
+        self.g[:ns] = 2.0 * (w * M[:, :ns]).T @ r0
+        limit = 1.0 - TORQUE_MARGIN
+        self.C[:nJ, :ns] = M[:, :ns]
+        if self.minimax:
+            self.C[nJ : 2 * nJ, :ns] = M[:, :ns]
+            self.u[:nJ] = -r0
+            self.l[nJ : 2 * nJ] = -r0
+            k = 2 * nJ
+        else:
+            self.l[:nJ] = -limit - r0
+            self.u[:nJ] = limit - r0
+            k = nJ
+        if self.keep.size:
+            keep = 1.0 - internal_margin
+            P = non_squeezing_projector(np.asarray(problem.grasp_points, dtype=float))
+            R = (
+                P[self.keep]
+                / internal_scales(problem.n_arms, keep * bounds[0], keep * bounds[1])[
+                    self.keep, None
+                ]
+            )
+            shift, offset = grasp_wrench_map(problem, ns)
+            self.C[k:, :ns] = R @ shift
+            c = -R @ offset
+            self.l[k:] = c - 1.0
+            self.u[k:] = c + 1.0
+
+
 class GraspQPAllocator(Allocator):
     """An allocation solved as one QP per tick over the stacked shares (its first ``6N``
-    variables), with a persistent relaxing solver; if no level solves, alpha's allocation
-    is returned and the tick counts as failed. Subclasses say which QP (:meth:`qp`)."""
+    variables), with a persistent relaxing solver (DAQP by default, called directly); if no
+    level solves, alpha's allocation is returned and the tick counts as failed. Subclasses
+    say which QP (:meth:`qp`) and, on welds, its preallocated form (:meth:`weld_qp`).
+
+    Attributes:
+        weld_ticks: the ticks whose QP :class:`WeldQP` built (the others: :meth:`qp`)."""
 
     contact_squeeze = False  # the cones set the squeeze
 
     def __init__(self, settings: GraspLimits) -> None:
         self.settings = settings
         s = self.settings
-        self.solver = RelaxingSolver(lambda: make_solver(s.solver, s.tolerances))
+        self.solver = RelaxingSolver(lambda: make_direct_solver(s.solver, s.tolerances))
         self._fallback = AlphaAllocator()
         self._rows: np.ndarray | None = None  # fixed at the first call: the QP keeps its size
+        self._weld: WeldQP | None = None
+        self.weld_ticks = 0
 
     def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
         """This tick's QP; ``internal_rows`` are the bounded rows of the internal projector."""
         raise NotImplementedError
 
+    def weld_qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> WeldQP | None:
+        """A :class:`WeldQP` for this team (built once), or None: :meth:`qp` builds each tick."""
+        return None
+
+    def _problem(self, problem: AllocationProblem) -> QPProblem:
+        assert self._rows is not None
+        if problem.has_contacts:
+            return self.qp(problem, self._rows)
+        s = self.settings
+        dofs = [J.shape[1] for J in problem.jacobians]
+        weld = self._weld
+        if weld is None or weld.n_shares != 6 * problem.n_arms or weld.n_joints != sum(dofs):
+            weld = self._weld = self.weld_qp(problem, self._rows)
+        if weld is None or s.internal_force is None or s.internal_moment is None:
+            return self.qp(problem, self._rows)
+        margin = s.internal_margin
+        if margin is None:
+            margin = INTERNAL_MARGIN_DRY_FRICTION if problem.dry_friction else 0.0
+        weld.update(problem, margin, (s.internal_force, s.internal_moment))
+        self.weld_ticks += 1
+        return weld.live
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
         if self._rows is None:
             self._rows = independent_rows(non_squeezing_projector(problem.grasp_points))
-        result = self.solver.solve(self.qp(problem, self._rows))
+        result = self.solver.solve(self._problem(problem))
         info = {
             "qp_iterations": float(result.iterations),
             "qp_solve_time_us": result.solve_time_us,
@@ -261,3 +389,8 @@ class QPAllocator(GraspQPAllocator):
 
     def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
         return allocation_problem(problem, self.settings, internal_rows)
+
+    def weld_qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> WeldQP:
+        s = self.settings
+        dofs = [J.shape[1] for J in problem.jacobians]
+        return WeldQP(dofs, internal_rows, s.effort_weight, s.regularization)

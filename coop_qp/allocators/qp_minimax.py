@@ -30,6 +30,7 @@ from coop_qp.allocators.qp import (
     TORQUE_MARGIN,
     GraspLimits,
     GraspQPAllocator,
+    WeldQP,
     add_grasp_constraints,
     add_sum_equality,
     share_blocks,
@@ -107,3 +108,8 @@ class QPMinimaxAllocator(GraspQPAllocator):
 
     def qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> QPProblem:
         return minimax_problem(problem, self.settings, internal_rows)
+
+    def weld_qp(self, problem: AllocationProblem, internal_rows: np.ndarray) -> WeldQP:
+        s = self.settings
+        dofs = [J.shape[1] for J in problem.jacobians]
+        return WeldQP(dofs, internal_rows, s.effort_weight, s.regularization, s.peak_weight)

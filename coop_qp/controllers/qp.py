@@ -16,6 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_minimax import (
+    FAST_MINIMAX_PATH,
+    FastMinimax,
+    fast_minimax_refusal,
+)
 from coop_qp.controllers.fast_qp import FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.contact import ContactPad
@@ -129,9 +134,9 @@ class QPParams(ObjectTracking):
     )
     solver: Backend = param(
         Backend.AUTO,
-        help="auto: daqp for the qp controller's QP, proxqp for qp_minimax's and for every "
-        "relaxation stage (each where it wins: docs/performance.md); or one backend for "
-        "every stage: proxqp (persistent, warm started), daqp, quadprog, osqp, ...",
+        help="auto: daqp for the qp controller's QP and proxqp for its relaxation stages, "
+        "daqp for every stage of qp_minimax (each where it wins: docs/performance.md); or "
+        "one backend for every stage: proxqp (persistent, warm started), daqp, quadprog, ...",
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
@@ -139,8 +144,9 @@ class QPParams(ObjectTracking):
         1e-3,
         unit="s",
         positive=True,
-        help="wall time the QP and its relaxation may spend per tick: they stop there and "
-        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
+        help="what the QP and its relaxation may spend per tick: they stop there and return "
+        "the best answer accepted so far, else the fallback (budget_exceeded_ticks); qp: "
+        "wall time; qp_minimax: solver iterations at their nominal cost (machine-independent)",
     )
 
     def __post_init__(self) -> None:
@@ -160,18 +166,9 @@ class QPParams(ObjectTracking):
 
 @dataclass(frozen=True)
 class MinimaxQPParams(QPParams):
-    """Parameters of ``qp_minimax``: those of ``qp`` with a longer default time budget. Its
-    tracking equality gives way by relaxation in normal operation near the limits, and a
-    relaxed tick (readable path, ProxQP stages) takes 3-8 ms: a 1 ms budget would cut
-    them (docs/performance.md)."""
-
-    time_budget: float = param(
-        0.05,
-        unit="s",
-        positive=True,
-        help="wall time the QP and its relaxation may spend per tick: they stop there and "
-        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
-    )
+    """Parameters of ``qp_minimax``: those of ``qp``. Its ``time_budget`` (1 ms) counts
+    solver iterations, not wall time (:class:`MinimaxQPController`), so a run's result does
+    not depend on the machine's speed or load."""
 
 
 def settings_from_params(
@@ -263,7 +260,7 @@ class QPController(Controller):
             self.fast_refusal = "friction grasps (cone rows and the wrench feedback)"
         if self.fast_refusal is None and (self.params.wrench_feedback or 0.0) > 0:
             self.fast_refusal = "the wrench feedback on welds"
-        self.fast: FastQP | None = None
+        self.fast: FastQP | FastMinimax | None = None
         if self.fast_refusal is None:
             self.fast = FastQP(
                 team, trajectory, self.settings, self.layout, self.point, self.Kp, self.Kd,
@@ -426,11 +423,60 @@ class QPController(Controller):
 class MinimaxQPController(QPController):
     """``qp_minimax``: minimize the largest ``|tau_ij| / taubar_ij`` over all joints, with the
     object's desired acceleration as an equality that gives way only when the torque limits
-    cannot meet it."""
+    cannot meet it.
+
+    Its fast path (:class:`~coop_qp.controllers.fast_minimax.FastMinimax`) derives the
+    minimax QP from the ``qp`` controller's compiled build; ``fast_path`` names it and
+    ``fast_path_refusal`` says why not where it does not cover the configuration."""
 
     name = "qp_minimax"
     variant = Variant.MINIMAX
     params_type = MinimaxQPParams
+
+    def __init__(
+        self, team: Team, trajectory: Trajectory, params: MinimaxQPParams | None = None
+    ) -> None:
+        super().__init__(team, trajectory, params)
+        p = self.params
+        # DAQP for every stage (solver = "auto"): the minimax QP is strictly convex by its
+        # regularization (t included), and DAQP detects an infeasible hard QP in a few
+        # active-set iterations where ProxQP ran hundreds (docs/performance.md). The budget
+        # counts iterations at each solver's nominal cost: the same on any machine.
+        hard = stages = Backend.DAQP if p.solver is Backend.AUTO else p.solver
+        tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
+        self.backends = (hard, stages)
+        self.solver = RelaxingSolver(
+            lambda: make_direct_solver(stages, tolerances),
+            lambda: make_direct_solver(hard, tolerances),
+            iteration_budget=p.time_budget,
+        )
+        refusal = fast_minimax_refusal(team, self.settings)
+        if refusal is None and team.has_contacts:
+            refusal = "friction grasps (cone rows and the wrench feedback)"
+        if refusal is None and (self.params.wrench_feedback or 0.0) > 0:
+            refusal = "the wrench feedback on welds"
+        self.fast_refusal = refusal
+        self.fast_path_refusal: str | None = refusal
+        self.fast_path: str | None = None
+        self.fast = None
+        if refusal is None:
+            self.fast = FastMinimax(
+                team, trajectory, self.settings, self.point, self.Kp, self.Kd,
+                self.internal_body, self.internal_rows,
+            )  # fmt: skip
+            self.fast_path = FAST_MINIMAX_PATH
+        self.reference_ticks = 0
+
+    def compute(self, t: float, state: TeamState) -> ControlOutput:
+        fast = self.fast
+        built = -1
+        if isinstance(fast, FastMinimax):
+            fast.weighted.trajectory = self.trajectory  # the one this controller follows now
+            built = fast.ticks
+        out = super().compute(t, state)
+        if not isinstance(fast, FastMinimax) or fast.ticks == built:
+            self.reference_ticks += 1  # the readable code computed this tick
+        return out
 
 
 __all__ = ["MinimaxQPController", "MinimaxQPParams", "QPController", "QPParams"]

@@ -47,6 +47,7 @@ class DaqpSolver(QPSolver):
     """``daqp.solve`` on each problem, cold (no warm start; it needs none at these sizes)."""
 
     backend = Backend.DAQP
+    seconds_per_iteration = 1e-6  # ~1 us per active-set iteration on two Pandas
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         super().__init__(tolerances)
@@ -65,7 +66,9 @@ class DaqpSolver(QPSolver):
 
     def _iteration_cap(self, now: float) -> int:
         """The iterations that fit before :attr:`deadline` (at least
-        :data:`MIN_ITERATIONS`), DAQP's default without one."""
+        :data:`MIN_ITERATIONS`), DAQP's default without one; :attr:`iteration_cap` where set."""
+        if self.iteration_cap is not None:
+            return min(ITERATION_LIMIT, max(self.iteration_cap, MIN_ITERATIONS))
         if self.deadline is None:
             return ITERATION_LIMIT
         fits = int((self.deadline - now) / self._sec_per_iter)

@@ -33,11 +33,26 @@ infeasible, and a single penalty with weights 1e13 leaves no solver converging. 
 last stage fails, the last least-violation point is used: it meets every hard row,
 torque limits included. Each stage keeps its own persistent solver.
 
-Time budget: given a deadline, every stage's solver bounds its iterations to the time left
-(:attr:`~coop_qp.qp.solver.QPSolver.deadline`) and no stage starts after it; the answer is
-then the best one accepted so far (the last least-violation point, level 2) or none
-(level -1: the controller's documented fallback), and ``budget_exceeded`` is set. Without
-a deadline, or when a tick fits in it, nothing changes.
+Fewer stages, same answer: the stage of the lowest priority present is solved first, with
+every higher priority exact. If it solves, a point keeps all the higher rows, so each
+higher stage would find no violation and give nothing way: they are skipped, and the
+answer is the one of the full sequence (a relaxed tick of ``qp_minimax``, the tracking
+giving way, costs three solves instead of five). If it does not, the full sequence runs.
+
+Budget, one of two kinds per solver:
+
+* an iteration budget (``iteration_budget``, in seconds of nominal solver work): every
+  stage's iterations are charged at their solver's
+  :attr:`~coop_qp.qp.solver.QPSolver.seconds_per_iteration`, each stage may run what is
+  left (:attr:`~coop_qp.qp.solver.QPSolver.iteration_cap`) and none starts once it is
+  spent. It does not depend on the machine's speed or load: a run's result is the same on
+  any machine. A deadline passed to :meth:`RelaxingSolver.solve` is then ignored.
+* a deadline (wall time): every stage's solver bounds its iterations to the time left
+  (:attr:`~coop_qp.qp.solver.QPSolver.deadline`) and no stage starts after it.
+
+Either way, once it binds, the answer is the best one accepted so far (the last
+least-violation point, level 2) or none (level -1: the controller's documented fallback),
+and ``budget_exceeded`` is set. Without a budget, or when a tick fits in it, nothing changes.
 """
 
 from __future__ import annotations
@@ -162,15 +177,27 @@ class RelaxingSolver:
     Args:
         factory: makes one persistent solver per stage.
         hard_factory: makes the hard stage's solver (None: ``factory``).
+        iteration_budget: nominal solver work per tick [s], counted in iterations (module
+            docstring); None: the deadline given to :meth:`solve`, if any.
     """
 
     def __init__(
-        self, factory: Callable[[], QPSolver], hard_factory: Callable[[], QPSolver] | None = None
+        self,
+        factory: Callable[[], QPSolver],
+        hard_factory: Callable[[], QPSolver] | None = None,
+        iteration_budget: float | None = None,
     ) -> None:
+        if iteration_budget is not None and not iteration_budget > 0:
+            raise ValueError(
+                f"iteration_budget must be a positive time [s] of nominal solver work, got "
+                f"{iteration_budget!r}; None: no iteration budget."
+            )
         self.factory = factory
         self.hard_factory = hard_factory
+        self.iteration_budget = iteration_budget
         self._solvers: dict[str, QPSolver] = {}
         self._deadline: float | None = None
+        self._left = 0.0  # [s] of nominal work left in this tick's iteration budget
         self._cut = False
 
     def _solver(self, key: str) -> QPSolver:
@@ -188,9 +215,16 @@ class RelaxingSolver:
 
     def _stage(self, key: str, problem: QPProblem) -> QPSolution:
         solver = self._solver(key)
-        solver.deadline = self._deadline
-        sol = solver.solve(problem)
-        self._deadline = solver.deadline  # a solver's one-off build extends it
+        if self.iteration_budget is not None:
+            per = solver.seconds_per_iteration
+            solver.deadline = None
+            solver.iteration_cap = max(int(self._left / per), 0)
+            sol = solver.solve(problem)
+            self._left -= sol.iterations * per
+        else:
+            solver.deadline = self._deadline
+            sol = solver.solve(problem)
+            self._deadline = solver.deadline  # a solver's one-off build extends it
         self._cut = self._cut or solver.cut
         return sol
 
@@ -201,7 +235,8 @@ class RelaxingSolver:
             problem: the QP of this tick.
             deadline: ``time.perf_counter()`` value by which to return (None: no budget).
         """
-        self._deadline = deadline
+        self._deadline = None if self.iteration_budget is not None else deadline
+        self._left = self.iteration_budget or 0.0
         self._cut = False
         result = self._solve(problem)
         if self._cut:
@@ -209,7 +244,10 @@ class RelaxingSolver:
         return result
 
     def _out_of_time(self) -> bool:
-        if self._deadline is not None and time.perf_counter() >= self._deadline:
+        if self.iteration_budget is not None:
+            if self._left <= 0.0:
+                self._cut = True
+        elif self._deadline is not None and time.perf_counter() >= self._deadline:
             self._cut = True
         return self._cut
 
@@ -221,36 +259,35 @@ class RelaxingSolver:
         rows = relaxable_rows(problem)
         if not rows or self._out_of_time():
             return RelaxedSolution(first, -1, (), {}, (first,))
-        n = problem.n
-        mu_H = 2.0 * REGULARIZATION * np.eye(n)
+        mu_H = 2.0 * REGULARIZATION * np.eye(problem.n)
         # Rows that gave way so far, with their least violation: (eq rows, ineq rows, s*).
         given: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         point: tuple[QPSolution, SlackSet] | None = None
         order = list(rows)
-        for r, priority in reversed(list(enumerate(order))):
-            eq_r, in_r = rows[priority]
-            lower = [rows[p] for p in order[:r]]
-            slacks = _stack(
-                [(eq_r, in_r, 1.0, None)]
-                + [(e, i, REGULARIZATION, None) for e, i in lower]
-                + [(e, i, ANCHOR_WEIGHT, s) for e, i, s in given]
-            )
-            sol = self._stage(
-                f"least:{priority.name}", with_slacks(problem, slacks, mu_H, np.zeros(n))
-            )
+        stages = list(enumerate(order))  # run from the highest priority down
+        complete = True  # every stage ran: the "best" stage follows
+        if len(order) > 1:
+            # The lowest priority alone first (module docstring): if it solves, no higher
+            # stage has anything to give way, and only "best" follows.
+            low = self._least(problem, rows, order, 0, given, mu_H)
+            attempts.append(low[0])
+            if low[0].found:
+                point = low
+                given += self._violated(problem, low, rows[order[0]])
+                stages = []
+            if self._out_of_time():
+                stages, complete = [], False
+        for r, _ in reversed(stages):
+            sol, slacks = self._least(problem, rows, order, r, given, mu_H)
             attempts.append(sol)
             if not sol.found or self._out_of_time():
                 if sol.found:
                     point = (sol, slacks)
+                complete = False
                 break
             point = (sol, slacks)
-            # Part 0 of the stack: its eq slacks lead the eq ones, its ineq ones the ineq ones.
-            n_e = n + slacks.eq.size
-            s = np.concatenate([sol.x[n : n + eq_r.size], sol.x[n_e : n_e + in_r.size]])
-            hit = np.abs(s) > VIOLATION_TOL
-            if np.any(hit):
-                given.append((eq_r[hit[: eq_r.size]], in_r[hit[eq_r.size :]], s[hit]))
-        else:
+            given += self._violated(problem, point, rows[order[r]])
+        if complete:
             slacks = _stack([(e, i, ANCHOR_WEIGHT, s) for e, i, s in given])
             best = self._stage("best", with_slacks(problem, slacks, problem.H, problem.g))
             attempts.append(best)
@@ -259,6 +296,45 @@ class RelaxingSolver:
         if point is None:
             return RelaxedSolution(attempts[-1], -1, (), {}, tuple(attempts))
         return self._result(problem, point[0], point[1], 2, attempts)
+
+    def _least(
+        self,
+        problem: QPProblem,
+        rows: dict[Priority, tuple[np.ndarray, np.ndarray]],
+        order: list[Priority],
+        r: int,
+        given: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        mu_H: np.ndarray,
+    ) -> tuple[QPSolution, SlackSet]:
+        """The least-violation stage of ``order[r]``: its rows' slacks at weight 1, the lower
+        priorities' free (weight mu), the given-way rows anchored; the rest exact."""
+        eq_r, in_r = rows[order[r]]
+        slacks = _stack(
+            [(eq_r, in_r, 1.0, None)]
+            + [(e, i, REGULARIZATION, None) for e, i in (rows[p] for p in order[:r])]
+            + [(e, i, ANCHOR_WEIGHT, s) for e, i, s in given]
+        )
+        zero = np.zeros(problem.n)
+        sol = self._stage(f"least:{order[r].name}", with_slacks(problem, slacks, mu_H, zero))
+        return sol, slacks
+
+    @staticmethod
+    def _violated(
+        problem: QPProblem,
+        point: tuple[QPSolution, SlackSet],
+        stage_rows: tuple[np.ndarray, np.ndarray],
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The rows of a stage's own priority that gave way, with their slacks ``s*``
+        (part 0 of the stack: its eq slacks lead the eq ones, its ineq ones the ineq ones)."""
+        sol, slacks = point
+        eq_r, in_r = stage_rows
+        n = problem.n
+        n_e = n + slacks.eq.size
+        s = np.concatenate([sol.x[n : n + eq_r.size], sol.x[n_e : n_e + in_r.size]])
+        hit = np.abs(s) > VIOLATION_TOL
+        if not np.any(hit):
+            return []
+        return [(eq_r[hit[: eq_r.size]], in_r[hit[eq_r.size :]], s[hit])]
 
     @staticmethod
     def _result(

@@ -119,13 +119,22 @@ class QPSolver(ABC):
             qpsolvers backend cannot be capped and runs to its end. The relaxing solver
             starts no stage after the deadline. :attr:`cut` says whether the last solve
             was cut short.
+        iteration_cap: the iterations the next solve may run (None: the solver's own cap
+            or the :attr:`deadline`'s); set by an iteration budget
+            (:class:`~coop_qp.qp.relaxation.RelaxingSolver`), never below a started
+            solve's minimum. Unlike the deadline, it does not depend on the machine's speed.
+        seconds_per_iteration: the nominal cost of one iteration [s], measured once (on two
+            Pandas, the 2-core AMD EPYC of docs/performance.md); it converts a time budget
+            into an iteration budget.
     """
 
     backend: Backend
+    seconds_per_iteration: float = 2e-5
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         self.tolerances = tolerances or Tolerances()
         self.deadline: float | None = None
+        self.iteration_cap: int | None = None
         self.cut = False  # the last solve was shortened or skipped by the deadline
 
     @abstractmethod
@@ -182,9 +191,12 @@ class ProxQPSolver(QPSolver):
         default ``solver = "auto"`` solves the ``qp`` controller's hard QP with DAQP, whose
         cap does bound it."""
         tol = self.tolerances
-        if self.deadline is None:
+        if self.iteration_cap is not None:
+            fits = self.iteration_cap
+        elif self.deadline is None:
             return tol.max_iter, tol.max_iter_in
-        fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
+        else:
+            fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
         least = MIN_BUDGET_ITERATIONS
         return min(tol.max_iter, max(fits, least)), min(tol.max_iter_in, max(fits // 8, 1))
 
