@@ -46,7 +46,7 @@ from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
 from coop_qp.qp.daqp_solver import make_direct_solver, stage_backends
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances
+from coop_qp.qp.solver import Backend, FallbackSolver, QPSolver, Tolerances
 
 DEFAULT_WRENCH_FEEDBACK = 20.0  # [1/s] with friction grasps (README, "Friction grasps")
 _NOT_RELAXED = np.zeros(len(RELAXATION_ORDER))  # qp_relaxed_priorities of most ticks
@@ -445,10 +445,15 @@ class MinimaxQPController(QPController):
         hard = stages = Backend.DAQP if p.solver is Backend.AUTO else p.solver
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
         self.backends = (hard, stages)
+
+        def stage() -> QPSolver:
+            solver = make_direct_solver(stages, tolerances)
+            if p.solver is Backend.AUTO:  # where DAQP fails a stage, ProxQP tries it
+                return FallbackSolver(solver, make_direct_solver(Backend.PROXQP, tolerances))
+            return solver
+
         self.solver = RelaxingSolver(
-            lambda: make_direct_solver(stages, tolerances),
-            lambda: make_direct_solver(hard, tolerances),
-            iteration_budget=p.time_budget,
+            stage, lambda: make_direct_solver(hard, tolerances), iteration_budget=p.time_budget
         )
         refusal = fast_minimax_refusal(team, self.settings)
         if refusal is None and team.has_contacts:

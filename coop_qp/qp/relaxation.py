@@ -64,7 +64,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from coop_qp.qp.problem import INF, Block, Priority, QPProblem, QPSolution
-from coop_qp.qp.solver import ProxQPSolver, QPSolver
+from coop_qp.qp.solver import FallbackSolver, ProxQPSolver, QPSolver
 
 RELAXATION_ORDER: tuple[Priority, ...] = (
     Priority.SQUEEZE,
@@ -179,6 +179,10 @@ class RelaxingSolver:
         hard_factory: makes the hard stage's solver (None: ``factory``).
         iteration_budget: nominal solver work per tick [s], counted in iterations (module
             docstring); None: the deadline given to :meth:`solve`, if any.
+
+    Attributes:
+        lowest_first: try the lowest priority's stage alone first (module docstring; the
+            tests turn it off to compare with the full sequence).
     """
 
     def __init__(
@@ -199,6 +203,7 @@ class RelaxingSolver:
         self._deadline: float | None = None
         self._left = 0.0  # [s] of nominal work left in this tick's iteration budget
         self._cut = False
+        self.lowest_first = True
 
     def _solver(self, key: str) -> QPSolver:
         if key not in self._solvers:
@@ -206,10 +211,16 @@ class RelaxingSolver:
             if key == "hard" and self.hard_factory is not None:
                 make = self.hard_factory
             solver = make()
-            if key.startswith("least") and isinstance(solver, ProxQPSolver):
-                # Nearly linear programs: ProxQP's duality-gap test would run them to
-                # max_iter; the KKT check (complementarity) judges the answer instead.
-                solver.check_duality_gap = False
+            parts = (
+                (solver.primary, solver.secondary)
+                if isinstance(solver, FallbackSolver)
+                else (solver,)
+            )
+            for part in parts:
+                if key.startswith("least") and isinstance(part, ProxQPSolver):
+                    # Nearly linear programs: ProxQP's duality-gap test would run them to
+                    # max_iter; the KKT check (complementarity) judges the answer instead.
+                    part.check_duality_gap = False
             self._solvers[key] = solver
         return self._solvers[key]
 
@@ -220,7 +231,7 @@ class RelaxingSolver:
             solver.deadline = None
             solver.iteration_cap = max(int(self._left / per), 0)
             sol = solver.solve(problem)
-            self._left -= sol.iterations * per
+            self._left -= solver.work(sol)
         else:
             solver.deadline = self._deadline
             sol = solver.solve(problem)
@@ -266,7 +277,7 @@ class RelaxingSolver:
         order = list(rows)
         stages = list(enumerate(order))  # run from the highest priority down
         complete = True  # every stage ran: the "best" stage follows
-        if len(order) > 1:
+        if self.lowest_first and len(order) > 1:
             # The lowest priority alone first (module docstring): if it solves, no higher
             # stage has anything to give way, and only "best" follows.
             low = self._least(problem, rows, order, 0, given, mu_H)

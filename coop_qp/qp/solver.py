@@ -141,6 +141,48 @@ class QPSolver(ABC):
     def solve(self, problem: QPProblem) -> QPSolution:
         """The solution; ``found`` is False if the backend failed or the answer is wrong."""
 
+    def work(self, solution: QPSolution) -> float:
+        """The nominal solver work [s] of ``solution``, this solver's last answer: its
+        iterations (at least one) at :attr:`seconds_per_iteration`."""
+        return max(solution.iterations, 1) * self.seconds_per_iteration
+
+
+class FallbackSolver(QPSolver):
+    """``primary``'s answer, else (not found, not cut by the budget) ``secondary``'s.
+
+    The relaxing solver's least-violation stages are nearly linear programs: DAQP (an
+    active-set solver on a Hessian regularized by 1e-10) solves them in a few iterations
+    almost always, and where it fails ProxQP (proximal, slower) takes over.
+    """
+
+    def __init__(self, primary: QPSolver, secondary: QPSolver) -> None:
+        super().__init__(primary.tolerances)
+        self.primary, self.secondary = primary, secondary
+        self.backend = primary.backend
+        self.seconds_per_iteration = primary.seconds_per_iteration
+        self._work = 0.0
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        first = self.primary
+        first.deadline, first.iteration_cap = self.deadline, self.iteration_cap
+        sol = first.solve(problem)
+        self._work = first.work(sol)
+        self.cut = first.cut
+        if sol.found or self.cut:
+            return sol
+        second = self.secondary
+        second.deadline = self.deadline
+        if self.iteration_cap is not None:
+            left = self.iteration_cap * first.seconds_per_iteration - self._work
+            second.iteration_cap = max(int(left / second.seconds_per_iteration), 0)
+        retry = second.solve(problem)
+        self._work += second.work(retry)
+        self.cut = second.cut
+        return retry
+
+    def work(self, solution: QPSolution) -> float:
+        return self._work
+
 
 class ProxQPSolver(QPSolver):
     """A persistent ``proxsuite.proxqp.dense.QP``: built on the first problem, updated

@@ -14,6 +14,7 @@ from coop_qp.models.team import TeamState
 from coop_qp.models.trajectory import Reference
 from coop_qp.qp.cooperative.costs import null_projector
 from coop_qp.qp.cooperative.formulation import build_problem, decode
+from coop_qp.qp.daqp_solver import make_direct_solver
 from coop_qp.qp.problem import Priority
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxingSolver, relaxable_rows
 from coop_qp.qp.solver import Backend, make_solver
@@ -212,3 +213,76 @@ def test_summary_counts_relaxed_and_failed_ticks(panda_task):
     assert (s["qp_relaxed_ticks"], s["qp_failed_ticks"]) == (2, 1)
     assert s["qp_relaxed_ticks_squeeze"] == 1 and s["qp_relaxed_ticks_internal_wrench"] == 1
     assert s["internal_bound_exceeded_ticks"] == 0
+
+
+def _relaxed_minimax_problem(panda_task):
+    """A minimax QP asked for 200 m/s^2 with every relaxable block on (tracking, internal
+    wrench, joint limits): the tracking has to give way."""
+    ctrl = _controller(panda_task, cls=MinimaxQPController)
+    start = panda_task.scenario.object_pose.se3()
+    ctrl.trajectory = lambda t: Reference(start.copy(), np.zeros(6), np.r_[200.0, 0, 0, 0, 0, 0])
+    ctrl.fast = None
+    tick = ctrl.tick(0.0, _rest(panda_task))
+    return build_problem(ctrl.layout, tick, ctrl.settings)
+
+
+def _both_orders(problem, backend: Backend):
+    out = []
+    for lowest_first in (True, False):
+        solver = RelaxingSolver(lambda: make_solver(backend))
+        solver.lowest_first = lowest_first
+        out.append(solver.solve(problem))
+    return out
+
+
+@pytest.mark.parametrize("backend", [Backend.DAQP, Backend.PROXQP])
+def test_lowest_priority_first_gives_the_full_sequence_answer(panda_task, backend):
+    """The lowest priority's stage tried first (higher rows exact) reaches the answer of the
+    full highest-first sequence, with three solves instead of five: same level, same
+    relaxed block, the same point."""
+    problem = _relaxed_minimax_problem(panda_task)
+    assert len(relaxable_rows(problem)) == 3
+    short, full = _both_orders(problem, backend)
+    assert short.level == full.level == 1 and short.relaxed == full.relaxed == ("tracking",)
+    assert len(short.attempts) == 3 and len(full.attempts) == 5
+    np.testing.assert_allclose(short.solution.x, full.solution.x, rtol=0, atol=1e-7)
+
+
+def test_lowest_priority_first_falls_back_to_the_full_sequence(panda_task):
+    """Where the lowest priority alone cannot give way enough (the joint limits must, on an
+    arm spinning at 5x its velocity limit), the full sequence runs and gives its answer."""
+    ctrl = _controller(panda_task, joint_limit_horizon=0.001)
+    ctrl.fast = None
+    tick = ctrl.tick(0.0, _null_space_spin(panda_task, 5.0))
+    problem = build_problem(ctrl.layout, tick, ctrl.settings)
+    short, full = _both_orders(problem, Backend.PROXQP)
+    assert short.relaxed == full.relaxed and "joint_limits" in short.relaxed
+    assert not short.attempts[1].found  # the shortcut's stage: infeasible
+    assert len(short.attempts) == len(full.attempts) + 1
+    np.testing.assert_allclose(short.solution.x, full.solution.x, rtol=0, atol=1e-7)
+
+
+def test_iteration_budget_does_not_read_the_clock(panda_task, monkeypatch):
+    """With an iteration budget the answer does not depend on the machine's speed: a clock
+    that jumps a second per reading (a slow, loaded machine) changes nothing; a budget too
+    small for the relaxation cuts it, the same way every time."""
+    import coop_qp.qp.relaxation as relaxation
+
+    problem = _relaxed_minimax_problem(panda_task)
+
+    def solve(budget: float):
+        return RelaxingSolver(
+            lambda: make_direct_solver(Backend.DAQP), iteration_budget=budget
+        ).solve(problem, deadline=0.0)
+
+    quiet = solve(1e-3)
+    clock = iter(np.arange(1e6, 2e6, 1.0))
+    monkeypatch.setattr(relaxation.time, "perf_counter", lambda: float(next(clock)))
+    slow = solve(1e-3)
+    assert quiet.level == slow.level == 1 and not quiet.budget_exceeded and not slow.budget_exceeded
+    np.testing.assert_array_equal(quiet.solution.x, slow.solution.x)
+    for _ in range(2):
+        cut = solve(1e-9)
+        assert cut.budget_exceeded and cut.level == -1 and len(cut.attempts) == 1
+    with pytest.raises(ValueError, match="iteration_budget must be a positive time"):
+        RelaxingSolver(lambda: make_solver(Backend.DAQP), iteration_budget=0.0)
