@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coop_qp.api import run
-from coop_qp.controllers.qp import MinimaxQPController, QPController, QPParams
+from coop_qp.controllers.qp import QPController, QPParams
 from coop_qp.exceptions import StateError
 from coop_qp.kernels import JIT
 from coop_qp.kernels.kkt import kkt
@@ -124,11 +124,10 @@ def test_fast_qp_on_recorded_heavy_states():
 
 
 def test_fast_path_declines_what_it_does_not_cover(panda_task, three_arm_task):
-    """Minimax, explicit torques, a squeeze and arms with dry friction run the reference
-    path, and say why."""
+    """Explicit torques, a squeeze and arms with dry friction run the reference path, and say
+    why (``qp_minimax`` has its own fast path: tests/kernels/test_fast_minimax.py)."""
     team, traj = panda_task.team, panda_task.trajectory
     cases = {
-        "variant qp_minimax": MinimaxQPController(team, traj),
         "explicit torques": QPController(team, traj, QPParams(torques=TorqueFormulation.EXPLICIT)),
         "a desired squeeze": QPController(team, traj, QPParams(squeeze=5.0)),
     }
