@@ -336,10 +336,15 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
                 "path": "fast" if fast else "reference"}  # fmt: skip
         timed.append(Timed(ctrl.compute, times, states, meta))
     if n_arms == 2:
-        ctrl = assemble(with_controller(sc, "qp_minimax")).controller
-        ctrl.reset(states[0])
-        meta = {"controller": "qp_minimax", "path": "reference"}
-        timed.append(Timed(ctrl.compute, times, states, meta))
+        for path in ("fast", "reference"):
+            ctrl = assemble(with_controller(sc, "qp_minimax")).controller
+            if path == "reference":
+                ctrl.fast = None  # type: ignore[attr-defined]
+            elif getattr(ctrl, "fast", None) is None:
+                continue
+            ctrl.reset(states[0])
+            meta = {"controller": "qp_minimax", "path": path}
+            timed.append(Timed(ctrl.compute, times, states, meta, timer=SolveTimer()))
         ad = load_scenario("adaptive_two_panda")
         a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
         for path in ("fast", "reference"):
