@@ -27,6 +27,7 @@ from coop_qp.models.grasp import InternalSplit, squeeze_wrench, two_arm_projecto
 from coop_qp.models.regressor import inertial_from_parameters, is_physically_consistent
 from coop_qp.qp.daqp_solver import stage_backends
 from coop_qp.qp.relaxation import RELAXATION_ORDER
+from coop_qp.qp.solver import Backend
 from coop_qp.simulation.log import RunLog
 
 
@@ -116,8 +117,10 @@ def qp_report(log: RunLog, params: QPParams) -> dict[str, Any]:
     """QP figures of a run: iterations, solve times, relaxed and failed ticks, and the
     internal wrench measured in MuJoCo (welds) against its bounds."""
     ex = log.extra
-    hard, stages = stage_backends(params.solver, strictly_convex=log.controller == "qp")
+    hard, stages = stage_backends(params.solver, minimax=log.controller == "qp_minimax")
     solver = hard.value if hard is stages else f"{hard.value} (relaxation: {stages.value})"
+    if log.controller == "qp_minimax" and params.solver is Backend.AUTO:
+        solver += " (proxqp retries a stage daqp fails)"
     out: dict[str, Any] = {
         "qp_solver": solver,
         "qp_torques": params.torques.value,

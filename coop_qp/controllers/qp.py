@@ -244,7 +244,7 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant, team.pads, dry)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        hard, stages = stage_backends(p.solver, strictly_convex=self.variant is Variant.WEIGHTED)
+        hard, stages = stage_backends(p.solver, minimax=self.variant is Variant.MINIMAX)
         self.backends = (hard, stages)
         self.solver = RelaxingSolver(
             lambda: make_direct_solver(stages, tolerances),
@@ -442,7 +442,7 @@ class MinimaxQPController(QPController):
         # regularization (t included), and DAQP detects an infeasible hard QP in a few
         # active-set iterations where ProxQP ran hundreds (docs/performance.md). The budget
         # counts iterations at each solver's nominal cost: the same on any machine.
-        hard = stages = Backend.DAQP if p.solver is Backend.AUTO else p.solver
+        hard, stages = stage_backends(p.solver, minimax=True)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
         self.backends = (hard, stages)
 

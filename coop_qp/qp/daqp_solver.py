@@ -137,17 +137,17 @@ class DaqpSolver(QPSolver):
         )
 
 
-def stage_backends(choice: Backend, strictly_convex: bool) -> tuple[Backend, Backend]:
+def stage_backends(choice: Backend, minimax: bool) -> tuple[Backend, Backend]:
     """``(hard stage, relaxation stages)`` backends of a relaxing QP controller.
 
-    ``AUTO`` picks where each solver wins (docs/performance.md): DAQP for a strictly convex
-    hard QP (a dual active-set solver finishes the tick's QP in a few iterations; its cost
-    is one factorization of ``H``), ProxQP otherwise (``qp_minimax``: no quadratic cost on
-    the peak) and for every least-violation stage (semi-definite, nearly linear programs,
-    where an active-set solver on a regularized Hessian of 1e-10 is ill-conditioned). Any
-    other choice runs every stage."""
+    ``AUTO`` picks where each solver wins (docs/performance.md): DAQP for the hard QP (a dual
+    active-set solver finishes the tick's QP in a few iterations; its cost is one
+    factorization of ``H``); for the least-violation stages (semi-definite, nearly linear
+    programs) ProxQP for ``qp``, DAQP for ``qp_minimax`` (``minimax``: its relaxed ticks are
+    frequent near the limits, DAQP solves their stages in 2-30 iterations where ProxQP ran
+    to its cap, and ProxQP retries a stage DAQP fails). Any other choice runs every stage."""
     if choice is Backend.AUTO:
-        return (Backend.DAQP if strictly_convex else Backend.PROXQP), Backend.PROXQP
+        return Backend.DAQP, (Backend.DAQP if minimax else Backend.PROXQP)
     return choice, choice
 
 
