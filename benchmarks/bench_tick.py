@@ -346,10 +346,15 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         ctrl.reset(p_states[0])
         meta = {"controller": "qp (pads)", "path": "fast" if ctrl.fast else "reference"}
         timed.append(Timed(ctrl.compute, p_times, p_states, meta, timer=SolveTimer()))
-        ctrl = assemble(with_controller(sc, "qp_minimax")).controller
-        ctrl.reset(states[0])
-        meta = {"controller": "qp_minimax", "path": "reference"}
-        timed.append(Timed(ctrl.compute, times, states, meta))
+        for path in ("fast", "reference"):
+            ctrl = assemble(with_controller(sc, "qp_minimax")).controller
+            if path == "reference":
+                ctrl.fast = None  # type: ignore[attr-defined]
+            elif getattr(ctrl, "fast", None) is None:
+                continue
+            ctrl.reset(states[0])
+            meta = {"controller": "qp_minimax", "path": path}
+            timed.append(Timed(ctrl.compute, times, states, meta, timer=SolveTimer()))
         ad = load_scenario("adaptive_two_panda")
         a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
         for path in ("fast", "reference"):

@@ -16,6 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.fast_minimax import (
+    FAST_MINIMAX_PATH,
+    FastMinimax,
+    fast_minimax_refusal,
+)
 from coop_qp.controllers.fast_qp import PATH_NAME, FastQP, fast_qp_path_refusal
 from coop_qp.controllers.gains import ObjectTracking
 from coop_qp.models.contact import ContactPad
@@ -41,7 +46,7 @@ from coop_qp.qp.cooperative.model import TickModel, independent_rows, tick_model
 from coop_qp.qp.daqp_solver import make_direct_solver, stage_backends
 from coop_qp.qp.problem import QPProblem
 from coop_qp.qp.relaxation import RELAXATION_ORDER, RelaxedSolution, RelaxingSolver
-from coop_qp.qp.solver import Backend, Tolerances
+from coop_qp.qp.solver import Backend, FallbackSolver, QPSolver, Tolerances
 
 DEFAULT_WRENCH_FEEDBACK = 20.0  # [1/s] with friction grasps (README, "Friction grasps")
 _NOT_RELAXED = np.zeros(len(RELAXATION_ORDER))  # qp_relaxed_priorities of most ticks
@@ -129,9 +134,9 @@ class QPParams(ObjectTracking):
     )
     solver: Backend = param(
         Backend.AUTO,
-        help="auto: daqp for the qp controller's QP, proxqp for qp_minimax's and for every "
-        "relaxation stage (each where it wins: docs/performance.md); or one backend for "
-        "every stage: proxqp (persistent, warm started), daqp, quadprog, osqp, ...",
+        help="auto: daqp for the qp controller's QP and proxqp for its relaxation stages, "
+        "daqp for every stage of qp_minimax (each where it wins: docs/performance.md); or "
+        "one backend for every stage: proxqp (persistent, warm started), daqp, quadprog, ...",
     )
     eps_abs: float = param(1e-9, unit="-", positive=True, help="ProxQP absolute tolerance")
     max_iter: int = param(300, positive=True, help="ProxQP iteration cap per solve")
@@ -139,8 +144,9 @@ class QPParams(ObjectTracking):
         1e-3,
         unit="s",
         positive=True,
-        help="wall time the QP and its relaxation may spend per tick: they stop there and "
-        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
+        help="what the QP and its relaxation may spend per tick: they stop there and return "
+        "the best answer accepted so far, else the fallback (budget_exceeded_ticks); qp: "
+        "wall time; qp_minimax: solver iterations at their nominal cost (machine-independent)",
     )
 
     def __post_init__(self) -> None:
@@ -160,18 +166,9 @@ class QPParams(ObjectTracking):
 
 @dataclass(frozen=True)
 class MinimaxQPParams(QPParams):
-    """Parameters of ``qp_minimax``: those of ``qp`` with a longer default time budget. Its
-    tracking equality gives way by relaxation in normal operation near the limits, and a
-    relaxed tick (readable path, ProxQP stages) takes 3-8 ms: a 1 ms budget would cut
-    them (docs/performance.md)."""
-
-    time_budget: float = param(
-        0.05,
-        unit="s",
-        positive=True,
-        help="wall time the QP and its relaxation may spend per tick: they stop there and "
-        "return the best answer accepted so far, else the fallback (budget_exceeded_ticks)",
-    )
+    """Parameters of ``qp_minimax``: those of ``qp``. Its ``time_budget`` (1 ms) counts
+    solver iterations, not wall time (:class:`MinimaxQPController`), so a run's result does
+    not depend on the machine's speed or load."""
 
 
 def settings_from_params(
@@ -247,7 +244,7 @@ class QPController(Controller):
         self.settings = settings_from_params(p, self.variant, team.pads, dry)
         self.layout = make_layout(team.dofs, self.settings)
         tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
-        hard, stages = stage_backends(p.solver, strictly_convex=self.variant is Variant.WEIGHTED)
+        hard, stages = stage_backends(p.solver, minimax=self.variant is Variant.MINIMAX)
         self.backends = (hard, stages)
         self.solver = RelaxingSolver(
             lambda: make_direct_solver(stages, tolerances),
@@ -259,7 +256,7 @@ class QPController(Controller):
         self.internal_rows = independent_rows(self.internal_body)
         # The compiled path where it covers the configuration (fast_qp.py), else None.
         self.fast_path_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
-        self.fast: FastQP | None = None
+        self.fast: FastQP | FastMinimax | None = None
         if self.fast_path_refusal is None:
             self.fast = FastQP(
                 team, trajectory, self.settings, self.layout, (self.point, self.Kp, self.Kd),
@@ -430,11 +427,58 @@ class QPController(Controller):
 class MinimaxQPController(QPController):
     """``qp_minimax``: minimize the largest ``|tau_ij| / taubar_ij`` over all joints, with the
     object's desired acceleration as an equality that gives way only when the torque limits
-    cannot meet it."""
+    cannot meet it.
+
+    Its fast path (:class:`~coop_qp.controllers.fast_minimax.FastMinimax`) derives the
+    minimax QP from the ``qp`` controller's compiled build; ``fast_path`` names it and
+    ``fast_path_refusal`` says why not where it does not cover the configuration."""
 
     name = "qp_minimax"
     variant = Variant.MINIMAX
     params_type = MinimaxQPParams
+
+    def __init__(
+        self, team: Team, trajectory: Trajectory, params: MinimaxQPParams | None = None
+    ) -> None:
+        super().__init__(team, trajectory, params)
+        p = self.params
+        # DAQP for every stage (solver = "auto"): the minimax QP is strictly convex by its
+        # regularization (t included), and DAQP detects an infeasible hard QP in a few
+        # active-set iterations where ProxQP ran hundreds (docs/performance.md). The budget
+        # counts iterations at each solver's nominal cost: the same on any machine.
+        hard, stages = stage_backends(p.solver, minimax=True)
+        tolerances = Tolerances(eps_abs=p.eps_abs, max_iter=p.max_iter)
+        self.backends = (hard, stages)
+
+        def stage() -> QPSolver:
+            solver = make_direct_solver(stages, tolerances)
+            if p.solver is Backend.AUTO:  # where DAQP fails a stage, ProxQP tries it
+                return FallbackSolver(solver, make_direct_solver(Backend.PROXQP, tolerances))
+            return solver
+
+        self.solver = RelaxingSolver(
+            stage, lambda: make_direct_solver(hard, tolerances), iteration_budget=p.time_budget
+        )
+        refusal = fast_minimax_refusal(team, self.settings)
+        if refusal is None and team.has_contacts:
+            refusal = "friction grasps (cone rows and the wrench feedback)"
+        if refusal is None and (self.params.wrench_feedback or 0.0) > 0:
+            refusal = "the wrench feedback on welds"
+        self.fast_path_refusal = refusal
+        self.fast_path = None
+        self.fast = None
+        if refusal is None:
+            self.fast = FastMinimax(
+                team, trajectory, self.settings, self.point, self.Kp, self.Kd,
+                self.internal_body, self.internal_rows, p.friction_compensation,
+            )  # fmt: skip
+            self.fast_path = FAST_MINIMAX_PATH
+        self.reference_ticks = 0
+
+    def compute(self, t: float, state: TeamState) -> ControlOutput:
+        if isinstance(self.fast, FastMinimax):
+            self.fast.weighted.trajectory = self.trajectory  # the one this controller follows now
+        return super().compute(t, state)  # counts the ticks the readable builder computes
 
 
 __all__ = ["MinimaxQPController", "MinimaxQPParams", "QPController", "QPParams"]

@@ -47,6 +47,7 @@ class DaqpSolver(QPSolver):
     """``daqp.solve`` on each problem, cold (no warm start; it needs none at these sizes)."""
 
     backend = Backend.DAQP
+    seconds_per_iteration = 1e-6  # ~1 us per active-set iteration on two Pandas
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         super().__init__(tolerances)
@@ -65,7 +66,9 @@ class DaqpSolver(QPSolver):
 
     def _iteration_cap(self, now: float) -> int:
         """The iterations that fit before :attr:`deadline` (at least
-        :data:`MIN_ITERATIONS`), DAQP's default without one."""
+        :data:`MIN_ITERATIONS`), DAQP's default without one; :attr:`iteration_cap` where set."""
+        if self.iteration_cap is not None:
+            return min(ITERATION_LIMIT, max(self.iteration_cap, MIN_ITERATIONS))
         if self.deadline is None:
             return ITERATION_LIMIT
         fits = int((self.deadline - now) / self._sec_per_iter)
@@ -134,17 +137,17 @@ class DaqpSolver(QPSolver):
         )
 
 
-def stage_backends(choice: Backend, strictly_convex: bool) -> tuple[Backend, Backend]:
+def stage_backends(choice: Backend, minimax: bool) -> tuple[Backend, Backend]:
     """``(hard stage, relaxation stages)`` backends of a relaxing QP controller.
 
-    ``AUTO`` picks where each solver wins (docs/performance.md): DAQP for a strictly convex
-    hard QP (a dual active-set solver finishes the tick's QP in a few iterations; its cost
-    is one factorization of ``H``), ProxQP otherwise (``qp_minimax``: no quadratic cost on
-    the peak) and for every least-violation stage (semi-definite, nearly linear programs,
-    where an active-set solver on a regularized Hessian of 1e-10 is ill-conditioned). Any
-    other choice runs every stage."""
+    ``AUTO`` picks where each solver wins (docs/performance.md): DAQP for the hard QP (a dual
+    active-set solver finishes the tick's QP in a few iterations; its cost is one
+    factorization of ``H``); for the least-violation stages (semi-definite, nearly linear
+    programs) ProxQP for ``qp``, DAQP for ``qp_minimax`` (``minimax``: its relaxed ticks are
+    frequent near the limits, DAQP solves their stages in 2-30 iterations where ProxQP ran
+    to its cap, and ProxQP retries a stage DAQP fails). Any other choice runs every stage."""
     if choice is Backend.AUTO:
-        return (Backend.DAQP if strictly_convex else Backend.PROXQP), Backend.PROXQP
+        return Backend.DAQP, (Backend.DAQP if minimax else Backend.PROXQP)
     return choice, choice
 
 

@@ -119,18 +119,69 @@ class QPSolver(ABC):
             qpsolvers backend cannot be capped and runs to its end. The relaxing solver
             starts no stage after the deadline. :attr:`cut` says whether the last solve
             was cut short.
+        iteration_cap: the iterations the next solve may run (None: the solver's own cap
+            or the :attr:`deadline`'s); set by an iteration budget
+            (:class:`~coop_qp.qp.relaxation.RelaxingSolver`), never below a started
+            solve's minimum. Unlike the deadline, it does not depend on the machine's speed.
+        seconds_per_iteration: the nominal cost of one iteration [s], measured once (on two
+            Pandas, the 2-core AMD EPYC of docs/performance.md); it converts a time budget
+            into an iteration budget.
     """
 
     backend: Backend
+    seconds_per_iteration: float = 2e-5
 
     def __init__(self, tolerances: Tolerances | None = None) -> None:
         self.tolerances = tolerances or Tolerances()
         self.deadline: float | None = None
+        self.iteration_cap: int | None = None
         self.cut = False  # the last solve was shortened or skipped by the deadline
 
     @abstractmethod
     def solve(self, problem: QPProblem) -> QPSolution:
         """The solution; ``found`` is False if the backend failed or the answer is wrong."""
+
+    def work(self, solution: QPSolution) -> float:
+        """The nominal solver work [s] of ``solution``, this solver's last answer: its
+        iterations (at least one) at :attr:`seconds_per_iteration`."""
+        return max(solution.iterations, 1) * self.seconds_per_iteration
+
+
+class FallbackSolver(QPSolver):
+    """``primary``'s answer, else (not found, not cut by the budget) ``secondary``'s.
+
+    The relaxing solver's least-violation stages are nearly linear programs: DAQP (an
+    active-set solver on a Hessian regularized by 1e-10) solves them in a few iterations
+    almost always, and where it fails ProxQP (proximal, slower) takes over.
+    """
+
+    def __init__(self, primary: QPSolver, secondary: QPSolver) -> None:
+        super().__init__(primary.tolerances)
+        self.primary, self.secondary = primary, secondary
+        self.backend = primary.backend
+        self.seconds_per_iteration = primary.seconds_per_iteration
+        self._work = 0.0
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        first = self.primary
+        first.deadline, first.iteration_cap = self.deadline, self.iteration_cap
+        sol = first.solve(problem)
+        self._work = first.work(sol)
+        self.cut = first.cut
+        if sol.found or self.cut:
+            return sol
+        second = self.secondary
+        second.deadline = self.deadline
+        if self.iteration_cap is not None:
+            left = self.iteration_cap * first.seconds_per_iteration - self._work
+            second.iteration_cap = max(int(left / second.seconds_per_iteration), 0)
+        retry = second.solve(problem)
+        self._work += second.work(retry)
+        self.cut = second.cut
+        return retry
+
+    def work(self, solution: QPSolution) -> float:
+        return self._work
 
 
 class ProxQPSolver(QPSolver):
@@ -182,9 +233,12 @@ class ProxQPSolver(QPSolver):
         default ``solver = "auto"`` solves the ``qp`` controller's hard QP with DAQP, whose
         cap does bound it."""
         tol = self.tolerances
-        if self.deadline is None:
+        if self.iteration_cap is not None:
+            fits = self.iteration_cap
+        elif self.deadline is None:
             return tol.max_iter, tol.max_iter_in
-        fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
+        else:
+            fits = max(0, int((self.deadline - time.perf_counter()) / self._sec_per_iter))
         least = MIN_BUDGET_ITERATIONS
         return min(tol.max_iter, max(fits, least)), min(tol.max_iter_in, max(fits // 8, 1))
 
