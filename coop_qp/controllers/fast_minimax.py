@@ -60,6 +60,7 @@ class FastMinimax:
     Args:
         team, trajectory, point, Kp, Kd, internal_body, internal_rows: as :class:`FastQP`.
         settings: the minimax formulation (covered: :func:`fast_minimax_refusal`).
+        friction_compensation: compensate the arms' dry friction (as :class:`FastQP`).
     """
 
     def __init__(
@@ -80,8 +81,8 @@ class FastMinimax:
             team, trajectory, twin, layout, (point, Kp, Kd), (internal_body, internal_rows),
             friction_compensation,
         )  # fmt: skip
-        n0, nJ = w.H.shape[0], layout.n_joints
-        e0, i0 = w.A.shape[0], w.C.shape[0]
+        n0, nJ = w.qp.H.shape[0], layout.n_joints
+        e0, i0 = w.qp.A.shape[0], w.qp.C.shape[0]
         n, self.n0, self.nJ, self.e0 = n0 + 1, n0, nJ, e0
         a = layout.a
         self.H = np.zeros((n, n))
@@ -105,12 +106,12 @@ class FastMinimax:
         self.lb.flags.writeable = False
         self.ub.flags.writeable = False
         # -t0 = -bias / taubar of every real joint, read from the weighted build's arrays.
-        dofs = w.arms.dofs_list
+        dofs = w.buffers.dofs_list
         self._joints = (
             np.repeat(np.arange(len(dofs)), dofs),
             np.concatenate([np.arange(k) for k in dofs]),
         )
-        self._inv_limit = 1.0 / w.taubar[self._joints]
+        self._inv_limit = 1.0 / w.arms.taubar[self._joints]
         self.eq_blocks = (*w.eq_blocks, Block("tracking", e0, e0 + 6, Priority.TRACKING))
         rest = tuple(Block(b.name, b.start + nJ, b.stop + nJ, b.priority) for b in w.in_blocks[1:])
         self.in_blocks = (Block("peak_upper", 0, nJ), Block("peak_lower", nJ, 2 * nJ), *rest)
@@ -136,20 +137,20 @@ class FastMinimax:
         if ref is None:
             return None
         n0, nJ, e0 = self.n0, self.nJ, self.e0
-        self.H[:n0, :n0] = w.H
-        self.g[:n0] = w.g
-        self.A[:e0, :n0] = w.A
-        self.b[:e0] = w.b
-        self.b[e0:] = w.a_star
-        torque = w.C[:nJ]
+        self.H[:n0, :n0] = w.qp.H
+        self.g[:n0] = w.qp.g
+        self.A[:e0, :n0] = w.qp.A
+        self.b[:e0] = w.qp.b
+        self.b[e0:] = w.qp.a_star
+        torque = w.qp.C[:nJ]
         self.C[:nJ, :n0] = torque
         self.C[nJ : 2 * nJ, :n0] = torque
-        self.C[2 * nJ :, :n0] = w.C[nJ:]
-        r0 = -(self._inv_limit * w.bias[self._joints])
+        self.C[2 * nJ :, :n0] = w.qp.C[nJ:]
+        r0 = -(self._inv_limit * w.qp.bias[self._joints])
         self.u[:nJ] = r0
         self.l[nJ : 2 * nJ] = r0
-        self.l[2 * nJ :] = w.l[nJ:]
-        self.u[2 * nJ :] = w.u[nJ:]
+        self.l[2 * nJ :] = w.qp.l[nJ:]
+        self.u[2 * nJ :] = w.qp.u[nJ:]
         self.ticks += 1
         return ref
 

@@ -156,7 +156,7 @@ def test_a_declining_fast_path_is_counted(monkeypatch, rng):
     path that never ran: they assert its tick count)."""
     fast, _ = _pair("two_panda_box")
     assert isinstance(fast.fast, FastMinimax)
-    monkeypatch.setattr(FastMinimax, "problem", lambda self, t, state, q_posture: None)
+    monkeypatch.setattr(FastMinimax, "problem", lambda self, t, state, q_posture, offset=None: None)
     states = _states(fast, rng, 3)
     fast.reset(states[0])
     for s in states:
