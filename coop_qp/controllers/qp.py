@@ -250,6 +250,10 @@ class QPController(Controller):
             lambda: make_direct_solver(stages, tolerances),
             lambda: make_direct_solver(hard, tolerances),
         )
+        # The full sequence of stages (qp/relaxation.py): the weighted QP's ProxQP stages on
+        # pads near their cones do not always solve the lowest stage alone where the full
+        # sequence does; qp_minimax (DAQP stages) tries the lowest first.
+        self.solver.lowest_first = False
         self.q_posture = [a.home for a in team.arms]
         # Grasp points in the object frame -> the internal-wrench projector, rotated each tick.
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
