@@ -7,7 +7,9 @@ must produce at the object operational point, ``sum F_oi = F_o`` (Khatib 1988, e
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -95,6 +97,116 @@ class Allocator(ABC):
     @abstractmethod
     def allocate(self, problem: AllocationProblem) -> Allocation:
         """Per-arm wrenches with ``sum = problem.F_o``."""
+
+    def compiled_split(self) -> CompiledSplit | None:
+        """The block that computes this allocator's split, or None (the default: the
+        controllers' compiled ticks then call :meth:`allocate` between their blocks).
+
+        An allocator that declares one must compute :meth:`allocate` with it (the closed-form
+        allocators' ``allocate`` runs it through :func:`run_split`), so both are one formula;
+        a subclass that overrides :meth:`allocate` without declaring its own split is run
+        as it is (:func:`declared_split`)."""
+        return None
+
+
+class SplitInput(NamedTuple):
+    """An :class:`AllocationProblem` as stacked arrays, what a compiled split reads (N arms,
+    m the most joints of any arm; world-aligned axes, at the operational point).
+
+    Attributes:
+        F_o: (6,) object wrench [N; N m].
+        load: (6,) the object's own wrench ``Lambda_l F* + mu_l + p_l``.
+        own: (N, 6) each arm's own effector wrench.
+        J: (N, 6, m) each arm's Jacobian of the operational point, zero-padded.
+        dofs: (N,) int64 joints per arm.
+        taubar: (N, m) torque limits [N m] (padding: 1).
+        base: (N, m) base torques [N m] (padding: 0).
+        points: (N, 3) grasp points [m].
+        point: (3,) the operational point [m].
+    """
+
+    F_o: np.ndarray
+    load: np.ndarray
+    own: np.ndarray
+    J: np.ndarray
+    dofs: np.ndarray
+    taubar: np.ndarray
+    base: np.ndarray
+    points: np.ndarray
+    point: np.ndarray
+
+    @classmethod
+    def of(cls, problem: AllocationProblem) -> SplitInput:
+        """The stacked arrays of ``problem``."""
+        N = problem.n_arms
+        dofs = np.array([J.shape[1] for J in problem.jacobians], dtype=np.int64)
+        m = int(dofs.max())
+        J = np.zeros((N, 6, m))
+        taubar = np.ones((N, m))
+        base = np.zeros((N, m))
+        for i, n in enumerate(dofs):
+            J[i, :, :n] = problem.jacobians[i]
+            taubar[i, :n] = problem.torque_limits[i]
+            if problem.base_torques:
+                base[i, :n] = problem.base_torques[i]
+        return cls(
+            F_o=np.asarray(problem.F_o, dtype=float),
+            load=np.asarray(problem.load_wrench, dtype=float),
+            own=np.array(problem.own_wrenches, dtype=float).reshape(N, 6),
+            J=J,
+            dofs=dofs,
+            taubar=taubar,
+            base=base,
+            points=np.ascontiguousarray(problem.grasp_points, dtype=float),
+            point=np.asarray(problem.point, dtype=float),
+        )
+
+
+SplitBlock = Callable[[SplitInput, np.ndarray, np.ndarray, np.ndarray], int]
+"""``split(problem, options, wrenches, alpha) -> status``: fills ``wrenches`` (N, 6) and, if
+the split has shares, ``alpha`` (N,); returns :data:`~coop_qp.kernels.linalg.OK` or why not
+(``EDGE_CASE``, ``SINGULAR``: then nothing is trusted and :meth:`Allocator.allocate` decides)."""
+
+
+class CompiledSplit(NamedTuple):
+    """What an allocator declares of its compiled split (:meth:`Allocator.compiled_split`).
+
+    Attributes:
+        split: the block (:data:`SplitBlock`), a function decorated with
+            :func:`coop_qp.kernels.jit`.
+        options: (k,) the allocator's options as numbers, read by the block.
+        shares: the block fills scalar shares ``alpha`` (reported as the allocation's).
+    """
+
+    split: SplitBlock
+    options: np.ndarray
+    shares: bool = False
+
+
+def declared_split(allocator: Allocator) -> tuple[CompiledSplit | None, str | None]:
+    """``(split, None)`` where ``allocator`` declares a compiled split that computes its
+    :meth:`~Allocator.allocate`, else ``(None, why)``: none declared, or a subclass
+    overrides ``allocate`` but inherits the split (the split would not be its formula)."""
+    cls = type(allocator)
+    home_allocate = next(k for k in cls.__mro__ if "allocate" in vars(k))
+    home_split = next(k for k in cls.__mro__ if "compiled_split" in vars(k))
+    if home_split is Allocator:
+        return None, f"allocator {allocator.name!r} ({cls.__name__}) declares no compiled split"
+    if home_allocate is not home_split and issubclass(home_allocate, home_split):
+        return None, (
+            f"allocator {allocator.name!r} ({cls.__name__}) overrides allocate but not "
+            f"compiled_split"
+        )
+    return allocator.compiled_split(), None
+
+
+def run_split(split: CompiledSplit, problem: AllocationProblem) -> tuple[int, Allocation]:
+    """``(status, allocation)`` of ``split`` on ``problem`` (the allocation is valid only for
+    status ``OK``): the readable :meth:`Allocator.allocate` of a closed-form allocator."""
+    N = problem.n_arms
+    wrenches, alpha = np.zeros((N, 6)), np.zeros(N)
+    status = int(split.split(SplitInput.of(problem), split.options, wrenches, alpha))
+    return status, Allocation(wrenches=wrenches, alpha=alpha if split.shares else None)
 
 
 def checked_allocation(allocation: object, n_arms: int, name: str) -> Allocation:

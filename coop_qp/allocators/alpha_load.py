@@ -15,14 +15,38 @@ dynamics itself and alpha shares the load:
 ``F_o``; same edge cases). The grasp wrench ``F_oi - own_i = alpha_i F_l`` is a share of the
 object's wrench only; it can still hold an internal part (shares of one wrench about O moved to
 different grasps are not the non-squeezing ones), measured in ``docs/allocators.md``.
+The split is the block :func:`alpha_load_split`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
-from coop_qp.allocators.alpha import alpha_from_ratios, effort_ratios
+from coop_qp.allocators.allocator import (
+    Allocation,
+    AllocationProblem,
+    Allocator,
+    CompiledSplit,
+    SplitInput,
+    run_split,
+)
+from coop_qp.allocators.alpha import alpha_from_ratios, effort_ratios, equal_effort_shares, ratios
+from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import EDGE_CASE, OK
+
+
+@jit
+def alpha_load_split(
+    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+) -> int:
+    """``F_oi = own_i + alpha_i F_l`` (:data:`~coop_qp.allocators.allocator.SplitBlock`);
+    ``EDGE_CASE`` where the equal-effort shares decline."""
+    r = ratios(problem.J, problem.dofs, problem.taubar, problem.load)
+    if not equal_effort_shares(r, alpha):
+        return EDGE_CASE
+    for i in range(alpha.shape[0]):
+        wrenches[i] = problem.own[i] + alpha[i] * problem.load
+    return OK
 
 
 class AlphaLoadAllocator(Allocator):
@@ -30,7 +54,13 @@ class AlphaLoadAllocator(Allocator):
 
     name = "alpha_load"
 
+    def compiled_split(self) -> CompiledSplit:
+        return CompiledSplit(alpha_load_split, np.zeros(0), shares=True)
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
+        status, allocation = run_split(self.compiled_split(), problem)
+        if status == OK:
+            return allocation
         load = np.asarray(problem.load_wrench, dtype=float)
         alpha = alpha_from_ratios(effort_ratios(problem, load))
         wrenches = np.array(problem.own_wrenches, dtype=float) + alpha[:, None] * load[None, :]

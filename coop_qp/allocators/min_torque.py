@@ -22,16 +22,59 @@ This is the adaptive paper's minimum-norm split (section 4, eqs. 4.14-4.20, corr
 :func:`coop_qp.models.grasp.min_norm_split`) generalized to N arms, mapped to joint torques
 and weighted by the limits: for two arms whose grasp Jacobians are orthogonal (``|J^T u| =
 |u|``: the paper's coordinates, where the wrench at the grasp is the joint-space
-command), equal limits and ``b_i = 0`` the two coincide (tested).
+command), equal limits and ``b_i = 0`` the two coincide (tested). The split is the block
+:func:`min_torque_split`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
-from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
+from coop_qp.allocators.allocator import (
+    Allocation,
+    AllocationProblem,
+    Allocator,
+    CompiledSplit,
+    SplitInput,
+    run_split,
+)
 from coop_qp.exceptions import SingularConfigurationError
+from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import OK, SINGULAR, cho_solve, chol, mm, mv
+
+
+@jit
+def min_torque_split(
+    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+) -> int:
+    """``F_oi = M_i^-1 (lambda - c_i)`` (module docstring; :data:`~coop_qp.allocators.
+    allocator.SplitBlock`); ``SINGULAR`` if an ``M_i`` or ``sum_i M_i^-1`` is singular."""
+    N = problem.J.shape[0]
+    L = np.zeros((6, 6))
+    compliance = np.zeros((N, 6, 7))  # per arm [M_i^-1 | M_i^-1 c_i]
+    for i in range(N):
+        n = problem.dofs[i]
+        WJt = np.empty((n, 6))  # W_i J_i^T
+        for a in range(n):
+            WJt[a] = problem.J[i, :, a] / problem.taubar[i, a]
+        rhs = np.zeros((6, 7))
+        rhs[:, 0:6] = np.eye(6)
+        rhs[:, 6] = mv(WJt.T, problem.base[i, :n] / problem.taubar[i, :n])  # c_i
+        if not chol(mm(WJt.T, WJt), 6, L):
+            return SINGULAR
+        cho_solve(L, 6, rhs)
+        compliance[i] = rhs
+    total = np.zeros((6, 7))
+    for i in range(N):
+        total += compliance[i]
+    if not chol(total[:, 0:6].copy(), 6, L):
+        return SINGULAR
+    lam = np.zeros((6, 1))
+    lam[:, 0] = problem.F_o + total[:, 6]
+    cho_solve(L, 6, lam)
+    for i in range(N):
+        wrenches[i] = mv(compliance[i, :, 0:6], lam[:, 0]) - compliance[i, :, 6]
+    return OK
 
 
 class MinTorqueAllocator(Allocator):
@@ -39,30 +82,19 @@ class MinTorqueAllocator(Allocator):
 
     name = "min_torque"
 
+    def compiled_split(self) -> CompiledSplit:
+        return CompiledSplit(min_torque_split, np.zeros(0))
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
-        bases = problem.base_torques or tuple(np.zeros(J.shape[1]) for J in problem.jacobians)
-        rhs = np.empty((6, 7))
-        rhs[:, :6] = np.eye(6)
-        compliances = []  # per arm [M_i^-1 | M_i^-1 c_i]
-        for i, (J, limit, base) in enumerate(
-            zip(problem.jacobians, problem.torque_limits, bases, strict=True)
-        ):
+        status, allocation = run_split(self.compiled_split(), problem)
+        if status == OK:
+            return allocation
+        arm, WJt = "all arms", np.zeros((1, 6))
+        for i, (J, limit) in enumerate(zip(problem.jacobians, problem.torque_limits, strict=True)):
             WJt = J.T / np.asarray(limit, dtype=float)[:, None]  # W_i J_i^T, (n_i, 6)
-            rhs[:, 6] = WJt.T @ (base / limit)  # c_i = J_i W_i^2 b_i
-            try:
-                factor = scipy.linalg.cho_factor(WJt.T @ WJt, check_finite=False)
-            except np.linalg.LinAlgError:
-                raise SingularConfigurationError(
-                    "the limit-weighted Jacobian product J W^2 J^T",
-                    float(np.linalg.cond(WJt)) ** 2,
-                    f"arm {i}",
-                ) from None
-            compliances.append(scipy.linalg.cho_solve(factor, rhs, check_finite=False))
-        total: np.ndarray = sum(compliances, np.zeros_like(compliances[0]))
-        lam = scipy.linalg.cho_solve(
-            scipy.linalg.cho_factor(total[:, :6], check_finite=False),
-            problem.F_o + total[:, 6],
-            check_finite=False,
+            if np.linalg.matrix_rank(WJt) < 6:
+                arm = f"arm {i}"
+                break
+        raise SingularConfigurationError(
+            "the limit-weighted Jacobian product J W^2 J^T", float(np.linalg.cond(WJt)) ** 2, arm
         )
-        wrenches = np.array([C[:, :6] @ lam - C[:, 6] for C in compliances])
-        return Allocation(wrenches=wrenches)

@@ -19,22 +19,95 @@ units is ``L = 1 m`` (the default); in millimetres (``L = 1 mm``) moments cost 1
 and the split changes (tested). The non-squeezing split is free of that choice, which is why
 the package uses it to define the internal wrench; this allocator is the textbook baseline.
 The ``W W^T`` system (6 x 6, positive definite for any grasp points) is solved by Cholesky.
+The split is the block :func:`pinv_split`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
-from coop_qp.allocators.allocator import Allocation, AllocationProblem, Allocator
-from coop_qp.models.grasp import grasp_matrix
-from coop_qp.spatial import wrench_shift
+from coop_qp.allocators.allocator import (
+    Allocation,
+    AllocationProblem,
+    Allocator,
+    CompiledSplit,
+    SplitInput,
+    run_split,
+)
+from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import OK, SINGULAR, cho_solve, chol, cross, mm, mv
+
+
+@jit
+def pinv_shares(
+    load_wrench: np.ndarray, grasp_points: np.ndarray, length_unit: float
+) -> tuple[bool, np.ndarray]:
+    """``(ok, F_c)``: ``F_c = W^+ F_l`` (N, 6) in the unit of length ``length_unit`` [m], per
+    grasp the wrench [N; N m] about its grasp point (``load_wrench`` (6,) about the grasp
+    centroid, ``grasp_points`` (N, 3) [m], world axes); ``ok`` False if ``W W^T`` is
+    singular."""
+    N = grasp_points.shape[0]
+    c = np.zeros(3)
+    for i in range(N):
+        c += grasp_points[i]
+    c /= N
+    F_l = load_wrench.copy()
+    F_l[3:6] /= length_unit  # in the unit L: positions r / L, moments n / L; W keeps its form
+    W = np.zeros((6, 6 * N))
+    for i in range(N):
+        rho = grasp_points[i] / length_unit - c / length_unit
+        for a in range(6):
+            W[a, 6 * i + a] = 1.0
+        W[3, 6 * i + 1], W[3, 6 * i + 2] = -rho[2], rho[1]
+        W[4, 6 * i + 0], W[4, 6 * i + 2] = rho[2], -rho[0]
+        W[5, 6 * i + 0], W[5, 6 * i + 1] = -rho[1], rho[0]
+    L = np.zeros((6, 6))
+    F_c = np.zeros((N, 6))
+    if not chol(mm(W, W.T), 6, L):
+        return False, F_c
+    y = np.zeros((6, 1))
+    y[:, 0] = F_l
+    cho_solve(L, 6, y)
+    flat = mv(W.T, y[:, 0])
+    for i in range(N):
+        F_c[i, 0:3] = flat[6 * i : 6 * i + 3]
+        F_c[i, 3:6] = flat[6 * i + 3 : 6 * i + 6] * length_unit
+    return True, F_c
+
+
+@jit
+def pinv_split(
+    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+) -> int:
+    """``F_oi = own_i + W(p_i - O) (W^+ F_l)_i`` with ``options = [length_unit]`` [m]
+    (:data:`~coop_qp.allocators.allocator.SplitBlock`)."""
+    pts, O = problem.points, problem.point
+    N = pts.shape[0]
+    c = np.zeros(3)
+    for i in range(N):
+        c += pts[i]
+    c /= N
+    F_l = problem.load.copy()  # about O -> about the centroid (moment arm O - centroid)
+    F_l[3:6] += cross(O - c, problem.load[0:3])
+    ok, F_c = pinv_shares(F_l, pts, options[0])
+    if not ok:
+        return SINGULAR
+    for i in range(N):
+        f = F_c[i, 0:3]
+        wrenches[i, 0:3] = problem.own[i, 0:3] + f
+        wrenches[i, 3:6] = problem.own[i, 3:6] + F_c[i, 3:6] + cross(pts[i] - O, f)
+    return OK
+
+
+def _check_length_unit(length_unit: float) -> None:
+    if not np.isfinite(length_unit) or length_unit <= 0:
+        raise ValueError(f"length_unit must be a positive length [m], got {length_unit!r}.")
 
 
 def pinv_grasp_wrenches(
     load_wrench: np.ndarray, grasp_points: np.ndarray, length_unit: float = 1.0
 ) -> np.ndarray:
-    """``F_c = W^+ F_l`` (N, 6) in the unit of length ``length_unit`` [m].
+    """``F_c = W^+ F_l`` (N, 6) in the unit of length ``length_unit`` [m] (:func:`pinv_shares`).
 
     Args:
         load_wrench: (6,) the wrench on the object [N; N m] about the grasp centroid.
@@ -44,16 +117,14 @@ def pinv_grasp_wrenches(
     Returns:
         Per grasp, the wrench [N; N m] about its grasp point, world axes.
     """
-    if not np.isfinite(length_unit) or length_unit <= 0:
-        raise ValueError(f"length_unit must be a positive length [m], got {length_unit!r}.")
-    pts = np.asarray(grasp_points, dtype=float)
-    # In the unit L: positions r / L, moments n / L; W keeps its form.
-    W = grasp_matrix(pts / length_unit, pts.mean(axis=0) / length_unit)
-    F_l = np.asarray(load_wrench, dtype=float).copy()
-    F_l[3:] /= length_unit
-    y = scipy.linalg.cho_solve(scipy.linalg.cho_factor(W @ W.T, check_finite=False), F_l)
-    F_c = (W.T @ y).reshape(-1, 6)
-    F_c[:, 3:] *= length_unit
+    _check_length_unit(length_unit)
+    ok, F_c = pinv_shares(
+        np.asarray(load_wrench, dtype=float),
+        np.ascontiguousarray(grasp_points, dtype=float),
+        float(length_unit),
+    )
+    if not ok:
+        raise ValueError(f"W W^T is singular for the grasp points {grasp_points!r}.")
     return F_c
 
 
@@ -68,17 +139,14 @@ class PinvAllocator(Allocator):
     name = "pinv"
 
     def __init__(self, length_unit: float = 1.0) -> None:
-        if not np.isfinite(length_unit) or length_unit <= 0:
-            raise ValueError(f"length_unit must be a positive length [m], got {length_unit!r}.")
+        _check_length_unit(length_unit)
         self.length_unit = float(length_unit)
 
+    def compiled_split(self) -> CompiledSplit:
+        return CompiledSplit(pinv_split, np.array([self.length_unit]))
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
-        pts = np.asarray(problem.grasp_points, dtype=float)
-        centroid = pts.mean(axis=0)
-        # F_l about O -> about the centroid (moment arm O - centroid).
-        F_l = wrench_shift(problem.point - centroid) @ problem.load_wrench
-        shares = pinv_grasp_wrenches(F_l, pts, self.length_unit)
-        out = np.empty((problem.n_arms, 6))
-        for i, own in enumerate(problem.own_wrenches):
-            out[i] = own + wrench_shift(pts[i] - problem.point) @ shares[i]
-        return Allocation(wrenches=out)
+        status, allocation = run_split(self.compiled_split(), problem)
+        if status != OK:
+            raise ValueError(f"W W^T is singular for the grasp points {problem.grasp_points!r}.")
+        return allocation

@@ -11,6 +11,7 @@ terms from here; the kernels take the stacked arrays (``coop_qp/kernels``).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -19,6 +20,24 @@ import pinocchio as pin
 from coop_qp.arms.robot import Robot
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class ArmArrays(NamedTuple):
+    """The stacked arm terms as one record for the compiled blocks (:class:`ArmBuffers`'s
+    arrays, shared, not copied; shapes there)."""
+
+    dofs: np.ndarray
+    M: np.ndarray
+    nle: np.ndarray
+    g: np.ndarray
+    J: np.ndarray
+    Jdot: np.ndarray
+    twist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    posture: np.ndarray
 
 
 class ArmBuffers:
@@ -36,6 +55,7 @@ class ArmBuffers:
             twist: (N, 6) hand twists [m/s; rad/s].
         R, t: (N, 3, 3), (N, 3) hand placements [m].
         q, qd, posture: (N, m) joint positions, velocities, posture targets.
+        arrays: all of them as one :class:`ArmArrays` record.
     """
 
     def __init__(self, arms: Sequence[Robot], every_twist: bool = True) -> None:
@@ -54,6 +74,20 @@ class ArmBuffers:
         self.q = np.zeros((N, m))
         self.qd = np.zeros((N, m))
         self.posture = np.zeros((N, m))
+        self.arrays = ArmArrays(
+            self.dofs,
+            self.M,
+            self.nle,
+            self.g,
+            self.J,
+            self.Jdot,
+            self.twist,
+            self.R,
+            self.t,
+            self.q,
+            self.qd,
+            self.posture,
+        )
         self._arms = [
             (a.nv, a.model, a.data, a.ee_frame, a._fill_lower, a.data.M, a.data.nle, a.data.g,
              a.data.oMf[a.ee_frame], self.M[i, : a.nv, : a.nv], self.nle[i, : a.nv],

@@ -17,9 +17,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from coop_qp.arms.friction import passive_torques
 from coop_qp.kernels import jit
-from coop_qp.kernels.augmented import NOT_FINITE, OK, SINGULAR, add_passive
-from coop_qp.kernels.linalg import cho_solve, chol, cross, mm, mv, spd_inverse
+from coop_qp.kernels.linalg import (
+    NOT_FINITE,
+    OK,
+    SINGULAR,
+    cho_solve,
+    chol,
+    cross,
+    mm,
+    mv,
+    spd_inverse,
+)
 
 EDGE_CASE = 2
 MIN_NORM, TORQUE_WEIGHTED = 0, 1
@@ -148,7 +158,7 @@ def adaptive_tick(
     (12,) the measured internal wrench (NaN when not measured) and ``integral_out`` (12,) the
     updated force integral; return a status (module docstring).
 
-    Arm arrays as in :func:`coop_qp.kernels.augmented.augmented_tick` at the hand frames,
+    Arm arrays as in :class:`coop_qp.controllers.arm_buffers.ArmArrays` at the hand frames,
     plus ``arm_C`` (2, m, m) Pinocchio's Coriolis matrix and ``arm_dJ`` (2, 6, m) the hand
     Jacobian's time derivative (world-aligned). ``R_obj, t_obj``: object pose from hand 1;
     ``Rd, td, twd, accd`` the object reference, ``grasp_1`` hand 1 in the object frame
@@ -385,9 +395,9 @@ def adaptive_tick(
                 for k in range(6):
                     s += arm_J[i, k, a] * z[k]
                 tau[i, a] += tau0[a] - s
-        if not add_passive(
-            arm_J[i], n, arm_qd[i], damping[i], friction[i], nu_r_i, friction_on,
-            friction_velocity, Lc, tau[i],
+        if not passive_torques(
+            arm_J[i, :, :n], arm_qd[i, :n], damping[i, :n], friction[i, :n], nu_r_i,
+            friction_on, tau[i, :n],
         ):  # fmt: skip
             return SINGULAR
     peak = 0.0

@@ -1,13 +1,13 @@
-"""The runner's per-step measurements, compiled: weld wrenches, grasp points, their
-non-squeezing split and the divergence checks, in one pass over MuJoCo's arrays.
+"""The runner's per-step measurements, compiled: weld wrenches, grasp points and the
+divergence checks, in one pass over MuJoCo's arrays.
 
 The same equations as :meth:`coop_qp.simulation.mujoco_scene.Scene.grasp_wrenches`
 (``J_efc^T f_efc`` of each weld's rows on the object's free joint, torque rotated to world
-axes and moved to the grasp point), :meth:`~coop_qp.simulation.mujoco_scene.Scene.grasp_points`,
-:func:`coop_qp.models.grasp.split_wrenches` (equal virtual masses, ``kappa`` the mean squared
-distance from the centroid, reference point the centroid) and the runner's checks; the
-tests compare every output with those to 1e-12. Dense constraint Jacobians only (the scene
-builder sets ``mjJAC_DENSE``).
+axes and moved to the grasp point), :meth:`~coop_qp.simulation.mujoco_scene.Scene.grasp_points`
+and the runner's checks; the tests compare every output with those to 1e-12. The internal
+part of these wrenches is split by :func:`coop_qp.models.grasp.internal_wrenches`, the one
+split of the package. Dense constraint Jacobians only (the scene builder sets
+``mjJAC_DENSE``).
 """
 
 from __future__ import annotations
@@ -39,11 +39,10 @@ def step_readout(
     arm_dofs: np.ndarray,
     wrenches: np.ndarray,
     points: np.ndarray,
-    internal: np.ndarray,
 ) -> tuple[bool, bool, float, float]:
-    """Fill ``wrenches`` (N, 6) (moments about the grasp points), ``points`` (N, 3) and
-    ``internal`` (N, 6); return (wrenches finite, state finite, largest arm joint speed
-    [rad/s], largest weld residual [m or rad]).
+    """Fill ``wrenches`` (N, 6) (moments about the grasp points) and ``points`` (N, 3);
+    return (wrenches finite, state finite, largest arm joint speed [rad/s], largest weld
+    residual [m or rad]).
 
     ``weld_slot`` (neq,): the grasp index of each equality constraint, -1 for the others.
     ``hand_body`` (N,), ``hand_offset`` (N, 3): each hand frame's MuJoCo body and its
@@ -105,42 +104,6 @@ def step_readout(
         for j in range(6):
             if not np.isfinite(wrenches[k, j]):
                 finite_w = False
-
-    # Non-squeezing split at the centroid (split_wrenches), equal virtual masses 1/N.
-    c = np.zeros(3)
-    for k in range(N):
-        c += points[k]
-    c /= N
-    rel = points - c
-    kappa = 0.0
-    for k in range(N):
-        kappa += rel[k, 0] ** 2 + rel[k, 1] ** 2 + rel[k, 2] ** 2
-    kappa = max(kappa / N, 1e-12)
-    # J* = sum_i (kappa/N) I - (1/N) [r_i x]^2 = 2 kappa I - (1/N) sum r_i r_i^T ... written
-    # as the reference sums it: J_i - m_i S_i S_i per grasp.
-    Js = np.zeros((3, 3))
-    F_o = np.zeros(6)
-    for k in range(N):
-        r0, r1, r2 = rel[k, 0], rel[k, 1], rel[k, 2]
-        S = np.array([[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]])
-        Js += (1.0 / N) * kappa * np.eye(3) - (1.0 / N) * (S @ S)
-        f0, f1, f2 = wrenches[k, 0], wrenches[k, 1], wrenches[k, 2]
-        F_o[0] += f0
-        F_o[1] += f1
-        F_o[2] += f2
-        F_o[3] += wrenches[k, 3] + r1 * f2 - r2 * f1
-        F_o[4] += wrenches[k, 4] + r2 * f0 - r0 * f2
-        F_o[5] += wrenches[k, 5] + r0 * f1 - r1 * f0
-    Js_inv = np.linalg.inv(Js)
-    n_c = Js_inv @ F_o[3:6]
-    for k in range(N):
-        r0, r1, r2 = rel[k, 0], rel[k, 1], rel[k, 2]
-        # -m_i [r_i x] J*^-1 n_o, and J_i J*^-1 n_o with J_i = (kappa/N) I.
-        internal[k, 0] = wrenches[k, 0] - (F_o[0] / N - (r1 * n_c[2] - r2 * n_c[1]) / N)
-        internal[k, 1] = wrenches[k, 1] - (F_o[1] / N - (r2 * n_c[0] - r0 * n_c[2]) / N)
-        internal[k, 2] = wrenches[k, 2] - (F_o[2] / N - (r0 * n_c[1] - r1 * n_c[0]) / N)
-        for i in range(3):
-            internal[k, 3 + i] = wrenches[k, 3 + i] - kappa / N * n_c[i]
 
     finite_s = True
     for i in range(qpos.shape[0]):

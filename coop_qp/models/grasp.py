@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import cross, mm, mv
 from coop_qp.spatial import skew, wrench_shift
 
 INTERNAL_MARGIN = 0.01
@@ -102,15 +104,65 @@ def non_squeezing_inverse(
     return G @ to_centroid
 
 
+@jit
+def non_squeezing_shares(
+    grasp_points: np.ndarray, reference: np.ndarray, wrench: np.ndarray
+) -> np.ndarray:
+    """``W^+ F`` (N, 6) with equal virtual masses (:func:`non_squeezing_inverse`'s default):
+    the manipulating wrench of each grasp [N; N m], about its grasp point, that produces the
+    object wrench ``wrench`` (6,) given about ``reference`` (3,) [m] (world axes, points
+    (N, 3) [m]). The block that the ``non_squeezing`` allocator and the internal-wrench split
+    of the reported metrics both run."""
+    N = grasp_points.shape[0]
+    c = np.zeros(3)
+    for k in range(N):
+        c += grasp_points[k]
+    c /= N
+    rel = grasp_points - c
+    kappa = 0.0
+    for k in range(N):
+        kappa += rel[k, 0] ** 2 + rel[k, 1] ** 2 + rel[k, 2] ** 2
+    kappa = max(kappa / N, 1e-12)
+    # J* = sum_i J_i - m_i [r_i x]^2 with m_i = 1/N, J_i = m_i kappa I.
+    J_star = np.zeros((3, 3))
+    for k in range(N):
+        S = np.zeros((3, 3))
+        S[0, 1], S[0, 2], S[1, 2] = -rel[k, 2], rel[k, 1], -rel[k, 0]
+        S[1, 0], S[2, 0], S[2, 1] = rel[k, 2], -rel[k, 1], rel[k, 0]
+        J_star += (1.0 / N) * kappa * np.eye(3) - (1.0 / N) * mm(S, S)
+    f = wrench[0:3]
+    # The wrench moved from the reference to the centroid, then its moment spread.
+    n_c = mv(np.linalg.inv(J_star), wrench[3:6] + cross(reference - c, f))
+    out = np.empty((N, 6))
+    for k in range(N):
+        out[k, 0:3] = f / N - cross(rel[k], n_c) / N
+        out[k, 3:6] = kappa / N * n_c
+    return out
+
+
+@jit
+def internal_wrenches(grasp_wrenches: np.ndarray, grasp_points: np.ndarray) -> np.ndarray:
+    """The internal part (N, 6) [N; N m] of grasp wrenches (N, 6) (about each grasp point
+    (N, 3) [m], world axes): ``F - W^+ W F`` with the non-squeezing inverse at the centroid.
+    The one internal-wrench split: :func:`split_wrenches` and the runner's read-out run it."""
+    N = grasp_points.shape[0]
+    c = np.zeros(3)
+    for k in range(N):
+        c += grasp_points[k]
+    c /= N
+    total = np.zeros(6)  # W F about the centroid
+    for k in range(N):
+        total[0:3] += grasp_wrenches[k, 0:3]
+        total[3:6] += grasp_wrenches[k, 3:6] + cross(grasp_points[k] - c, grasp_wrenches[k, 0:3])
+    return grasp_wrenches - non_squeezing_shares(grasp_points, c, total)
+
+
 def split_wrenches(grasp_wrenches: npt.ArrayLike, grasp_points: npt.ArrayLike) -> WrenchSplit:
-    """Split grasp wrenches (N, 6) (about each grasp point) with the non-squeezing inverse."""
-    F = np.asarray(grasp_wrenches, dtype=float)
-    pts = np.asarray(grasp_points, dtype=float)
-    ref = pts.mean(axis=0)
-    W = grasp_matrix(pts, ref)
-    manip = non_squeezing_inverse(pts, ref) @ (W @ F.reshape(-1))
-    manip = manip.reshape(F.shape)
-    return WrenchSplit(manipulating=manip, internal=F - manip)
+    """Split grasp wrenches (N, 6) (about each grasp point) with the non-squeezing inverse
+    (:func:`internal_wrenches`)."""
+    F = np.ascontiguousarray(grasp_wrenches, dtype=float)
+    internal = internal_wrenches(F, np.ascontiguousarray(grasp_points, dtype=float))
+    return WrenchSplit(manipulating=F - internal, internal=internal)
 
 
 def internal_magnitudes(internal: np.ndarray) -> tuple[float, float]:

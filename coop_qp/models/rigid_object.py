@@ -3,6 +3,8 @@
 Its dynamics at an operational point O (Khatib 1988, eqs. 17-20, in velocity form with
 world-aligned axes, see NOTES.md): ``Lambda_l a + mu_l + p_l = F`` where ``a`` is the classical
 acceleration ``[a_O; omega_dot]`` of O and ``F`` the total wrench applied to the object at O.
+The formula is written once, as the block :func:`object_dynamics`; :func:`object_terms` is its
+readable API and the controllers' compiled ticks call the same block.
 """
 
 from __future__ import annotations
@@ -13,9 +15,11 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from coop_qp.spatial import cross, skew
+from coop_qp.kernels import jit
+from coop_qp.kernels.linalg import cross, mm, mv, skew
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2], world frame; MuJoCo and Pinocchio default
+GRAVITY.setflags(write=False)
 
 
 def box_inertia(mass: float, size: npt.ArrayLike) -> np.ndarray:
@@ -115,13 +119,46 @@ class OperationalTerms:
     p: np.ndarray
 
 
+@jit
+def object_dynamics(
+    mass: float,
+    com: np.ndarray,
+    inertia: np.ndarray,
+    R: np.ndarray,
+    omega: np.ndarray,
+    point: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Lambda_l, mu_l, p_l)`` (6, 6), (6,), (6,) of the object at ``point`` (object frame
+    [m]): ``mass`` [kg], ``com`` (3,) [m] and ``inertia`` (3, 3) [kg m^2] about the centre of
+    mass in the object frame, ``R`` (3, 3) the object's rotation, ``omega`` (3,) its angular
+    velocity [rad/s] (world axes); gravity :data:`GRAVITY`."""
+    I_w = mm(mm(R, inertia), R.T)
+    c = mv(R, com - point)  # from the operational point to the centre of mass, world
+    C = skew(c)
+    Lambda = np.empty((6, 6))
+    Lambda[0:3, 0:3] = mass * np.eye(3)
+    Lambda[0:3, 3:6] = -mass * C
+    Lambda[3:6, 0:3] = mass * C
+    Lambda[3:6, 3:6] = I_w - mass * mm(C, C)
+    centripetal = mass * cross(omega, cross(omega, c))
+    mu = np.empty(6)
+    mu[0:3] = centripetal
+    mu[3:6] = cross(omega, mv(I_w, omega)) + cross(c, centripetal)
+    weight = mass * GRAVITY
+    p = np.empty(6)
+    p[0:3] = -weight
+    p[3:6] = -cross(c, weight)
+    return Lambda, mu, p
+
+
 def object_terms(
     inertial: InertialParameters,
     pose: pin.SE3,
     omega: npt.ArrayLike,
     point: npt.ArrayLike | None = None,
 ) -> OperationalTerms:
-    """Operational dynamics of the object at a point (default: its centre of mass).
+    """Operational dynamics of the object at a point (default: its centre of mass), by
+    :func:`object_dynamics`.
 
     Args:
         inertial: the object's (or the believed) inertial parameters.
@@ -132,20 +169,13 @@ def object_terms(
     Returns:
         Terms with ``a = [a_O; omega_dot]`` the classical acceleration of the point.
     """
-    R = pose.rotation
-    m = inertial.mass
-    I_w = R @ inertial.inertia @ R.T
-    w = np.asarray(omega, dtype=float)
     point = inertial.com if point is None else np.asarray(point, dtype=float)
-    c = R @ (inertial.com - point)  # from the operational point to the centre of mass, world
-    C = skew(c)
-    Lambda = np.empty((6, 6))
-    Lambda[:3, :3] = m * np.eye(3)
-    Lambda[:3, 3:] = -m * C
-    Lambda[3:, :3] = m * C
-    Lambda[3:, 3:] = I_w - m * C @ C
-    centripetal = m * cross(w, cross(w, c))
-    mu = np.concatenate([centripetal, cross(w, I_w @ w) + cross(c, centripetal)])
-    weight = m * GRAVITY
-    p = np.concatenate([-weight, -cross(c, weight)])
+    Lambda, mu, p = object_dynamics(
+        float(inertial.mass),
+        inertial.com,
+        inertial.inertia,
+        np.ascontiguousarray(pose.rotation),
+        np.asarray(omega, dtype=float),
+        point,
+    )
     return OperationalTerms(Lambda=Lambda, mu=mu, p=p)

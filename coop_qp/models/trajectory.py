@@ -14,9 +14,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from coop_qp.kernels import JIT
+from coop_qp.kernels import JIT, jit
+from coop_qp.kernels.linalg import cross, mv
 from coop_qp.kernels.sines import MAX_SINES, min_jerk, sines_coords
-from coop_qp.spatial import cross
 
 _STEP = 1e-6  # [s] of the central difference that gives SumOfSines' omega_dot
 _TWO, _THREE = 2.0, 3.0  # the profile's exponents, passed at run time (kernels/sines.py)
@@ -155,8 +155,9 @@ class SumOfSines(Trajectory):
         w, aw, aww = self._products()
         if JIT and w.shape[1] <= MAX_SINES:
             out = np.empty((3, times.shape[0], 6))
-            sines_coords(self.amplitudes, w, aw, aww, self.ramp, times, out[0], out[1], out[2],
-                         _TWO, _THREE)  # fmt: skip
+            sines_coords(
+                self.amplitudes, w, aw, aww, self.ramp, times, out[0], out[1], out[2], _TWO, _THREE
+            )
             return out[0], out[1], out[2]
         wt = w[None] * times[:, None, None]
         sin, cos = np.sin(wt), np.cos(wt)
@@ -184,13 +185,35 @@ class SumOfSines(Trajectory):
         )
 
 
+@jit
+def point_motion(
+    R: np.ndarray, t: np.ndarray, twist: np.ndarray, acceleration: np.ndarray, point: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position (3,) [m], twist (6,) and classical acceleration (6,) of the point ``point``
+    (frame coordinates [m]) of a rigid frame at ``(R, t)`` with twist ``[v; omega]`` and
+    classical acceleration ``[a; omega_dot]`` of its origin (world axes)."""
+    rc = mv(R, point)
+    w = twist[3:6]
+    dw = acceleration[3:6]
+    p = t + rc
+    v = np.empty(6)
+    v[0:3] = twist[0:3] + cross(w, rc)
+    v[3:6] = w
+    a = np.empty(6)
+    a[0:3] = acceleration[0:3] + cross(dw, rc) + cross(w, cross(w, rc))
+    a[3:6] = dw
+    return p, v, a
+
+
 def operational_reference(
     ref: Reference, point: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Desired position, twist and acceleration of an object-frame point from the frame's."""
-    rc = ref.pose.rotation @ point
-    w, dw = ref.twist[3:], ref.acceleration[3:]
-    p = ref.pose.translation + rc
-    v = np.concatenate([ref.twist[:3] + cross(w, rc), w])
-    a = np.concatenate([ref.acceleration[:3] + cross(dw, rc) + cross(w, cross(w, rc)), dw])
-    return p, v, a
+    """Desired position, twist and acceleration of an object-frame point from the frame's
+    (:func:`point_motion`)."""
+    return point_motion(
+        np.ascontiguousarray(ref.pose.rotation),
+        ref.pose.translation,
+        np.asarray(ref.twist, dtype=float),
+        np.asarray(ref.acceleration, dtype=float),
+        np.asarray(point, dtype=float),
+    )

@@ -16,6 +16,7 @@ import numpy as np
 
 from coop_qp.kernels import JIT
 from coop_qp.kernels.readout import step_readout
+from coop_qp.models.grasp import internal_wrenches
 from coop_qp.simulation.mujoco_scene import Scene
 
 
@@ -76,13 +77,14 @@ class StepReadout:
         """The measurements of the last ``mj_step``/``mj_forward``."""
         d, m = self.scene.data, self.scene.model
         N = self.hand_body.size
-        wrenches, points, internal = np.empty((N, 6)), np.empty((N, 3)), np.empty((N, 6))
+        wrenches, points = np.empty((N, 6)), np.empty((N, 3))
         fw, fs, speed, violation = step_readout(
             d.nefc, d.efc_type, d.efc_id, d.efc_J, d.efc_force, d.efc_pos, m.nv,
             self.equality, self.weld_slot, self.obj_dof, self.obj_qpos, d.qpos, d.qvel,
             d.xpos, d.xmat, self.hand_body, self.hand_offset, self.arm_dofs,
-            wrenches, points, internal,
+            wrenches, points,
         )  # fmt: skip
+        internal = internal_wrenches(wrenches, points)
         return StepMeasurements(
             wrenches, points, internal, bool(fw), bool(fs), float(speed), float(violation)
         )
