@@ -22,6 +22,19 @@ PLUGIN = '''
 import numpy as np
 
 from coop_qp.allocators import Allocation, AllocationProblem, Allocator
+from coop_qp.allocators.allocator import CompiledSplit, run_split
+from coop_qp.kernels import jit
+
+
+@jit
+def leader_split(problem, options, wrenches, alpha):
+    """The first arm produces F_o, the others only their own effector dynamics."""
+    wrenches[:] = problem.own
+    rest = problem.F_o.copy()
+    for i in range(wrenches.shape[0]):
+        rest -= problem.own[i]
+    wrenches[0] += rest
+    return 0
 
 
 class LeaderAllocator(Allocator):
@@ -29,10 +42,11 @@ class LeaderAllocator(Allocator):
 
     name = "leader"
 
+    def compiled_split(self) -> CompiledSplit:
+        return CompiledSplit(leader_split, np.zeros(0))
+
     def allocate(self, problem: AllocationProblem) -> Allocation:
-        wrenches = np.array(problem.own_wrenches, dtype=float)
-        wrenches[0] += problem.F_o - wrenches.sum(axis=0)
-        return Allocation(wrenches=wrenches)
+        return run_split(self.compiled_split(), problem)[1]
 
 
 class RaisingAllocator(Allocator):
@@ -87,6 +101,50 @@ def _cli(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=300,
     )
+
+
+FAST_PLUGIN = """
+import dataclasses, json
+import numpy as np
+from coop_qp.controllers.augmented_object import FastAugmented
+from coop_qp.kernels import JIT
+from coop_qp.models.team import TeamState
+from coop_qp.scenario.assembly import assemble
+from coop_qp.scenario.task_file import load_scenario
+
+sc = load_scenario("two_panda_box")
+sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, allocator="leader"))
+ctrl = assemble(sc).controller
+path, refusal = ctrl.fast_path, ctrl.fast_path_refusal
+if not JIT:  # the same blocks, interpreted
+    ctrl.fast = FastAugmented(ctrl)
+rng = np.random.default_rng(0)
+arms = ctrl.team.arms
+state = TeamState(tuple(a.home + rng.normal(0, 0.1, a.nv) for a in arms),
+                  tuple(rng.normal(0, 0.3, a.nv) for a in arms))
+fast = ctrl.compute(0.3, state)
+block, ctrl.fast = ctrl.fast.split.split.__name__, None
+ref = ctrl.compute(0.3, state)
+print(json.dumps({"jit": JIT, "path": path, "refusal": refusal, "block": block,
+                  "fallbacks": ctrl.reference_ticks,
+                  "diff": max(float(np.max(np.abs(a - b))) for a, b in zip(fast.torques, ref.torques)),
+                  "scale": max(float(np.max(np.abs(b))) for b in ref.torques)}))
+"""
+
+
+def test_a_plugin_allocator_that_declares_a_split_is_compiled(tmp_path):
+    """The entry-point allocator declares its compiled split: the augmented-object
+    controller's compiled tick covers it, runs the plugin's block (no fallback) and gives
+    the readable code's torques to 1e-9."""
+    env = _install(tmp_path, "[coop_qp.allocators]\nleader = my_split:LeaderAllocator\n")
+    done = subprocess.run([sys.executable, "-c", FAST_PLUGIN], env=env, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout.splitlines()[-1])
+    if got["jit"]:
+        assert got["path"] == "augmented_object" and got["refusal"] is None
+    assert got["block"] == "leader_split" and got["fallbacks"] == 0
+    assert got["diff"] <= 1e-9 * max(1.0, got["scale"])
 
 
 @pytest.mark.slow

@@ -90,7 +90,8 @@ def _assert_same(ctrl: AugmentedObjectController, t: float, state: TeamState) ->
         assert a.shape == b.shape
         assert np.max(np.abs(a - b)) <= 1e-9 * scale
     assert out.info.keys() == ref.info.keys()
-    for key in (k for k in ref.info if "time" not in k):  # a solver's timing differs
+    # A solver's timing and (warm-started) iteration count differ between the two calls.
+    for key in (k for k in ref.info if "time" not in k and "iterations" not in k):
         r = np.asarray(ref.info[key])
         assert np.max(np.abs(np.asarray(out.info[key]) - r)) <= 1e-9 * max(1.0, np.max(np.abs(r)))
 
@@ -202,8 +203,8 @@ def test_fallback_on_non_finite_state() -> None:
 def test_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
     """What the compiled tick declines, and why: a parameter no block reads, a subclass,
     an allocator subclass that overrides allocate only, no compiled kernels."""
-    monkeypatch.setattr(augmented_object, "JIT", True)
     ctrl = _controller("two_panda_box", "alpha")
+    monkeypatch.setattr(augmented_object, "JIT", True)
 
     @dataclasses.dataclass(frozen=True)
     class WithTerm(AugmentedObjectParams):
