@@ -162,10 +162,13 @@ class SplitInput(NamedTuple):
         )
 
 
-SplitBlock = Callable[[SplitInput, np.ndarray, np.ndarray, np.ndarray], int]
+SplitBlock = Callable[[tuple, np.ndarray, np.ndarray, np.ndarray], int]
 """``split(problem, options, wrenches, alpha) -> status``: fills ``wrenches`` (N, 6) and, if
 the split has shares, ``alpha`` (N,); returns :data:`~coop_qp.kernels.linalg.OK` or why not
-(``EDGE_CASE``, ``SINGULAR``: then nothing is trusted and :meth:`Allocator.allocate` decides)."""
+(``EDGE_CASE``, ``SINGULAR``: then nothing is trusted and :meth:`Allocator.allocate` decides).
+``problem`` is ``tuple(SplitInput)``, the fields as a plain tuple (numba types a plain tuple
+of arrays several times faster than a NamedTuple when it is called from Python): a split
+begins with ``problem = SplitInput(*problem)``."""
 
 
 class CompiledSplit(NamedTuple):
@@ -205,7 +208,7 @@ def run_split(split: CompiledSplit, problem: AllocationProblem) -> tuple[int, Al
     status ``OK``): the readable :meth:`Allocator.allocate` of a closed-form allocator."""
     N = problem.n_arms
     wrenches, alpha = np.zeros((N, 6)), np.zeros(N)
-    status = int(split.split(SplitInput.of(problem), split.options, wrenches, alpha))
+    status = int(split.split(tuple(SplitInput.of(problem)), split.options, wrenches, alpha))
     return status, Allocation(wrenches=wrenches, alpha=alpha if split.shares else None)
 
 

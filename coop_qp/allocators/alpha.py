@@ -69,10 +69,11 @@ def equal_effort_shares(r: np.ndarray, alpha: np.ndarray) -> bool:
 
 @jit
 def alpha_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``F_oi = alpha_i F_o`` with the equal-effort shares (:data:`~coop_qp.allocators.
     allocator.SplitBlock`); ``EDGE_CASE`` where :func:`equal_effort_shares` declines."""
+    problem = SplitInput(*problem)
     r = ratios(problem.J, problem.dofs, problem.taubar, problem.F_o)
     if not equal_effort_shares(r, alpha):
         return EDGE_CASE

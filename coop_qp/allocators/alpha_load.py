@@ -37,10 +37,11 @@ from coop_qp.kernels.linalg import EDGE_CASE, OK
 
 @jit
 def alpha_load_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``F_oi = own_i + alpha_i F_l`` (:data:`~coop_qp.allocators.allocator.SplitBlock`);
     ``EDGE_CASE`` where the equal-effort shares decline."""
+    problem = SplitInput(*problem)
     r = ratios(problem.J, problem.dofs, problem.taubar, problem.load)
     if not equal_effort_shares(r, alpha):
         return EDGE_CASE

@@ -19,10 +19,11 @@ from coop_qp.kernels.linalg import OK
 
 @jit
 def equal_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``alpha_i = 1/N``, ``F_oi = alpha_i F_o`` (:data:`~coop_qp.allocators.allocator.
     SplitBlock`)."""
+    problem = SplitInput(*problem)
     N = alpha.shape[0]
     for i in range(N):
         alpha[i] = 1.0 / N

@@ -45,10 +45,11 @@ from coop_qp.kernels.linalg import OK, SINGULAR, cho_solve, chol, mm, mv
 
 @jit
 def min_torque_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``F_oi = M_i^-1 (lambda - c_i)`` (module docstring; :data:`~coop_qp.allocators.
     allocator.SplitBlock`); ``SINGULAR`` if an ``M_i`` or ``sum_i M_i^-1`` is singular."""
+    problem = SplitInput(*problem)
     N = problem.J.shape[0]
     L = np.zeros((6, 6))
     compliance = np.zeros((N, 6, 7))  # per arm [M_i^-1 | M_i^-1 c_i]

@@ -25,10 +25,11 @@ from coop_qp.models.grasp import non_squeezing_shares
 
 @jit
 def non_squeezing_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``F_oi = own_i + W(p_i - O) (W^+ F_l)_i`` (:data:`~coop_qp.allocators.allocator.
     SplitBlock`): grasp i's non-squeezing share, about ``p_i``, moved to the point O."""
+    problem = SplitInput(*problem)
     shares = non_squeezing_shares(problem.points, problem.point, problem.load)
     for i in range(shares.shape[0]):
         f = shares[i, 0:3]

@@ -77,10 +77,11 @@ def pinv_shares(
 
 @jit
 def pinv_split(
-    problem: SplitInput, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
+    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
 ) -> int:
     """``F_oi = own_i + W(p_i - O) (W^+ F_l)_i`` with ``options = [length_unit]`` [m]
     (:data:`~coop_qp.allocators.allocator.SplitBlock`)."""
+    problem = SplitInput(*problem)
     pts, O = problem.points, problem.point
     N = pts.shape[0]
     c = np.zeros(3)

@@ -316,12 +316,18 @@ class LawOutput(NamedTuple):
 
 
 @jit
-def augmented_law(
-    arms: ArmArrays, team: TeamArrays, gains: LawGains, tick: TickInput, out: LawOutput
-) -> int:
+def augmented_law(arms_: tuple, team_: tuple, gains_: tuple, tick_: tuple, out_: tuple) -> int:
     """The law up to the allocation: ``F*``, the augmented object (Lemma 2), ``F_o`` (eq. 28),
     each arm's own wrench and base torques; returns ``OK`` or why not (``NOT_FINITE``
-    joint states, ``SINGULAR`` arm terms: the controller then runs its readable code)."""
+    joint states, ``SINGULAR`` arm terms: the controller then runs its readable code).
+
+    The records :class:`ArmArrays`, :class:`TeamArrays`, :class:`LawGains`,
+    :class:`TickInput` and :class:`LawOutput` (its ``split`` a tuple too) come as plain tuples
+    (numba types those several times faster than NamedTuples when called from Python).
+    """
+    arms, team, gains = ArmArrays(*arms_), TeamArrays(*team_), LawGains(*gains_)
+    tick = TickInput(*tick_)
+    out = LawOutput(SplitInput(*out_[0]), out_[1], out_[2])
     if not (np.all(np.isfinite(arms.q)) and np.all(np.isfinite(arms.qd))):
         return NOT_FINITE
     # The object's motion at the point, from arm 0's hand, and the reference's.
@@ -379,13 +385,17 @@ def augmented_law(
 
 
 @jit
-def joint_torques_block(
-    J: np.ndarray, wrenches: np.ndarray, base: np.ndarray, dofs: np.ndarray, tau: np.ndarray
-) -> None:
-    """Eq. (54): ``tau_i = J_i^T F_oi + base_i`` (N, m) [N m] from stacked, padded arrays."""
-    for i in range(dofs.shape[0]):
-        n = dofs[i]
-        tau[i, :n] = mv(J[i, :, :n].T, wrenches[i]) + base[i, :n]
+def joint_torques_block(split: tuple, wrenches: np.ndarray, tau: np.ndarray) -> bool:
+    """Eq. (54): ``tau_i = J_i^T F_oi + base_i`` (N, m) [N m] from the law's
+    :class:`~coop_qp.allocators.allocator.SplitInput` (a plain tuple) and the split's
+    ``wrenches`` (N, 6); True if a torque exceeds its joint's limit (the integral resets)."""
+    s = SplitInput(*split)
+    saturated = False
+    for i in range(s.dofs.shape[0]):
+        n = s.dofs[i]
+        tau[i, :n] = mv(s.J[i, :, :n].T, wrenches[i]) + s.base[i, :n]
+        saturated = saturated or bool(np.any(np.abs(tau[i, :n]) > s.taubar[i, :n]))
+    return saturated
 
 
 @dataclass(frozen=True)
@@ -698,6 +708,10 @@ class FastAugmented:
             point=np.zeros(3),
         )
         self.out = LawOutput(split=split, error=np.zeros(6), nu_d=np.zeros(6))
+        # The records as plain tuples, made once (what the compiled blocks are called with).
+        self._arms, self._team = tuple(arms.arrays), tuple(self.team_arrays)
+        self._gains = tuple(ctrl.gains)
+        self._out = (tuple(split), self.out.error, self.out.nu_d)
         self.tau = np.zeros(arms.q.shape)
         self.wrenches = np.zeros((N, 6))
         self.alpha = np.zeros(N)
@@ -718,16 +732,19 @@ class FastAugmented:
             self.arms.M[i, :n, :n] = np.eye(n)
         self.arms.R[:] = np.eye(3)
         eye, zero3, zero6 = np.eye(3), np.zeros(3), np.zeros(6)
-        tick = TickInput(eye, zero3, eye.copy(), zero3, zero6, zero6, zero3, zero6)
-        if augmented_law(self.arms.arrays, self.team_arrays, self.ctrl.gains, tick, self.out) == OK:
+        if self._law((eye, zero3, eye.copy(), zero3, zero6, zero6, zero3, zero6)) == OK:
             self._allocate()
+
+    def _law(self, tick: tuple) -> int:
+        """:func:`augmented_law` of one tick's :class:`TickInput` (as a plain tuple)."""
+        return int(augmented_law(self._arms, self._team, self._gains, tick, self._out))
 
     def _allocate(self) -> tuple[int, Allocation | None]:
         """The allocator's split of the law's output: ``(status, None)`` from its compiled
         split (into ``wrenches``, ``alpha``), else ``(OK, allocation)`` from ``allocate``."""
         if self.split is not None:
             split: CompiledSplit = self.split
-            return int(split.split(self.out.split, split.options, self.wrenches, self.alpha)), None
+            return int(split.split(self._out[0], split.options, self.wrenches, self.alpha)), None
         problem = self.problem()
         allocation = checked_allocation(
             self.allocator.allocate(problem), self.team.n_arms, self.allocator.name
@@ -761,25 +778,17 @@ class FastAugmented:
         R = pose.rotation
         # Rotations as C-ordered arrays (Pinocchio's are Fortran-ordered: another signature).
         c = np.ascontiguousarray
-        tick = TickInput(
-            c(R),
-            pose.translation,
-            c(ref.pose.rotation),
-            ref.pose.translation,
-            ref.twist,
-            ref.acceleration,
-            pin.log3(ref.pose.rotation @ R.T),
-            ctrl.integral.bias(),
-        )
-        if augmented_law(self.arms.arrays, self.team_arrays, ctrl.gains, tick, self.out) != OK:
+        rot_error = pin.log3(ref.pose.rotation @ R.T)
+        tick = (c(R), pose.translation, c(ref.pose.rotation), ref.pose.translation, ref.twist,
+                ref.acceleration, rot_error, ctrl.integral.bias())  # fmt: skip
+        if self._law(tick) != OK:  # a TickInput as a plain tuple
             return None
         status, allocation = self._allocate()
         if status != OK:
             return None
         s = self.out.split
-        joint_torques_block(s.J, self.wrenches, s.base, s.dofs, self.tau)
-        saturated = bool(np.any(np.abs(self.tau) > s.taubar))  # padding: 0 against 1
-        ctrl.integral.update(t, self.out.error, saturated)
+        saturated = joint_torques_block(self._out[0], self.wrenches, self.tau)
+        ctrl.integral.update(t, self.out.error, bool(saturated))
         torques = tuple(self.tau[i, :n].copy() for i, n in enumerate(self.arms.dofs_list))
         info: dict[str, float | np.ndarray] = {"F_o": s.F_o.copy()}
         if allocation is not None:

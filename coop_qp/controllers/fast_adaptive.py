@@ -1,5 +1,5 @@
 """The adaptive controller's fast path: the tick after the Pinocchio calls in one compiled
-kernel (:func:`coop_qp.kernels.adaptive.adaptive_tick`), then the reference's adaptation
+kernel (:func:`coop_qp.controllers.adaptive_kernel.adaptive_tick`), then the reference's adaptation
 step (the same lines, on the kernel's regressor and sliding twist).
 
 :func:`fast_adaptive_refusal` says whether it covers a controller, and why not. It covers
@@ -21,10 +21,7 @@ import pinocchio as pin
 
 from coop_qp.arms.friction import FRICTION_VELOCITY
 from coop_qp.arms.operational import MAX_CONDITION
-from coop_qp.controllers.arm_buffers import ArmBuffers
-from coop_qp.controllers.controller import ControlOutput
-from coop_qp.kernels import JIT
-from coop_qp.kernels.adaptive import (
+from coop_qp.controllers.adaptive_kernel import (
     MIN_NORM,
     NON_SQUEEZING,
     OK,
@@ -32,6 +29,9 @@ from coop_qp.kernels.adaptive import (
     TORQUE_WEIGHTED,
     adaptive_tick,
 )
+from coop_qp.controllers.arm_buffers import ArmBuffers
+from coop_qp.controllers.controller import ControlOutput
+from coop_qp.kernels import JIT
 from coop_qp.models.grasp import InternalSplit, MotionSplitRule
 from coop_qp.models.rigid_object import GRAVITY
 from coop_qp.models.team import TeamState

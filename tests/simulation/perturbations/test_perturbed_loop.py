@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import coop_qp
-from coop_qp.controllers.fast_augmented import FastAugmented
+from coop_qp.controllers.augmented_object import FastAugmented
 from coop_qp.exceptions import RunLogError
 from coop_qp.scenario.task_file import find_task
 from coop_qp.simulation.log import RunLog
