@@ -76,9 +76,7 @@ def pinv_shares(
 
 
 @jit
-def pinv_split(
-    problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray
-) -> int:
+def pinv_split(problem: tuple, options: np.ndarray, wrenches: np.ndarray, alpha: np.ndarray) -> int:
     """``F_oi = own_i + W(p_i - O) (W^+ F_l)_i`` with ``options = [length_unit]`` [m]
     (:data:`~coop_qp.allocators.allocator.SplitBlock`)."""
     problem = SplitInput(*problem)
