@@ -28,8 +28,8 @@ import numpy as np
 import numpy.typing as npt
 
 from coop_qp.kernels import jit
-from coop_qp.kernels.linalg import cross, mm, mv
-from coop_qp.spatial import skew, wrench_shift
+from coop_qp.kernels.linalg import cross, mm, mv, skew
+from coop_qp.spatial import wrench_shift
 
 INTERNAL_MARGIN = 0.01
 """Default ``internal_margin`` of the QP controllers: the soft welds' share of the measured
@@ -126,9 +126,7 @@ def non_squeezing_shares(
     # J* = sum_i J_i - m_i [r_i x]^2 with m_i = 1/N, J_i = m_i kappa I.
     J_star = np.zeros((3, 3))
     for k in range(N):
-        S = np.zeros((3, 3))
-        S[0, 1], S[0, 2], S[1, 2] = -rel[k, 2], rel[k, 1], -rel[k, 0]
-        S[1, 0], S[2, 0], S[2, 1] = rel[k, 2], -rel[k, 1], rel[k, 0]
+        S = skew(rel[k])
         J_star += (1.0 / N) * kappa * np.eye(3) - (1.0 / N) * mm(S, S)
     f = wrench[0:3]
     # The wrench moved from the reference to the centroid, then its moment spread.
