@@ -22,13 +22,14 @@ PLUGIN = '''
 import numpy as np
 
 from coop_qp.allocators import Allocation, AllocationProblem, Allocator
-from coop_qp.allocators.allocator import CompiledSplit, run_split
+from coop_qp.allocators.allocator import CompiledSplit, SplitInput, run_split
 from coop_qp.kernels import jit
 
 
 @jit
 def leader_split(problem, options, wrenches, alpha):
     """The first arm produces F_o, the others only their own effector dynamics."""
+    problem = SplitInput(*problem)
     wrenches[:] = problem.own
     rest = problem.F_o.copy()
     for i in range(wrenches.shape[0]):
