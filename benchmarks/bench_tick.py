@@ -20,9 +20,12 @@ Every row's ticks are measured in 10 interleaved rounds (and the closed-loop run
 interleaved rounds too), so that load from elsewhere on the machine falls on every row
 alike and the ratios within one run stay fair.
 
-``path`` says which implementation ran: ``fast`` (compiled, where it covers the
-configuration) or ``reference`` (the readable code). Not a test: numbers depend on the
-machine; run it on a quiet one.
+``path`` says which implementation the row asks for: ``fast`` (the controller's compiled
+path) or ``reference`` (the readable code, for the ratio). A ``fast`` row whose controller
+declined its compiled path (``fast_path`` None, or ticks computed by the reference code:
+``reference_ticks``) is still measured, marked ``declined`` with the reason, and the script
+exits with status 1 after the table, naming every such row. Not a test: numbers depend on
+the machine; run it on a quiet one.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import dataclasses
 import json
 import platform
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -154,6 +158,7 @@ class Timed:
     meta: dict[str, Any]
     timer: SolveTimer | None = None
     naive: Timed | None = None
+    ctrl: Any = None  # the controller of a row that asks for its compiled path
     samples: list[np.ndarray] = dataclasses.field(default_factory=list)
 
     def warm_up(self) -> None:
@@ -308,12 +313,10 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         assert isinstance(ctrl, QPController)
         if path == "reference":
             ctrl.fast = None
-        elif ctrl.fast is None:
-            continue
         ctrl.reset(states[0])
         qp_row = Timed(ctrl.compute, times, states, {"controller": name, "path": path},
-                       timer=SolveTimer())  # fmt: skip
-        if path == "fast" or ctrl.fast_refusal is not None:
+                       timer=SolveTimer(), ctrl=ctrl if path == "fast" else None)  # fmt: skip
+        if path == "fast" or ctrl.fast_path_refusal is not None:
             ref = assemble(s).controller
             assert isinstance(ref, QPController)
             ref.reset(states[0])
@@ -329,30 +332,28 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
         if path == "reference":
             ctrl.fast = None  # type: ignore[attr-defined]
         ctrl.reset(states[0])
-        fast = getattr(ctrl, "fast", None) is not None
-        if alloc == "alpha" and fast:
+        if alloc == "alpha" and path == "fast":
             closed_loop[len(timed)] = s
-        meta = {"controller": "augmented_object", "allocator": alloc,
-                "path": "fast" if fast else "reference"}  # fmt: skip
-        timed.append(Timed(ctrl.compute, times, states, meta))
+        meta = {"controller": "augmented_object", "allocator": alloc, "path": path}
+        timed.append(Timed(ctrl.compute, times, states, meta,
+                           ctrl=ctrl if path == "fast" else None))  # fmt: skip
     if n_arms == 2:
         ctrl = assemble(with_controller(sc, "qp_minimax")).controller
         ctrl.reset(states[0])
-        meta = {"controller": "qp_minimax", "path": "reference"}
-        timed.append(Timed(ctrl.compute, times, states, meta))
+        meta = {"controller": "qp_minimax", "path": "fast"}
+        timed.append(Timed(ctrl.compute, times, states, meta, ctrl=ctrl))
         ad = load_scenario("adaptive_two_panda")
         a_times, a_states, _ = record(with_controller(ad, "qp"), ticks)
         for path in ("fast", "reference"):
             ctrl = assemble(ad).controller
             if path == "reference":
                 ctrl.fast = None  # type: ignore[attr-defined]
-            elif getattr(ctrl, "fast", None) is None:
-                continue
             ctrl.reset(a_states[0])
             if path == "fast":
                 closed_loop[len(timed)] = ad
             meta = {"controller": "adaptive", "path": path}
-            timed.append(Timed(ctrl.compute, a_times, a_states, meta))
+            timed.append(Timed(ctrl.compute, a_times, a_states, meta,
+                               ctrl=ctrl if path == "fast" else None))  # fmt: skip
     measure(timed, ticks)
     factors = realtime_factors(list(closed_loop.values()), closed_loop_s)
     pin_floor = float(np.median(timed[0].us))
@@ -367,8 +368,29 @@ def bench_team(n_arms: int, ticks: int, tmp: Path, closed_loop_s: float) -> list
             kw["naive_median_us"] = float(np.median(t.naive.us))
         if k in closed_loop:
             kw["realtime_factor"] = factors[list(closed_loop).index(k)]
+        why = declined(t.ctrl)
+        if why is not None:
+            kw.update(path="declined", declined=why)
         rows.append(row(m["controller"], m.get("allocator"), n_arms, t.us, **kw))
     return rows
+
+
+def declined(ctrl: Any) -> str | None:
+    """Why a controller asked for its compiled path did not run it on every tick of its
+    row (warm-up included), or None when it did (or the row asks for no compiled path)."""
+    if ctrl is None:
+        return None
+    if ctrl.fast_path is None:
+        return str(ctrl.fast_path_refusal)
+    if ctrl.reference_ticks:
+        return f"{ctrl.fast_path} declined {ctrl.reference_ticks} ticks (the reference ran)"
+    return None
+
+
+def row_name(r: dict) -> str:
+    """A row as the table names it: controller, allocator, arms."""
+    alloc = f"/{r['allocator']}" if r["allocator"] else ""
+    return f"{r['controller']}{alloc}, {r['arms']} arms"
 
 
 def cpu_name() -> str:
@@ -386,7 +408,7 @@ def fmt(v: float | None, digits: int = 0) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path)
     parser.add_argument("--ticks", type=int, default=2000)
@@ -417,7 +439,12 @@ def main() -> None:
         )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
+    bad = [r for r in rows if r.get("declined")]
+    for r in bad:
+        print(f"bench_tick: {row_name(r)} declined its compiled path: {r['declined']}",
+              file=sys.stderr)  # fmt: skip
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -356,7 +356,8 @@ class _DeferredBar:
 
         if JIT:
             print(
-                "compiling the control kernels (once; cached for later runs) ...",
+                "compiling the control kernels (once; cached for later runs; 'coop-qp compile' "
+                "compiles them all in parallel) ...",
                 file=sys.stderr,
                 flush=True,
             )

@@ -115,7 +115,7 @@ def _run_outputs(args: argparse.Namespace, task: Path | None) -> dict[str, Path]
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from coop_qp.api import check_overrides, run
-    from coop_qp.metrics import format_summary
+    from coop_qp.metrics import format_summary, path_notice
     from coop_qp.scenario.task_file import load_scenario
     from coop_qp.simulation.observer import RunObserver
 
@@ -129,7 +129,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         labels=("--controller", "--allocator", "--duration"),
     )
     outputs = _run_outputs(args, task)
-    _say_jit()
     observers: list[RunObserver] = []
     viewer = None
     if args.view:
@@ -149,6 +148,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # With '--json -' the JSON alone goes to stdout, what is for a reader to stderr.
     echo: Callable[[str], None] = say if args.json != "-" else (lambda text: say(text, sys.stderr))
     echo(format_summary(result.metrics))
+    notice = path_notice(result.metrics)
+    if notice is not None:
+        say(f"coop-qp: {notice}", sys.stderr)
     if args.json == "-":
         _write_stdout(to_json(result.to_dict()))
     echo(_sources(scenario))
@@ -206,18 +208,6 @@ def _require(module: str, option: str, extra: str) -> None:
     if importlib.util.find_spec(module) is None:
         raise OptionalDependencyError(
             f'{option} needs {module}, which is not installed: pip install "coop_qp[{extra}]"'
-        )
-
-
-def _say_jit() -> None:
-    """Say (on stderr) that the ticks run the reference code because numba is missing."""
-    import importlib.util
-
-    if os.environ.get("COOP_QP_NO_JIT", "0") in ("", "0") and not importlib.util.find_spec("numba"):
-        say(
-            "coop-qp: numba is not installed: the control ticks run the readable reference "
-            'code (the same results, slower); pip install "coop_qp[jit]" compiles them.',
-            sys.stderr,
         )
 
 
@@ -401,6 +391,7 @@ def _all_invalid(records: Sequence[dict[str, Any]]) -> int | None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from coop_qp.metrics import path_footnote, record_compiled
     from coop_qp.studies.sweep import parse_values, run_sweep, split_names
 
     values = parse_values(args.values)
@@ -440,7 +431,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             f"{safe_text(row['status']):<17} "
             f"{_num(row.get('position_error_max_m'), 1e3):>10} "
             f"{_num(row.get('peak_torque_ratio')):>9} {row.get('saturated_ticks')!s:>5}"
+            + ("*" if record_compiled(row) is False else "")
         )
+    note = path_footnote(result.records)
+    if note is not None:
+        say(note)
     failed = _all_invalid(result.records)
     return EXIT_OK if failed is None else failed
 
@@ -631,6 +626,29 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     for line in broken:
         say(f"coop-qp: broken robot file {line}", sys.stderr)
     return EXIT_BAD_INPUT if broken else EXIT_OK
+
+
+def _cmd_compile(args: argparse.Namespace) -> int:
+    import time
+
+    from coop_qp.display import shorten
+    from coop_qp.warmup import WarmUpReport, compile_kernels, summary
+
+    def line(k: int, n: int, report: WarmUpReport) -> None:
+        if args.quiet:
+            return
+        what = ", ".join(name.rsplit(".", 1)[-1] for name, _ in report.compiled)
+        done = f"compiled {what}" if what else "nothing new"
+        if report.problem is not None:
+            done = f"not admitted ({shorten(report.problem, 70)})"
+        say(f"[{k}/{n}] {safe_text(report.job.label())}: {done} ({report.seconds:.1f} s)")
+
+    start = time.perf_counter()
+    reports = compile_kernels(workers=args.workers, on_job=line)
+    lines = list(summary(reports, time.perf_counter() - start))
+    for text in lines if not args.quiet else lines[-1:]:
+        say(text)
+    return EXIT_OK
 
 
 def _cmd_tasks(args: argparse.Namespace) -> int:
@@ -838,6 +856,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random states")
     p.set_defaults(func=_cmd_robots)
     sub.add_parser("tasks", help="list the shipped tasks").set_defaults(func=_cmd_tasks)
+    p = sub.add_parser(
+        "compile",
+        help="compile every control kernel the tasks use, once, in parallel processes",
+        description="Compile the numba kernels of every known task and registered strategy "
+        "into their cache (coop_qp/kernels/__pycache__), in parallel processes, so that no "
+        "later run or test pays for it. Prints what each kernel took.",
+    )
+    p.add_argument("--workers", type=_workers, help="processes (default: the CPU cores available)")
+    p.add_argument("-q", "--quiet", action="store_true", help="only the final line")
+    p.set_defaults(func=_cmd_compile)
     return parser
 
 

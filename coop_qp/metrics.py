@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from coop_qp.kernels import JIT, NOT_COMPILED
 from coop_qp.simulation.log import RunLog
 from coop_qp.status import StatusLimits, judge
 from coop_qp.text import safe_text
@@ -77,6 +79,11 @@ class Metrics:
     # quantity the QP's per-axis internal bounds bound (world axes, non-squeezing split)
     internal_force_max_N: float = math.nan
     internal_torque_max_Nm: float = math.nan
+    # Which code computed the ticks: the controller's compiled path (None: none), why not,
+    # and the ticks its readable reference code computed (see :func:`path_notice`).
+    fast_path: str | None = None
+    fast_path_refusal: str | None = None
+    reference_ticks: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -213,6 +220,9 @@ def compute_metrics(
         joint_limit_excess_max=max(excess_max, 0.0),
         internal_force_max_N=_max(np.abs(log.internal_wrenches[:, :, :3])),
         internal_torque_max_Nm=_max(np.abs(log.internal_wrenches[:, :, 3:])),
+        fast_path=log.fast_path,
+        fast_path_refusal=log.fast_path_refusal,
+        reference_ticks=log.reference_ticks,
     )
 
 
@@ -235,7 +245,7 @@ def format_summary(m: Metrics) -> str:
         f"  peak |tau|/limit {m.peak_torque_ratio:.3f}   saturated ticks {m.saturated_ticks}"
         f"   joint-limit ticks {m.joint_limit_ticks}",
         f"  controller tick median {m.tick_time_median_us:.0f} us   "
-        f"p99 {m.tick_time_p99_us:.0f} us",
+        f"p99 {m.tick_time_p99_us:.0f} us   {path_summary(m)}",
         "  arm            peak |tau|/limit (joint)   rms |tau|/limit",
     ]
     for name, a in m.arms.items():
@@ -249,6 +259,75 @@ def format_summary(m: Metrics) -> str:
         elif isinstance(value, int | str):
             lines.append(f"  {key}: {value}")
     return "\n".join(lines)
+
+
+def fully_compiled(m: Metrics) -> bool:
+    """True when the controller's compiled path computed every tick of the run."""
+    return m.fast_path is not None and m.reference_ticks == 0
+
+
+def path_summary(m: Metrics) -> str:
+    """Which code computed the ticks, in a few words (the summary's tick-time line)."""
+    if fully_compiled(m):
+        return f"compiled ({safe_text(m.fast_path or '')})"
+    if m.fast_path is None:
+        return "reference code"
+    return f"compiled ({safe_text(m.fast_path)}), {m.reference_ticks} reference ticks"
+
+
+def path_notice(m: Metrics) -> str | None:
+    """One plain line when the run was not fully compiled: which ticks ran the readable
+    reference code, why, and what they cost; None when the compiled path ran every tick."""
+    if fully_compiled(m):
+        return None
+    cost = f"{m.tick_time_median_us:.0f} us a tick (median)"
+    if m.fast_path is not None:
+        return (
+            f"{m.reference_ticks} of {m.ticks} ticks ran the readable reference code: the "
+            f"compiled path {safe_text(m.fast_path)} declined them (an edge case such as a "
+            f"singular matrix); the run's ticks took {cost}."
+        )
+    why = m.fast_path_refusal or "no reason given"
+    if not JIT:
+        why = f"the kernels are not compiled ({NOT_COMPILED})"
+    return (
+        f"no compiled path ran: {safe_text(why)}; the controller's readable code took {cost} "
+        f"over {m.ticks} ticks (compiled ticks: docs/performance.md)."
+    )
+
+
+def record_compiled(record: Mapping[str, Any]) -> bool | None:
+    """Whether a metrics record (``--json``, a store record) ran compiled on every tick;
+    None for a record without the fields (stored before they were recorded) or of a run
+    that could not be built."""
+    if "fast_path" not in record or not isinstance(record.get("reference_ticks"), int):
+        return None
+    return record["fast_path"] is not None and record["reference_ticks"] == 0
+
+
+def path_footnote(records: Sequence[Mapping[str, Any]], mark: str = "*") -> str | None:
+    """The footnote of a table whose rows (metrics records with a ``strategy``) include
+    runs that were not fully compiled: per reason, the strategies (``mark`` flags their
+    rows); None when every run was compiled, or none records its path."""
+    reasons: dict[str, list[str]] = {}
+    for r in records:
+        if record_compiled(r) is not False:
+            continue
+        if r["fast_path"] is not None:
+            why = f"the compiled path {r['fast_path']} declined some ticks"
+        else:
+            why = str(r.get("fast_path_refusal") or "no reason given")
+        names = reasons.setdefault(why, [])
+        name = str(r.get("strategy", r.get("controller", "?")))
+        if name not in names:
+            names.append(name)
+    if not reasons:
+        return None
+    parts = [
+        f"{', '.join(map(safe_text, names))}: {safe_text(why)}" for why, names in reasons.items()
+    ]
+    lead = f"{mark} " if mark else ""
+    return f"{lead}ticks by the readable reference code, not compiled: " + "; ".join(parts)
 
 
 def json_default(value: Any) -> Any:

@@ -37,7 +37,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("scenario",),
     ("simulation",),
     ("metrics", "reports", "plotting", "visualization"),
-    ("api",),
+    ("api", "warmup"),
     ("studies",),
     ("cli", "terminal", "__init__"),
 )

@@ -313,7 +313,10 @@ class AdaptiveController(Controller):
         self._t_prev: float | None = None
         self.last: AdaptiveCommand | None = None
         # The compiled tick where it covers this configuration (docs/performance.md).
-        self.fast, self.fast_refusal = fast_adaptive_path(self, AdaptiveController, AdaptiveParams)
+        self.fast, self.fast_path_refusal = fast_adaptive_path(
+            self, AdaptiveController, AdaptiveParams
+        )
+        self.fast_path = None if self.fast is None else "adaptive_tick"
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
@@ -334,6 +337,7 @@ class AdaptiveController(Controller):
                 sr = SlidingReference(c.sr[0], c.sr[1], c.sr[2], c.sr[3])
                 self.last = AdaptiveCommand(sr, c.sr[4], c.motion, c.u_f)
                 return out
+        self.reference_ticks += 1
         p = self.params
         team = self.team
         dt = 0.0 if self._t_prev is None else t - self._t_prev

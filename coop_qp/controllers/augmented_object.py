@@ -221,9 +221,10 @@ class AugmentedObjectController(Controller):
         self.dry_friction = dry
         self.integral = ObjectIntegral(integral_gains(p, dry), np.full(6, p.integral_max))
         # The compiled tick where it covers this configuration (docs/performance.md).
-        self.fast, self.fast_refusal = fast_augmented_path(
+        self.fast, self.fast_path_refusal = fast_augmented_path(
             self, AugmentedObjectController, AugmentedObjectParams
         )
+        self.fast_path = None if self.fast is None else "augmented_tick"
 
     def reset(self, state: TeamState) -> None:
         self.q_posture = [np.array(q, dtype=float) for q in state.q]
@@ -342,6 +343,7 @@ class AugmentedObjectController(Controller):
             out = self.fast.compute(t, state)
             if out is not None:
                 return out
+        self.reference_ticks += 1
         cmd, ref, _ = self.object_command(t, state)
         allocation = checked_allocation(
             self.allocator.allocate(cmd.problem), self.team.n_arms, self.allocator.name

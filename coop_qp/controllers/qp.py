@@ -258,13 +258,14 @@ class QPController(Controller):
         self.internal_body = non_squeezing_projector(np.array([g.translation for g in team.grasps]))
         self.internal_rows = independent_rows(self.internal_body)
         # The compiled path where it covers the configuration (fast_qp.py), else None.
-        self.fast_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
-        if self.fast_refusal is None and team.has_contacts:
-            self.fast_refusal = "friction grasps (cone rows and the wrench feedback)"
-        if self.fast_refusal is None and (self.params.wrench_feedback or 0.0) > 0:
-            self.fast_refusal = "the wrench feedback on welds"
+        self.fast_path_refusal = fast_qp_path_refusal(team, self.settings, self.layout)
+        if self.fast_path_refusal is None and team.has_contacts:
+            self.fast_path_refusal = "friction grasps (cone rows and the wrench feedback)"
+        if self.fast_path_refusal is None and (self.params.wrench_feedback or 0.0) > 0:
+            self.fast_path_refusal = "the wrench feedback on welds"
         self.fast: FastQP | None = None
-        if self.fast_refusal is None:
+        self.fast_path = None if self.fast_path_refusal is not None else "build_qp"
+        if self.fast_path_refusal is None:
             self.fast = FastQP(
                 team, trajectory, self.settings, self.layout, self.point, self.Kp, self.Kd,
                 self.internal_body, self.internal_rows,
@@ -331,6 +332,7 @@ class QPController(Controller):
             out = self._compute_fast(t, state)
             if out is not None:
                 return out
+        self.reference_ticks += 1
         tick = self.tick(t, state)
         offset = self._update_offset(t, state)
         problem = build_problem(self.layout, tick, self.settings, offset)

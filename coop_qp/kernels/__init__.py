@@ -4,8 +4,12 @@ The kernels are plain functions over preallocated float64 arrays; :func:`jit` co
 with ``numba.njit(cache=True)`` when numba is installed and ``COOP_QP_NO_JIT`` is unset
 (or ``0``). Without numba, or with ``COOP_QP_NO_JIT=1``, :data:`JIT` is False: the
 functions stay plain Python (correct but slow) and every fast path declines, so the
-controllers run their readable reference code. Why numba and not a C++ extension:
-``docs/performance.md``.
+controllers run their readable reference code (:data:`NOT_COMPILED` says why). Why numba
+and not a C++ extension: ``docs/performance.md``.
+
+Every function :func:`jit` decorated is listed in :data:`KERNELS` (whatever module it lives
+in), so that what was compiled, and how long it took, can be reported without naming the
+kernels (:func:`compiled_signatures`, ``coop-qp compile``).
 """
 
 from __future__ import annotations
@@ -28,12 +32,41 @@ if not _DISABLED:
 JIT: bool = _numba is not None
 """True when the kernels are compiled (numba present and not disabled)."""
 
+NOT_COMPILED: str | None = (
+    None
+    if JIT
+    else "COOP_QP_NO_JIT=1 is set"
+    if _DISABLED
+    else 'numba is not installed: pip install "coop_qp[jit]" compiles them'
+)
+"""Why the kernels are not compiled, in plain words (None when :data:`JIT`)."""
+
+KERNELS: list[Any] = []
+"""Every function :func:`jit` decorated, in import order: numba dispatchers when
+:data:`JIT`, else the plain functions."""
+
 
 def jit(fn: F) -> F:
     """``numba.njit(cache=True)`` of ``fn`` when :data:`JIT`, else ``fn`` itself.
 
-    The plain function stays reachable as ``fn.py_func`` either way (tests run both)."""
+    The plain function stays reachable as ``fn.py_func`` either way (tests run both); the
+    result is recorded in :data:`KERNELS`."""
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
+        KERNELS.append(fn)
         return fn
-    return _numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
+    compiled = _numba.njit(cache=True)(fn)
+    KERNELS.append(compiled)
+    return compiled  # type: ignore[no-any-return]
+
+
+def kernel_name(kernel: Any) -> str:
+    """``module.function`` of a kernel of :data:`KERNELS`."""
+    fn = getattr(kernel, "py_func", kernel)
+    return f"{fn.__module__}.{fn.__qualname__}"
+
+
+def compiled_signatures() -> dict[str, int]:
+    """Per kernel of :data:`KERNELS` imported so far, the number of signatures compiled or
+    loaded from the cache in this process (0: not used yet; all 0 without :data:`JIT`)."""
+    return {kernel_name(k): len(getattr(k, "signatures", ())) for k in KERNELS}

@@ -68,6 +68,11 @@ class RunLog:
             link mass factors, ripple phases, command delays, push impulses); empty for an
             ideal run. Its per-step series are in ``extra`` (applied torques, pushes).
         source: the file :meth:`load` read it from (None for a log made in this process).
+        fast_path: the compiled path the controller ran (None: none, the reference code).
+        fast_path_refusal: why the controller ran no compiled path (None when it did);
+            :data:`PATH_NOT_RECORDED` for a log saved before the path was recorded.
+        reference_ticks: ticks of this run that the controller's readable reference code
+            computed (the compiled path declined or fell back, or there is none).
     """
 
     task: str
@@ -92,6 +97,9 @@ class RunLog:
     provenance: dict[str, Any] = field(default_factory=dict)
     perturbations: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None  # the file it was loaded from, if any
+    fast_path: str | None = None
+    fast_path_refusal: str | None = None
+    reference_ticks: int = 0
 
     @property
     def ticks(self) -> int:
@@ -186,6 +194,15 @@ class RunLog:
             "arms": [{"name": a.name, "model": a.model} for a in self.arms],
             "object_mass": self.object_mass,
             "provenance": self.provenance,
+            **self._path_header(),
+        }
+
+    def _path_header(self) -> dict[str, Any]:
+        """Which path computed the ticks (saved in every format's header)."""
+        return {
+            "fast_path": self.fast_path,
+            "fast_path_refusal": self.fast_path_refusal,
+            "reference_ticks": self.reference_ticks,
         }
 
     @staticmethod
@@ -242,6 +259,7 @@ class RunLog:
             "extra": sorted(self.extra),
             "provenance": self.provenance,
             "perturbations": self.perturbations,
+            **self._path_header(),
         }
         arrays: dict[str, np.ndarray] = {
             "header": np.array(json.dumps(header)),
@@ -490,6 +508,7 @@ def _read(z: Any) -> RunLog:
             "its 'perturbations' header lacks 'params' (a table), 'seed' (an integer) or "
             "'drawn' (a table): it was not written by coop_qp."
         )
+    fast_path, refusal, reference_ticks = _path_fields(header)
     return RunLog(
         task=header["task"],
         controller=header["controller"],
@@ -514,7 +533,29 @@ def _read(z: Any) -> RunLog:
         ),
         provenance=provenance if isinstance(provenance, dict) else {},
         perturbations=perturbations,
+        fast_path=fast_path,
+        fast_path_refusal=refusal,
+        reference_ticks=reference_ticks,
     )
+
+
+PATH_NOT_RECORDED = "not recorded (the log was saved before runs recorded their path)"
+"""The ``fast_path_refusal`` of a loaded log whose header has no ``fast_path``."""
+
+
+def _path_fields(header: dict[str, Any]) -> tuple[str | None, str | None, int]:
+    """``fast_path``, ``fast_path_refusal``, ``reference_ticks`` of a header, checked (a log
+    saved before they were recorded: None, :data:`PATH_NOT_RECORDED`, 0)."""
+    if "fast_path" not in header:
+        return None, PATH_NOT_RECORDED, 0
+    fast_path, refusal = header["fast_path"], header.get("fast_path_refusal")
+    ticks = header.get("reference_ticks")
+    for key, value in (("fast_path", fast_path), ("fast_path_refusal", refusal)):
+        if not (value is None or isinstance(value, str)):
+            raise _bad(f"its header's '{key}' is a {type(value).__name__}, not text or null.")
+    if not (isinstance(ticks, int) and not isinstance(ticks, bool) and ticks >= 0):
+        raise _bad(f"its header's 'reference_ticks' must be a count (0 or more), got {ticks!r}.")
+    return fast_path, refusal, ticks
 
 
 def _check(log: RunLog) -> None:

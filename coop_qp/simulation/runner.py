@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.arms.robot import Robot
-from coop_qp.controllers.controller import Controller, ControlOutput
+from coop_qp.controllers.controller import NO_COMPILED_PATH, Controller, ControlOutput
 from coop_qp.exceptions import CoopQPError, InputError
 from coop_qp.models.grasp import split_wrenches
 from coop_qp.models.team import TeamState
@@ -165,6 +165,7 @@ def run_closed_loop(
             status, ticks = failure, 0
         wrenches = scene.grasp_wrenches()
     done = 0
+    reference_before = int(getattr(controller, "reference_ticks", 0))
     for k in range(ticks):
         t = scene.time
         states = [scene.arm_state(i) for i in range(n)]
@@ -233,7 +234,12 @@ def run_closed_loop(
         rec.extra.update(monitor.arrays(done))
     if perturbations is not None:
         rec.extra.update(perturbations.arrays(done))
-    return rec.log(scene, grasps, done, status, task, controller.name, allocator)
+    log = rec.log(scene, grasps, done, status, task, controller.name, allocator)
+    # Which code computed the ticks (a controller without the attributes: none compiled).
+    log.fast_path = getattr(controller, "fast_path", None)
+    log.fast_path_refusal = getattr(controller, "fast_path_refusal", NO_COMPILED_PATH)
+    log.reference_ticks = int(getattr(controller, "reference_ticks", 0)) - reference_before
+    return log
 
 
 def _settle_grasp(

@@ -30,6 +30,7 @@ from typing import Any
 from coop_qp.arguments import path_arg
 from coop_qp.bounds import MAX_TRIALS, MAX_VALUES, check_count
 from coop_qp.exceptions import OptionError
+from coop_qp.metrics import path_footnote
 from coop_qp.scenario.task_file import parse_scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.statistics import (
@@ -354,6 +355,9 @@ class CampaignResult:
             "paired: trials only a / only b kept ok on the same seed, exact McNemar p-value, "
             "median of a's peak torque ratio minus b's"
         )
+        note = path_footnote([r for s in self.strategies for r in self.records[s.name]], "")
+        if note is not None:
+            out.append(note)
         return "\n".join(out)
 
 

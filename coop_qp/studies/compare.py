@@ -9,6 +9,7 @@ from typing import Any
 
 from coop_qp.api import RunResult, check_overrides, resolve_task, run, with_seed
 from coop_qp.exceptions import CoopQPError
+from coop_qp.metrics import path_footnote, record_compiled
 from coop_qp.scenario.task_file import DEFAULT_TASK, Scenario
 from coop_qp.status import RunStatus, StatusLimits
 from coop_qp.studies.sweep import Strategy, resolve_strategies
@@ -78,8 +79,10 @@ class CompareResult:
                 f"{r['position_error_max_m'] * 1e3:10.3f} {r['orientation_error_max_rad']:11.5f} "
                 f"{r['internal_force_rms_N']:8.2f} {r['peak_torque_ratio']:9.3f} "
                 f"{r['saturated_ticks']:5d} {r['tick_time_median_us']:8.0f}"
+                + ("*" if record_compiled(r) is False else "")
             )
-        return "\n".join(lines)
+        note = path_footnote(self.rows)
+        return "\n".join(lines if note is None else [*lines, note])
 
 
 def compare(

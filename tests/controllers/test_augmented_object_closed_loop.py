@@ -160,5 +160,5 @@ def test_integral_removes_the_steady_error_of_dry_friction():
     assert pos_off > 3e-4 and rot_off > 1.1e-3
     result, pos, rot = _final_errors(task)
     assert result.metrics.status == "ok"
-    assert result.assembly.controller.fast_refusal is None
+    assert result.assembly.controller.fast_path_refusal is None
     assert pos <= 2e-4 and rot <= 1e-3

@@ -529,3 +529,45 @@ def test_the_replay_page_shows_the_runs_status_not_the_runners(tmp_path):
     )
     assert code == 1
     assert "status: saturated" in page.read_text(encoding="utf-8")
+
+
+def test_run_says_in_one_line_when_the_ticks_were_not_compiled(tmp_path, capsys):
+    """'coop-qp run' is silent about the path when every tick was compiled, and prints one
+    line (why, what it cost) when the reference code ran; --json records the path."""
+    from coop_qp.kernels import JIT
+
+    out = tmp_path / "m.json"
+    assert main(["run", "two_panda_box", "--duration", "0.05", "-q", "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    metrics = json.loads(out.read_text())
+    if JIT:
+        assert "no compiled path" not in captured.err and "reference code" not in captured.err
+        assert metrics["fast_path"] == "augmented_tick" and metrics["reference_ticks"] == 0
+        assert "compiled (augmented_tick)" in captured.out
+    code = main(["run", "two_panda_box", "--allocator", "qp", "--duration", "0.05", "-q",
+                 "--json", str(out)])  # fmt: skip
+    assert code == 0
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if "no compiled path ran" in line]
+    assert len(lines) == 1 and "us a tick (median) over 50 ticks" in lines[0]
+    metrics = json.loads(out.read_text())
+    assert metrics["fast_path"] is None and metrics["reference_ticks"] == 50
+    assert "reference code" in captured.out
+
+
+def test_run_without_compiled_kernels_says_so(tmp_path):
+    """With COOP_QP_NO_JIT=1 the run's line says that the kernels are not compiled, and why."""
+    import os
+
+    res = subprocess.run(
+        [sys.executable, "-m", "coop_qp.cli", "run", "--duration", "0.02", "-q"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "COOP_QP_NO_JIT": "1"},
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr
+    assert (
+        "coop-qp: no compiled path ran: the kernels are not compiled (COOP_QP_NO_JIT=1 is set)"
+        in res.stderr
+    )

@@ -189,3 +189,24 @@ def test_stress_success_without_trials_exits_2(tmp_path, capsys):
     argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--success", "0.9", "-q"]
     assert main([*argv, "--out", str(tmp_path / "s.jsonl"), "--workers", "1"]) == 2
     assert "needs --trials N" in capsys.readouterr().err
+
+
+def test_compare_and_sweep_tables_flag_the_runs_that_were_not_compiled(tmp_path):
+    """A strategy whose ticks ran the reference code gets a '*' in the tables and a
+    footnote with the reason; a fully compiled one gets neither."""
+    import coop_qp
+    from coop_qp.kernels import JIT
+    from coop_qp.metrics import path_footnote, record_compiled
+
+    result = coop_qp.compare("two_panda_box", allocators=["alpha", "qp"], duration=0.03)
+    rows = {r["strategy"]: r for r in result.to_dicts()}
+    assert record_compiled(rows["qp"]) is False
+    assert record_compiled(rows["alpha"]) is JIT
+    lines = result.table().splitlines()
+    assert lines[-1] == path_footnote(result.to_dicts())
+    assert lines[-1].startswith("* ticks by the readable reference code, not compiled: ")
+    assert [line.endswith("*") for line in lines[2:4]] == [not JIT, True]
+    if JIT:
+        assert lines[-1].endswith(f"qp: {rows['qp']['fast_path_refusal']}")
+    assert path_footnote([rows["alpha"]] if JIT else []) is None
+    assert record_compiled({"status": "invalid"}) is None

@@ -44,7 +44,7 @@ def _run_both(fast: AdaptiveController, ref: AdaptiveController, ticks: int, wre
               ) -> None:  # fmt: skip
     """Drive both controllers with the same states (a slow joint motion near home, wrist
     wrenches) and compare every output and the state they keep."""
-    assert fast.fast is not None, fast.fast_refusal
+    assert fast.fast is not None, fast.fast_path_refusal
     rng = np.random.default_rng(7)
     arms = fast.team.arms
     q0 = [a.home + rng.normal(0, 0.05, a.nv) for a in arms]
@@ -132,7 +132,7 @@ def test_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
     """What the fast path declines: a subclass, other parameter types, no compiled kernels."""
     fast, _ = _pair("adaptive_two_panda")
     if JIT:
-        assert fast.fast_refusal is None
+        assert fast.fast_path_refusal is None
     monkeypatch.setattr(fast_adaptive, "JIT", True)
 
     @dataclasses.dataclass(frozen=True)
@@ -147,7 +147,7 @@ def test_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
         pass
 
     sub = Sub(fast.team, fast.trajectory)
-    assert sub.fast is None and sub.fast_refusal == "a subclass (Sub)"
+    assert sub.fast is None and sub.fast_path_refusal == "a subclass (Sub)"
     monkeypatch.setattr(fast_adaptive, "JIT", False)
     assert fast_adaptive.fast_adaptive_refusal(fast, *TYPES) == (
         "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)"

@@ -54,7 +54,7 @@ def _reference(ctrl: AugmentedObjectController, t: float, state: TeamState) -> C
 
 
 def _assert_same(ctrl: AugmentedObjectController, t: float, state: TeamState) -> None:
-    assert ctrl.fast is not None, ctrl.fast_refusal
+    assert ctrl.fast is not None, ctrl.fast_path_refusal
     integral = ctrl.integral
     before = (integral.z.copy(), integral._t_prev)
     out = ctrl.fast.compute(t, state)
@@ -133,7 +133,7 @@ def test_fast_torques_equal_reference_recorded() -> None:
             _assert_same(ctrl, float(t[k]), state)
     ctrl = _controller("heavy_two_panda", "pinv")
     ctrl.allocator = PinvAllocator(length_unit=1e-3)
-    ctrl.fast, ctrl.fast_refusal = fast_augmented.fast_augmented_path(
+    ctrl.fast, ctrl.fast_path_refusal = fast_augmented.fast_augmented_path(
         ctrl, AugmentedObjectController, AugmentedObjectParams
     )
     _assert_same(
@@ -187,9 +187,9 @@ def test_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
     """What the fast path declines, and why: a QP allocator, an allocator with an unknown
     option, unknown parameters, a subclass, no compiled kernels."""
     if JIT:
-        assert _controller("two_panda_box", "alpha").fast_refusal is None
+        assert _controller("two_panda_box", "alpha").fast_path_refusal is None
     assert _controller("two_panda_box", "qp").fast is None
-    assert _controller("two_panda_box", "qp").fast_refusal in (
+    assert _controller("two_panda_box", "qp").fast_path_refusal in (
         "allocator 'qp' (QPAllocator)",
         "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)",
     )
@@ -219,7 +219,7 @@ def test_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
         pass
 
     sub = Sub(ctrl.team, ctrl.trajectory, AlphaAllocator())
-    assert sub.fast is None and sub.fast_refusal == "a subclass (Sub)"
+    assert sub.fast is None and sub.fast_path_refusal == "a subclass (Sub)"
     monkeypatch.setattr(fast_augmented, "JIT", False)
     assert fast_augmented.fast_augmented_refusal(ctrl, *TYPES) == (
         "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)"

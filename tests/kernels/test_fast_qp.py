@@ -81,7 +81,7 @@ def test_fast_qp_equals_the_reference(task, params, rng):
     leaves the null space to the 1e-6 regularization): between matrices equal to 1e-12 its
     answers move by up to 3e-9 of the limits (quadprog's by 1e-6)."""
     fast, ref = _pair(task, **params)
-    assert fast.fast is not None, fast.fast_refusal
+    assert fast.fast is not None, fast.fast_path_refusal
     states = _random_states(fast, rng, 12)
     fast.reset(states[0])
     ref.reset(states[0])
@@ -134,11 +134,11 @@ def test_fast_path_declines_what_it_does_not_cover(panda_task, three_arm_task):
     }
     if JIT:
         for reason, ctrl in cases.items():
-            assert ctrl.fast is None and ctrl.fast_refusal == reason
+            assert ctrl.fast is None and ctrl.fast_path_refusal == reason
         xarm = QPController(three_arm_task.team, three_arm_task.trajectory)
-        assert xarm.fast is None and "dry friction" in (xarm.fast_refusal or "")
+        assert xarm.fast is None and "dry friction" in (xarm.fast_path_refusal or "")
     else:
-        assert QPController(team, traj).fast_refusal is not None
+        assert QPController(team, traj).fast_path_refusal is not None
 
 
 @needs_jit

@@ -262,3 +262,47 @@ def test_any_extra_arrays_are_refused_on_load_or_replayed(saved, tmp_path, data)
         return
     compute_metrics(back)
     write_html(back, tmp_path / "fuzz.html")
+
+
+def test_the_path_that_computed_the_ticks_is_saved_and_old_logs_still_load(saved, tmp_path):
+    """The compiled path, its refusal and the reference ticks read back as saved; a log saved
+    before they were recorded loads with no path and says it was not recorded."""
+    from coop_qp.simulation.log import PATH_NOT_RECORDED
+
+    log, path = saved
+    back = RunLog.load(path)
+    assert (back.fast_path, back.fast_path_refusal, back.reference_ticks) == (
+        log.fast_path,
+        log.fast_path_refusal,
+        log.reference_ticks,
+    )
+    declined = tmp_path / "declined.npz"
+    log.fast_path, log.fast_path_refusal, log.reference_ticks = None, "allocator 'x'", 50
+    try:
+        log.save(declined)
+    finally:
+        log.fast_path, log.fast_path_refusal, log.reference_ticks = (
+            back.fast_path,
+            back.fast_path_refusal,
+            back.reference_ticks,
+        )
+    again = RunLog.load(declined)
+    assert (again.fast_path, again.fast_path_refusal, again.reference_ticks) == (
+        None,
+        "allocator 'x'",
+        50,
+    )
+    with np.load(path) as z:
+        header = json.loads(str(z["header"][()]))
+    for key in ("fast_path", "fast_path_refusal", "reference_ticks"):
+        header.pop(key)
+    old = RunLog.load(_rewrite(path, tmp_path / "old.npz", header=np.array(json.dumps(header))))
+    assert (old.fast_path, old.fast_path_refusal, old.reference_ticks) == (
+        None,
+        PATH_NOT_RECORDED,
+        0,
+    )
+    header.update(fast_path="augmented_tick", fast_path_refusal=None, reference_ticks=-1)
+    bad = _rewrite(path, tmp_path / "bad.npz", header=np.array(json.dumps(header)))
+    with pytest.raises(RunLogError, match="'reference_ticks' must be a count"):
+        RunLog.load(bad)
