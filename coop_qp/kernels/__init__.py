@@ -15,6 +15,7 @@ kernels (:func:`compiled_signatures`, ``coop-qp compile``).
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -56,8 +57,47 @@ def jit(fn: F) -> F:
         KERNELS.append(fn)
         return fn
     compiled = _numba.njit(cache=True)(fn)
+    _compile_one_process_at_a_time(compiled)
     KERNELS.append(compiled)
     return compiled  # type: ignore[no-any-return]
+
+
+_local = threading.local()
+
+
+def _compile_one_process_at_a_time(dispatcher: Any) -> None:
+    """Make processes take turns compiling ``dispatcher``: the first to need a signature
+    compiles it under a lock file beside numba's cache files; one that finds the lock held
+    waits, then loads the compiled code from the cache instead of compiling it again (the
+    workers of ``coop-qp compile``, a sweep or a campaign on a fresh cache). Callees compile
+    under their caller's turn. Where there is no ``fcntl`` or no cache folder, nothing
+    changes."""
+    try:
+        import fcntl
+
+        cache = dispatcher._cache
+        lock = os.path.join(cache.cache_path, cache._impl.filename_base)
+    except (ImportError, AttributeError):  # pragma: no cover - other platforms or numba
+        return
+    compile_alone = dispatcher.compile
+
+    def compile_in_turn(sig: Any) -> Any:
+        if getattr(_local, "compiling", False):
+            return compile_alone(sig)
+        try:
+            os.makedirs(os.path.dirname(lock), exist_ok=True)
+            handle = open(f"{lock}.lock", "a")  # noqa: SIM115 - held across the compile
+        except OSError:
+            return compile_alone(sig)
+        _local.compiling = True
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            return compile_alone(sig)
+        finally:
+            _local.compiling = False
+            handle.close()  # releases the lock
+
+    dispatcher.compile = compile_in_turn
 
 
 def kernel_name(kernel: Any) -> str:
