@@ -19,6 +19,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -193,13 +194,23 @@ class _compile_events:  # noqa: N801 - used as a context manager, like a functio
 
 def summary(reports: list[WarmUpReport], wall: float) -> Iterator[str]:
     """The lines ``coop-qp compile`` prints after its jobs: per kernel compiled, the
-    seconds; the totals."""
+    seconds; a kernel compiled more than once by one configuration (one signature per
+    call site: a first use that pays twice); the totals."""
     per_kernel: dict[str, float] = {}
     for r in reports:
         for name, seconds in r.compiled:
             per_kernel[name] = per_kernel.get(name, 0.0) + seconds
     for name, seconds in sorted(per_kernel.items(), key=lambda kv: -kv[1]):
         yield f"  {name:<48} {seconds:7.1f} s"
+    for r in reports:
+        counts = Counter(name for name, _ in r.compiled)
+        for name, n in counts.items():
+            if n > 1:
+                yield (
+                    f"  note: {name} compiled {n} times in one run ({r.job.label()}): its "
+                    f"calls pass different argument types (e.g. C- and Fortran-ordered "
+                    f"arrays), and every new type compiles it anew"
+                )
     refused = sum(r.problem is not None for r in reports)
     yield (
         f"{len(per_kernel)} kernels compiled ({sum(per_kernel.values()):.1f} s of compilation) "

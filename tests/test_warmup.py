@@ -14,7 +14,7 @@ from coop_qp.controllers.registry import controller_registry
 from coop_qp.exceptions import OptionalDependencyError
 from coop_qp.kernels import JIT, KERNELS, kernel_name
 from coop_qp.scenario.task_file import DEFAULT_TASK, known_tasks
-from coop_qp.warmup import WarmUpJob, compile_kernels, run_job, warm_up_jobs
+from coop_qp.warmup import WarmUpJob, WarmUpReport, compile_kernels, run_job, summary, warm_up_jobs
 
 
 def test_the_jobs_come_from_the_registries_and_the_tasks_not_from_kernel_names(monkeypatch):
@@ -70,3 +70,21 @@ def test_compile_without_numba_is_a_clear_error():
     )
     assert res.returncode == 2
     assert "nothing to compile: COOP_QP_NO_JIT=1 is set." in res.stderr
+
+
+def test_the_summary_totals_the_kernels_and_names_one_compiled_twice_in_a_run():
+    """The summary adds each kernel's seconds over the jobs, counts the jobs a task did not
+    admit, and notes a kernel that one configuration compiled for two signatures."""
+    job, other = WarmUpJob(DEFAULT_TASK), WarmUpJob(DEFAULT_TASK, controller="qp")
+    reports = [
+        WarmUpReport(job, 3.0, (("m.a", 2.0), ("m.b", 0.5))),
+        WarmUpReport(other, 4.0, (("m.c", 1.0), ("m.c", 1.5))),
+        WarmUpReport(WarmUpJob("x", controller="adaptive"), 0.0, (), problem="no"),
+    ]
+    lines = list(summary(reports, 5.0))
+    assert lines[0].split() == ["m.c", "2.5", "s"] and lines[1].split() == ["m.a", "2.0", "s"]
+    assert lines[3].startswith(f"  note: m.c compiled 2 times in one run ({other.label()})")
+    assert lines[-1] == (
+        "3 kernels compiled (5.0 s of compilation) by 3 configurations (1 not admitted by "
+        "their task) in 5.0 s; later runs load them from the cache."
+    )
