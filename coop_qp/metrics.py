@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from coop_qp.kernels import JIT, NOT_COMPILED
-from coop_qp.simulation.log import RunLog
+from coop_qp.simulation.log import PATH_NOT_RECORDED, RunLog
 from coop_qp.status import StatusLimits, judge
 from coop_qp.text import safe_text
 
@@ -270,6 +270,8 @@ def path_summary(m: Metrics) -> str:
     """Which code computed the ticks, in a few words (the summary's tick-time line)."""
     if fully_compiled(m):
         return f"compiled ({safe_text(m.fast_path or '')})"
+    if m.fast_path_refusal == PATH_NOT_RECORDED:
+        return "path not recorded"
     if m.fast_path is None:
         return "reference code"
     return f"compiled ({safe_text(m.fast_path)}), {m.reference_ticks} reference ticks"

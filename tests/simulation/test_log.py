@@ -302,6 +302,9 @@ def test_the_path_that_computed_the_ticks_is_saved_and_old_logs_still_load(saved
         PATH_NOT_RECORDED,
         0,
     )
+    from coop_qp.metrics import compute_metrics, format_summary
+
+    assert "path not recorded" in format_summary(compute_metrics(old))
     header.update(fast_path="augmented_tick", fast_path_refusal=None, reference_ticks=-1)
     bad = _rewrite(path, tmp_path / "bad.npz", header=np.array(json.dumps(header)))
     with pytest.raises(RunLogError, match="'reference_ticks' must be a count"):
