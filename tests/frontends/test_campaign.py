@@ -266,3 +266,18 @@ def test_set_overrides_are_checked_and_change_the_keys(done, tmp_path, capsys):
 def _no_run(spec: Any) -> dict[str, Any]:
     """A stand-in for a run (the test looks at the keys only)."""
     return {"store_key": spec.key, "strategy": spec.strategy, "seed": spec.seed, "status": "ok"}
+
+
+def test_the_table_names_the_strategies_that_ran_the_reference_code(tmp_path):
+    """A campaign whose strategy ran no compiled path ends its table with the reason; one
+    whose every run was compiled has no such line."""
+    from coop_qp.kernels import JIT
+
+    result = coop_qp.campaign(
+        "two_panda_box", 1, tmp_path / "runs.jsonl", allocators=["alpha", "qp"],
+        duration=0.02, progress=False,
+    )  # fmt: skip
+    lines = result.table().splitlines()
+    assert lines[-1].startswith("ticks by the readable reference code, not compiled: ")
+    assert ("qp: allocator 'qp' (QPAllocator)" in lines[-1]) is JIT
+    assert ("alpha" in lines[-1].split(": ", 1)[1]) is not JIT
