@@ -338,7 +338,7 @@ class AdaptiveController(Controller):
                 sr = SlidingReference(c.sr[0], c.sr[1], c.sr[2], c.sr[3])
                 self.last = AdaptiveCommand(sr, c.sr[4], c.motion, c.u_f)
                 return out
-            self.reference_ticks += 1
+        self.reference_ticks += 1
         p = self.params
         team = self.team
         dt = 0.0 if self._t_prev is None else t - self._t_prev

@@ -621,7 +621,7 @@ class AugmentedObjectController(Controller):
             out = self.fast.compute(t, state)
             if out is not None:
                 return out
-            self.reference_ticks += 1
+        self.reference_ticks += 1
         cmd, ref, _ = self.object_command(t, state)
         allocation = checked_allocation(
             self.allocator.allocate(cmd.problem), self.team.n_arms, self.allocator.name
