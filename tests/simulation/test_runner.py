@@ -27,10 +27,10 @@ def test_a_default_run_records_its_compiled_path_and_no_reference_tick():
 
 
 def test_a_declined_configuration_counts_every_tick_as_reference():
-    """A configuration the compiled path does not cover (the augmented object on friction
-    pads): no path, the reason, every tick of the run counted, and the notice says why and
-    what a tick cost."""
-    m = run("two_panda_pads", controller="augmented_object", duration=0.04).metrics
+    """A configuration the compiled path does not cover (``qp_minimax`` on friction pads):
+    no path, the reason, every tick of the run counted, and the notice says why and what a
+    tick cost."""
+    m = run("two_panda_pads", controller="qp_minimax", duration=0.04).metrics
     assert m.fast_path is None and m.reference_ticks == m.ticks == 40
     assert m.fast_path_refusal
     notice = path_notice(m)
