@@ -124,10 +124,11 @@ arms = ctrl.team.arms
 state = TeamState(tuple(a.home + rng.normal(0, 0.1, a.nv) for a in arms),
                   tuple(rng.normal(0, 0.3, a.nv) for a in arms))
 fast = ctrl.compute(0.3, state)
+fallbacks = ctrl.reference_ticks
 block, ctrl.fast = ctrl.fast.split.split.__name__, None
 ref = ctrl.compute(0.3, state)
 print(json.dumps({"jit": JIT, "path": path, "refusal": refusal, "block": block,
-                  "fallbacks": ctrl.reference_ticks,
+                  "fallbacks": fallbacks,
                   "diff": max(float(np.max(np.abs(a - b))) for a, b in zip(fast.torques, ref.torques)),
                   "scale": max(float(np.max(np.abs(b))) for b in ref.torques)}))
 """

@@ -29,16 +29,16 @@ def _state(a: Any) -> TeamState:
 
 def test_declined_names_the_refusal_the_fallback_ticks_or_nothing():
     """A covered controller that computed every tick compiled: nothing to report; an
-    allocator the compiled path does not cover: its refusal; a tick the compiled path
+    configuration the compiled path does not cover (qp_minimax on pads): its refusal; a tick the compiled path
     declined: counted and named; a row that asks for no compiled path: nothing."""
     sc = load_scenario("two_panda_box")
     covered = assemble(sc).controller
     covered.reset(_state(assemble(sc)))
     covered.compute(0.0, _state(assemble(sc)))
     assert bench.declined(covered) == (None if JIT else covered.fast_path_refusal)
-    qp = assemble(sc, allocator="qp").controller
-    assert bench.declined(qp) == (
-        "allocator 'qp' (QPAllocator)"
+    pads = assemble(load_scenario("two_panda_pads"), controller="qp_minimax").controller
+    assert bench.declined(pads) == (
+        "friction grasps (cone rows and the wrench feedback)"
         if JIT
         else "the kernels are not compiled (numba missing or COOP_QP_NO_JIT=1)"
     )

@@ -544,8 +544,8 @@ def test_run_says_in_one_line_when_the_ticks_were_not_compiled(tmp_path, capsys)
         assert "no compiled path" not in captured.err and "reference code" not in captured.err
         assert metrics["fast_path"] == "augmented_object" and metrics["reference_ticks"] == 0
         assert "compiled (augmented_object)" in captured.out
-    code = main(["run", "two_panda_box", "--allocator", "qp", "--duration", "0.05", "-q",
-                 "--json", str(out)])  # fmt: skip
+    code = main(["run", "two_panda_pads", "--controller", "qp_minimax", "--duration", "0.05",
+                 "-q", "--json", str(out)])  # fmt: skip
     assert code == 0
     captured = capsys.readouterr()
     lines = [line for line in captured.err.splitlines() if "no compiled path ran" in line]
