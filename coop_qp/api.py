@@ -46,6 +46,16 @@ class RunResult:
         out["perturbations"] = json_safe(self.log.perturbations)
         return out
 
+    def judged_log(self) -> RunLog:
+        """The log with the run's status (``metrics.status``) in place of the runner's.
+
+        The runner records only how the loop ended (``"ok"``, ``"diverged at ..."``): a run
+        that saturated or lost the object ends ``"ok"`` there. A saved log, a replay and a
+        figure show the run's status, the one the summary, the tables and the exit code
+        report; this is the log they take.
+        """
+        return dataclasses.replace(self.log, status=self.metrics.status)
+
     def __repr__(self) -> str:
         """Task, strategy, status and key figures (the log is in ``result.log``)."""
         from coop_qp.display import key_figures, shorten, strategy_name

@@ -155,8 +155,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if "json" in outputs:
         write_json(outputs["json"], result.to_dict())
         echo(f"metrics written to {outputs['json']}")
+    judged = result.judged_log()  # what the saved log, the figure and the replay show
     if "save" in outputs:
-        path = result.log.save(outputs["save"])
+        path = judged.save(outputs["save"])
         echo(f"run log written to {path}")
     if result.log.ticks == 0 and ("plot" in outputs or "html" in outputs):
         say(
@@ -167,16 +168,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if "plot" in outputs:
             from coop_qp.plotting import run_figures, write_figures
 
-            for path in write_figures(run_figures(result.log), outputs["plot"]):
+            for path in write_figures(run_figures(judged), outputs["plot"]):
                 echo(f"plot written to {path}")
         if "html" in outputs:
-            import dataclasses
-
             from coop_qp.visualization import write_html
 
-            # The log's status is the runner's (a run stopped early); the page shows the
-            # run's status, the one the summary and the exit code report.
-            judged = dataclasses.replace(result.log, status=result.metrics.status)
             path = write_html(judged, outputs["html"])
             echo(f"replay written to {path} ({Path(path).stat().st_size / 1e6:.1f} MB)")
     if viewer is not None and sys.stdin.isatty():

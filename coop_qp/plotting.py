@@ -36,7 +36,9 @@ _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
 def _as_log(result_or_log: Any) -> RunLog:
-    log = getattr(result_or_log, "log", result_or_log)
+    """A RunLog as given, or a RunResult's log with the run's status (its title shows it)."""
+    judged = getattr(result_or_log, "judged_log", None)
+    log = judged() if callable(judged) else result_or_log
     if not isinstance(log, RunLog):
         raise TypeError(
             f"plot_run needs a RunLog or a RunResult, got {type(result_or_log).__name__}."
@@ -438,7 +440,7 @@ def compare_figures(result: Any) -> dict[str, Figure]:
         finish(fig, axes, "load shares alpha_i(t)", "shares")
 
     for name, r in result.results.items():
-        figures.update(run_figures(r.log, name=f"{result.task}_{name}"))
+        figures.update(run_figures(r, name=f"{result.task}_{name}"))
     return figures
 
 

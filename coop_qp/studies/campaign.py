@@ -342,18 +342,22 @@ class CampaignResult:
             "median / p90 / worst over the trials",
             "",
         ]
-        for heads, rows in (self._strategy_rows(), self._pair_rows()):
-            widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
+        tables = [self._strategy_rows()]
+        if self.pairs:  # one strategy: no pair to compare
+            tables.append(self._pair_rows())
+        for heads, rows in tables:
+            widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(heads)]
             line = "  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)).rstrip()
             out += [line, "-" * len(line)]
             out += [
                 "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows
             ]
             out.append("")
-        out.append(
-            "paired: trials only a / only b kept ok on the same seed, exact McNemar p-value, "
-            "median of a's peak torque ratio minus b's"
-        )
+        if self.pairs:
+            out.append(
+                "paired: trials only a / only b kept ok on the same seed, exact McNemar "
+                "p-value, median of a's peak torque ratio minus b's"
+            )
         return "\n".join(out)
 
 

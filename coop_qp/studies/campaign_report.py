@@ -21,7 +21,6 @@ is paused at t = 0, ``error`` with ``data-error``), ``data-replays`` (their coun
 from __future__ import annotations
 
 import base64
-import dataclasses
 import html
 import io
 import json
@@ -185,10 +184,8 @@ def _replay(
     )
     if status != stored.get("status"):
         caption += f" (the store says {e(str(stored.get('status')))}: the rerun differs)"
-    # The log's own status is the runner's (a run stopped early); the legend shows the
-    # status of the metrics, the one the tables count.
-    log = dataclasses.replace(rerun.log, status=status)
-    page = render_html(log, fps=fps, title=f"{strategy}, seed {spec.seed}")
+    # The legend shows the run's status, the one the tables count, not the runner's.
+    page = render_html(rerun.judged_log(), fps=fps, title=f"{strategy}, seed {spec.seed}")
     return page, caption, [a.name for a in rerun.log.arms]
 
 

@@ -266,3 +266,17 @@ def test_set_overrides_are_checked_and_change_the_keys(done, tmp_path, capsys):
 def _no_run(spec: Any) -> dict[str, Any]:
     """A stand-in for a run (the test looks at the keys only)."""
     return {"store_key": spec.key, "strategy": spec.strategy, "seed": spec.seed, "status": "ok"}
+
+
+def test_the_campaign_summary_counts_the_runs_status_not_the_runners(tmp_path, capsys):
+    """Two trials that saturate (a tight --max-torque-ratio; each runner ends 'ok'): the
+    summary line of the strategy says 0/2 ok and 'saturated 2'; one strategy has no pair to
+    compare, and no pair table."""
+    argv = ["campaign", TASK, "--trials", "2", "--allocators", "alpha", "--duration", "0.02"]
+    argv += ["--max-torque-ratio", "0.2", "--workers", "1"]
+    assert main([*argv, "--out", str(tmp_path / "runs.jsonl"), "-q"]) == 0
+    out = capsys.readouterr().out
+    (line,) = [x for x in out.splitlines() if x.startswith("alpha ")]
+    assert line.split()[1:7] == ["0/2", "0", "%", "[0,", "66]", "saturated"]
+    assert line.split()[7] == "2"
+    assert "McNemar" not in out  # one strategy: no pair table

@@ -529,3 +529,21 @@ def test_the_replay_page_shows_the_runs_status_not_the_runners(tmp_path):
     )
     assert code == 1
     assert "status: saturated" in page.read_text(encoding="utf-8")
+
+
+def test_a_saved_log_replays_with_the_runs_status_not_the_runners(tmp_path):
+    """``run --save`` then ``replay RUN.npz``: the saturated run (a tight torque_ratio_max),
+    whose runner ended 'ok', is replayed with the legend 'saturated', and the saved log
+    loads with that status."""
+    from coop_qp.simulation.log import RunLog
+
+    saved, page = tmp_path / "run.npz", tmp_path / "replay.html"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--save", str(saved)]
+        + ["--set", "limits.torque_ratio_max=0.2"]
+    )
+    assert code == 1
+    assert RunLog.load(saved).status == "saturated"
+    assert main(["replay", str(saved), "--html", str(page)]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "status: saturated" in text and "status: ok" not in text

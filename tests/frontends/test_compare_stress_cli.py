@@ -189,3 +189,17 @@ def test_stress_success_without_trials_exits_2(tmp_path, capsys):
     argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--success", "0.9", "-q"]
     assert main([*argv, "--out", str(tmp_path / "s.jsonl"), "--workers", "1"]) == 2
     assert "needs --trials N" in capsys.readouterr().err
+
+
+def test_the_stress_summary_reports_the_runs_status_not_the_runners(tmp_path, capsys):
+    """Every run saturates (a tight --max-torque-ratio; each runner ends 'ok'): the stress
+    summary says alpha is not ok at the easy end and bound by 'saturated', and so does the
+    store."""
+    store = tmp_path / "runs.jsonl"
+    argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--grid", "2"]
+    argv += ["--allocators", "alpha", "--duration", "0.02", "--max-torque-ratio", "0.2"]
+    assert main([*argv, "--workers", "1", "--out", str(store), "-q"]) == 0
+    out = capsys.readouterr().out
+    (line,) = [x for x in out.splitlines() if x.startswith("alpha ")]
+    assert line.split() == ["alpha", "not", "ok", "at", "1", "saturated"]
+    assert {json.loads(r)["status"] for r in store.read_text().splitlines()} == {"saturated"}

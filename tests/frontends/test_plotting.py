@@ -70,3 +70,14 @@ def test_estimates_series_inverts_the_parameters() -> None:
     assert m[0] == pytest.approx(2.0)
     np.testing.assert_allclose(c[0], body.com, atol=1e-14)
     np.testing.assert_allclose(inertia[0], body.inertia, atol=1e-12)
+
+
+def test_the_figure_of_a_result_is_titled_with_the_runs_status() -> None:
+    """A saturated run (a tight torque_ratio_max; the runner's own status is 'ok'): the
+    figure of its RunResult says 'saturated' in its title; that of the bare RunLog, which
+    knows only the runner's status, says no status."""
+    result = run("two_panda_box", duration=0.02, overrides={"limits.torque_ratio_max": 0.2})
+    assert result.metrics.status == "saturated" and result.log.status == "ok"
+    judged = plot_run(result)[0].get_suptitle()
+    assert judged.endswith(" -- saturated")
+    assert "--" not in plot_run(result.log)[0].get_suptitle()
