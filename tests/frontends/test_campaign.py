@@ -280,3 +280,27 @@ def test_the_campaign_summary_counts_the_runs_status_not_the_runners(tmp_path, c
     assert line.split()[1:7] == ["0/2", "0", "%", "[0,", "66]", "saturated"]
     assert line.split()[7] == "2"
     assert "McNemar" not in out  # one strategy: no pair table
+
+
+def test_the_recount_script_agrees_with_a_campaign_and_catches_a_wrong_figure(done, tmp_path):
+    """benchmarks/recount_campaign.py (numpy and scipy alone) recounts the campaign's --json
+    from its store and exits 0; one discordant count changed in the JSON makes it exit 1,
+    naming the pair and the figure."""
+    result, store = done
+    script = Path(__file__).parents[2] / "benchmarks" / "recount_campaign.py"
+    good = tmp_path / "campaign.json"
+    good.write_text(json.dumps(result.to_dict()))
+    ran = subprocess.run(
+        [sys.executable, str(script), str(store), str(good)], capture_output=True, text=True
+    )
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    assert "the trials of each seed drew the same world" in ran.stdout
+    wrong = result.to_dict()
+    wrong["pairs"][0]["only_a_ok"] += 1
+    bad = tmp_path / "wrong.json"
+    bad.write_text(json.dumps(wrong))
+    ran = subprocess.run(
+        [sys.executable, str(script), str(store), str(bad)], capture_output=True, text=True
+    )
+    assert ran.returncode == 1
+    assert f"{wrong['pairs'][0]['a']} vs {wrong['pairs'][0]['b']}: only_a_ok is" in ran.stdout
