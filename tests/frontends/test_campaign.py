@@ -274,10 +274,46 @@ def test_the_table_names_the_strategies_that_ran_the_reference_code(tmp_path):
     from coop_qp.kernels import JIT
 
     result = coop_qp.campaign(
-        "two_panda_box", 1, tmp_path / "runs.jsonl", allocators=["alpha", "qp"],
+        "two_panda_pads", 1, tmp_path / "runs.jsonl", controllers=["qp", "qp_minimax"],
         duration=0.02, progress=False,
     )  # fmt: skip
     lines = result.table().splitlines()
     assert lines[-1].startswith("ticks by the readable reference code, not compiled: ")
-    assert ("qp: allocator 'qp' (QPAllocator)" in lines[-1]) is JIT
-    assert ("alpha" in lines[-1].split(": ", 1)[1]) is not JIT
+    assert ("qp_minimax: friction grasps" in lines[-1]) is JIT
+    assert ("qp," in lines[-1].split(": ", 1)[1]) is not JIT
+def test_the_campaign_summary_counts_the_runs_status_not_the_runners(tmp_path, capsys):
+    """Two trials that saturate (a tight --max-torque-ratio; each runner ends 'ok'): the
+    summary line of the strategy says 0/2 ok and 'saturated 2'; one strategy has no pair to
+    compare, and no pair table."""
+    argv = ["campaign", TASK, "--trials", "2", "--allocators", "alpha", "--duration", "0.02"]
+    argv += ["--max-torque-ratio", "0.2", "--workers", "1"]
+    assert main([*argv, "--out", str(tmp_path / "runs.jsonl"), "-q"]) == 0
+    out = capsys.readouterr().out
+    (line,) = [x for x in out.splitlines() if x.startswith("alpha ")]
+    assert line.split()[1:7] == ["0/2", "0", "%", "[0,", "66]", "saturated"]
+    assert line.split()[7] == "2"
+    assert "McNemar" not in out  # one strategy: no pair table
+
+
+def test_the_recount_script_agrees_with_a_campaign_and_catches_a_wrong_figure(done, tmp_path):
+    """benchmarks/recount_campaign.py (numpy and scipy alone) recounts the campaign's --json
+    from its store and exits 0; one discordant count changed in the JSON makes it exit 1,
+    naming the pair and the figure."""
+    result, store = done
+    script = Path(__file__).parents[2] / "benchmarks" / "recount_campaign.py"
+    good = tmp_path / "campaign.json"
+    good.write_text(json.dumps(result.to_dict()))
+    ran = subprocess.run(
+        [sys.executable, str(script), str(store), str(good)], capture_output=True, text=True
+    )
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    assert "the trials of each seed drew the same world" in ran.stdout
+    wrong = result.to_dict()
+    wrong["pairs"][0]["only_a_ok"] += 1
+    bad = tmp_path / "wrong.json"
+    bad.write_text(json.dumps(wrong))
+    ran = subprocess.run(
+        [sys.executable, str(script), str(store), str(bad)], capture_output=True, text=True
+    )
+    assert ran.returncode == 1
+    assert f"{wrong['pairs'][0]['a']} vs {wrong['pairs'][0]['b']}: only_a_ok is" in ran.stdout

@@ -571,3 +571,19 @@ def test_run_without_compiled_kernels_says_so(tmp_path):
         "coop-qp: no compiled path ran: the kernels are not compiled (COOP_QP_NO_JIT=1 is set)"
         in res.stderr
     )
+def test_a_saved_log_replays_with_the_runs_status_not_the_runners(tmp_path):
+    """``run --save`` then ``replay RUN.npz``: the saturated run (a tight torque_ratio_max),
+    whose runner ended 'ok', is replayed with the legend 'saturated', and the saved log
+    loads with that status."""
+    from coop_qp.simulation.log import RunLog
+
+    saved, page = tmp_path / "run.npz", tmp_path / "replay.html"
+    code = main(
+        ["run", "--duration", "0.02", "-q", "--save", str(saved)]
+        + ["--set", "limits.torque_ratio_max=0.2"]
+    )
+    assert code == 1
+    assert RunLog.load(saved).status == "saturated"
+    assert main(["replay", str(saved), "--html", str(page)]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "status: saturated" in text and "status: ok" not in text

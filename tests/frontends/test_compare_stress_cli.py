@@ -198,15 +198,27 @@ def test_compare_and_sweep_tables_flag_the_runs_that_were_not_compiled(tmp_path)
     from coop_qp.kernels import JIT
     from coop_qp.metrics import path_footnote, record_compiled
 
-    result = coop_qp.compare("two_panda_box", allocators=["alpha", "qp"], duration=0.03)
+    result = coop_qp.compare("two_panda_pads", controllers=["qp", "qp_minimax"], duration=0.03)
     rows = {r["strategy"]: r for r in result.to_dicts()}
-    assert record_compiled(rows["qp"]) is False
-    assert record_compiled(rows["alpha"]) is JIT
+    assert record_compiled(rows["qp_minimax"]) is False  # qp_minimax on pads: not compiled
+    assert record_compiled(rows["qp"]) is JIT
     lines = result.table().splitlines()
     assert lines[-1] == path_footnote(result.to_dicts())
     assert lines[-1].startswith("* ticks by the readable reference code, not compiled: ")
     assert [line.endswith("*") for line in lines[2:4]] == [not JIT, True]
     if JIT:
-        assert lines[-1].endswith(f"qp: {rows['qp']['fast_path_refusal']}")
-    assert path_footnote([rows["alpha"]] if JIT else []) is None
+        assert lines[-1].endswith(f"qp_minimax: {rows['qp_minimax']['fast_path_refusal']}")
+    assert path_footnote([rows["qp"]] if JIT else []) is None
     assert record_compiled({"status": "invalid"}) is None
+def test_the_stress_summary_reports_the_runs_status_not_the_runners(tmp_path, capsys):
+    """Every run saturates (a tight --max-torque-ratio; each runner ends 'ok'): the stress
+    summary says alpha is not ok at the easy end and bound by 'saturated', and so does the
+    store."""
+    store = tmp_path / "runs.jsonl"
+    argv = ["stress", "two_panda_box", "--vary", "object.mass=1:2", "--grid", "2"]
+    argv += ["--allocators", "alpha", "--duration", "0.02", "--max-torque-ratio", "0.2"]
+    assert main([*argv, "--workers", "1", "--out", str(store), "-q"]) == 0
+    out = capsys.readouterr().out
+    (line,) = [x for x in out.splitlines() if x.startswith("alpha ")]
+    assert line.split() == ["alpha", "not", "ok", "at", "1", "saturated"]
+    assert {json.loads(r)["status"] for r in store.read_text().splitlines()} == {"saturated"}
