@@ -21,7 +21,8 @@ from coop_qp.simulation.mujoco_scene import Scene
 
 @dataclass(frozen=True)
 class StepMeasurements:
-    """One step's measurements (arrays owned by the caller: fresh every step).
+    """One step's measurements (arrays owned by the caller: fresh every step, or the
+    caller's own rows).
 
     Attributes:
         wrenches: (N, 6) weld wrenches on the object about each grasp point [N; N m], world.
@@ -72,11 +73,21 @@ class StepReadout:
         self.equality = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
         self.read()  # load (or compile) the kernel now, not in the first step
 
-    def read(self) -> StepMeasurements:
-        """The measurements of the last ``mj_step``/``mj_forward``."""
+    def read(
+        self, wrenches: np.ndarray | None = None, internal: np.ndarray | None = None
+    ) -> StepMeasurements:
+        """The measurements of the last ``mj_step``/``mj_forward``.
+
+        Args:
+            wrenches, internal: (N, 6) C-contiguous float arrays to write the weld wrenches
+                and their internal part into (the runner gives its recorder's rows, so that
+                a step makes no new array); None: fresh ones.
+        """
         d, m = self.scene.data, self.scene.model
         N = self.hand_body.size
-        wrenches, points, internal = np.empty((N, 6)), np.empty((N, 3)), np.empty((N, 6))
+        wrenches = np.empty((N, 6)) if wrenches is None else wrenches
+        internal = np.empty((N, 6)) if internal is None else internal
+        points = np.empty((N, 3))
         fw, fs, speed, violation = step_readout(
             d.nefc, d.efc_type, d.efc_id, d.efc_J, d.efc_force, d.efc_pos, m.nv,
             self.equality, self.weld_slot, self.obj_dof, self.obj_qpos, d.qpos, d.qvel,

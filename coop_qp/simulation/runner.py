@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from coop_qp.arms.robot import Robot
 from coop_qp.controllers.controller import Controller, ControlOutput
 from coop_qp.exceptions import CoopQPError, InputError
 from coop_qp.models.grasp import split_wrenches
@@ -144,7 +143,7 @@ def run_closed_loop(
             f"duration of at least one step."
         )
     grasps = [obj_pose0.actInv(scene_hand) for scene_hand in _hand_poses(scene)]
-    rec = _Recorder(arms, ticks)
+    rec = _Recorder(scene, ticks)
     limits = [a.limits.torque for a in arms]
     for obs in observers:
         obs.on_start(arms, scene.object.size, grasps)
@@ -165,14 +164,15 @@ def run_closed_loop(
             status, ticks = failure, 0
         wrenches = scene.grasp_wrenches()
     done = 0
+    data = scene.data
+    world = perturbations
+    watched = bool(observers) or progress is not None or monitor is not None
     for k in range(ticks):
-        t = scene.time
-        states = [scene.arm_state(i) for i in range(n)]
-        pose = scene.object_pose()  # at t, like the joint states and the reference
-        state = TeamState(
-            q=tuple(s[0] for s in states), qd=tuple(s[1] for s in states), grasp_wrenches=wrenches
-        )
-        world = perturbations
+        t = float(data.time)
+        # The state of this tick goes straight into the recorder's rows (written once, so
+        # the controller may keep them); the controller sees views of them.
+        q, qd = rec.read_state(k, t)
+        state = TeamState(q=q, qd=qd, grasp_wrenches=wrenches)
         if world is not None:
             state = world.sense(state)
         held = world.held(t) if world is not None and not world.runs(k) else None
@@ -189,36 +189,43 @@ def run_closed_loop(
         if world is not None and held is None:
             world.hold(k, out, rec.tick_time[k])
         torques = out.torques
-        if not all(np.all(np.isfinite(tau)) for tau in torques):
+        if not rec.command(k, torques):
             status = f"controller returned non-finite torques at t = {t:.4f} s"
             break
         if world is None:
-            scene.set_torques(torques)
+            rec.apply(k)
         else:
-            scene.set_torques(world.actuate(k, [s[0] for s in states]))
+            scene.set_torques(world.actuate(k, list(q)))
             world.disturb(k)
         scene.step()
         if world is not None:
             world.measure(k)
 
         # The constraint forces of this step act between the state of this tick and the next.
-        meas = fast.read() if fast is not None else measure_step(scene)
-        wrenches = meas.wrenches
+        wrenches, internal = rec.wrenches[k], rec.internal[k]
+        if fast is not None:
+            meas = fast.read(wrenches, internal)
+        else:
+            meas = measure_step(scene)
+            wrenches[:], internal[:] = meas.wrenches, meas.internal
         if not meas.wrenches_finite:
             status = f"diverged at t = {scene.time:.4f} s: non-finite weld wrenches"
             break
-        rec.record(k, t, states, torques, pose, out, wrenches, meas.internal)
-        if monitor is not None:
-            monitor.record(k, wrenches)
+        rec.record(k, out)
         done = k + 1
-        for obs in observers:
-            if monitor is not None and hasattr(obs, "on_contacts"):
-                obs.on_contacts(monitor.pyramid_friction, *monitor.views(k))
-            if perturbations is not None:
-                perturbations.notify(obs, k)
-            obs.on_tick(t, [s[0] for s in states], pose, wrenches, meas.internal, torques, limits)
-        if progress is not None:
-            progress.update(1)
+        if watched:
+            if monitor is not None:
+                monitor.record(k, wrenches)
+            if observers:
+                pose = rec.pose_se3(k)
+                for obs in observers:
+                    if monitor is not None and hasattr(obs, "on_contacts"):
+                        obs.on_contacts(monitor.pyramid_friction, *monitor.views(k))
+                    if perturbations is not None:
+                        perturbations.notify(obs, k)
+                    obs.on_tick(t, list(q), pose, wrenches, internal, torques, limits)
+            if progress is not None:
+                progress.update(1)
         failure = _failure(scene, meas, settings)
         if failure is None and monitor is not None:
             lost = monitor.lost(k, settings.max_slip, settings.max_slip_rot)
@@ -281,49 +288,111 @@ def _failure(scene: Scene, meas: StepMeasurements, settings: LoopSettings) -> st
     return None
 
 
-class _Recorder:
-    """The run's time series, preallocated for ``ticks`` and cut to the ticks done."""
+def _indices(parts: Sequence[np.ndarray]) -> slice | np.ndarray:
+    """The concatenated indices, as a slice where they are contiguous (a cheaper copy)."""
+    idx = np.concatenate(parts).astype(np.int64)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0] + idx.size))
+    return idx
 
-    def __init__(self, arms: Sequence[Robot], ticks: int) -> None:
+
+def quaternion_matrices(quat: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotation matrices of (T, 4) quaternions ``(w, x, y, z)`` (normalized here,
+    as :meth:`Scene.object_pose`)."""
+    q = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - w * z)
+    R[:, 0, 2] = 2 * (x * z + w * y)
+    R[:, 1, 0] = 2 * (x * y + w * z)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - w * x)
+    R[:, 2, 0] = 2 * (x * z - w * y)
+    R[:, 2, 1] = 2 * (y * z + w * x)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+class _Recorder:
+    """The run's time series, preallocated for ``ticks`` and cut to the ticks done.
+
+    The arms' joint states and commands are stored stacked (one row per tick, the arms'
+    columns side by side) and read from / written to MuJoCo's arrays in one copy each;
+    the object's pose is stored as MuJoCo's position and quaternion and turned into
+    matrices once, for the log. No Python object is made per tick but the state's views.
+    """
+
+    def __init__(self, scene: Scene, ticks: int) -> None:
+        arms = scene.arms
         n = len(arms)
+        self.scene = scene
+        self.data = scene.data
         self.ticks = ticks
+        sizes = [a.nv for a in arms]
+        self.bounds = np.cumsum([0, *sizes])
+        self.qpos_index = _indices(scene.arm_qpos)
+        self.qvel_index = _indices(scene.arm_dofs)
+        self.ctrl_index = _indices(scene.arm_actuators)
+        a = scene.object_qpos
+        self.object_index = slice(a, a + 7)
+        total = int(self.bounds[-1])
         self.t = np.zeros(ticks)
-        self.q = [np.zeros((ticks, a.nv)) for a in arms]
-        self.qd = [np.zeros((ticks, a.nv)) for a in arms]
-        self.tau = [np.zeros((ticks, a.nv)) for a in arms]
-        self.pose = np.zeros((ticks, 4, 4))
+        self.q = np.zeros((ticks, total))
+        self.qd = np.zeros((ticks, total))
+        self.tau = np.zeros((ticks, total))
+        self.object_qpos = np.zeros((ticks, 7))
         self.desired = np.zeros((ticks, 4, 4))
         self.wrenches = np.zeros((ticks, n, 6))
         self.internal = np.zeros((ticks, n, 6))
         self.tick_time = np.zeros(ticks)
         self.extra: dict[str, np.ndarray] = {}
 
-    def record(
-        self,
-        k: int,
-        t: float,
-        states: Sequence[tuple[np.ndarray, np.ndarray]],
-        torques: Sequence[np.ndarray],
-        pose: pin.SE3,
-        out: ControlOutput,
-        wrenches: np.ndarray,
-        internal: np.ndarray,
-    ) -> None:
-        """Tick ``k``: the state it saw, what it commanded and what the welds measured."""
+    def _split(self, row: np.ndarray) -> tuple[np.ndarray, ...]:
+        b = self.bounds
+        return tuple(row[b[i] : b[i + 1]] for i in range(b.size - 1))
+
+    def read_state(self, k: int, t: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        """Tick ``k``: MuJoCo's joint state and object pose into the rows; the per-arm
+        views of the rows (q [rad], qd [rad/s])."""
+        d = self.data
         self.t[k] = t
-        for i, (q, qd) in enumerate(states):
-            self.q[i][k], self.qd[i][k] = q, qd
-            self.tau[i][k] = torques[i]
-        self.pose[k] = _se3_matrix(pose)
-        self.desired[k] = _se3_matrix(out.reference.pose)
-        self.wrenches[k] = wrenches
-        self.internal[k] = internal
+        self.q[k] = d.qpos[self.qpos_index]
+        self.qd[k] = d.qvel[self.qvel_index]
+        self.object_qpos[k] = d.qpos[self.object_index]
+        return self._split(self.q[k]), self._split(self.qd[k])
+
+    def command(self, k: int, torques: Sequence[np.ndarray]) -> bool:
+        """Store the commanded torques [N m] of tick ``k``; False if any is not finite."""
+        row = self.tau[k]
+        b = self.bounds
+        for i, tau in enumerate(torques):
+            row[b[i] : b[i + 1]] = tau
+        return bool(np.isfinite(row).all())
+
+    def apply(self, k: int) -> None:
+        """The torques of tick ``k`` to MuJoCo's actuators."""
+        self.data.ctrl[self.ctrl_index] = self.tau[k]
+
+    def pose_se3(self, k: int) -> pin.SE3:
+        """The object's pose at tick ``k`` (for the observers), as :meth:`Scene.object_pose`."""
+        x = self.object_qpos[k]
+        return pin.SE3(pin.Quaternion(*x[3:]).normalized().matrix(), x[:3].copy())
+
+    def record(self, k: int, out: ControlOutput) -> None:
+        """Tick ``k``: the reference and the controller's extra series."""
+        ref = out.reference.pose
+        self.desired[k, :3, :3] = ref.rotation
+        self.desired[k, :3, 3] = ref.translation
+        self.desired[k, 3, 3] = 1.0
         for key, value in out.info.items():
-            arr = np.atleast_1d(np.asarray(value, dtype=float))
-            if key not in self.extra:
-                self.extra[key] = np.full((self.ticks, *arr.shape), np.nan)
-            if self.extra[key].shape[1:] == arr.shape:
-                self.extra[key][k] = arr
+            dest = self.extra.get(key)
+            if dest is None:
+                arr = np.atleast_1d(np.asarray(value, dtype=float))
+                dest = self.extra[key] = np.full((self.ticks, *arr.shape), np.nan)
+            shape = np.shape(value)
+            if shape == dest.shape[1:] or (shape == () and dest.shape[1:] == (1,)):
+                dest[k] = value
 
     def log(
         self,
@@ -348,6 +417,12 @@ class _Recorder:
             )
             for a, g in zip(scene.arms, grasps, strict=True)
         ]
+        b = self.bounds
+        arms = range(b.size - 1)
+        pose = np.zeros((done, 4, 4))
+        pose[:, :3, :3] = quaternion_matrices(self.object_qpos[:done, 3:])
+        pose[:, :3, 3] = self.object_qpos[:done, :3]
+        pose[:, 3, 3] = 1.0
         return RunLog(
             task=task,
             controller=controller,
@@ -358,10 +433,10 @@ class _Recorder:
             object_com=scene.object.com.copy(),
             object_inertia=scene.object.inertia.copy(),
             t=self.t[:done],
-            q=[x[:done] for x in self.q],
-            qd=[x[:done] for x in self.qd],
-            tau=[x[:done] for x in self.tau],
-            object_pose=self.pose[:done],
+            q=[np.ascontiguousarray(self.q[:done, b[i] : b[i + 1]]) for i in arms],
+            qd=[np.ascontiguousarray(self.qd[:done, b[i] : b[i + 1]]) for i in arms],
+            tau=[np.ascontiguousarray(self.tau[:done, b[i] : b[i + 1]]) for i in arms],
+            object_pose=pose,
             desired_pose=self.desired[:done],
             grasp_wrenches=self.wrenches[:done],
             internal_wrenches=self.internal[:done],
