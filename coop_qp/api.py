@@ -7,6 +7,7 @@ import datetime
 import enum
 import sys
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,12 +32,28 @@ from coop_qp.status import StatusLimits
 
 
 @dataclass(frozen=True)
+class RunTiming:
+    """Where one run's wall time went, in this process.
+
+    Attributes:
+        total_s: from the call of :func:`run` to its return [s].
+        loop_s: in the closed loop (:func:`~coop_qp.simulation.runner.run_closed_loop`:
+            MuJoCo's steps, the controller, the read-out and the recorder) [s]; the rest is
+            the run's fixed cost (reading the task, assembling, the scene, the metrics).
+    """
+
+    total_s: float
+    loop_s: float
+
+
+@dataclass(frozen=True)
 class RunResult:
-    """Metrics and full log of one run."""
+    """Metrics and full log of one run, and where its time went."""
 
     metrics: Metrics
     log: RunLog
     assembly: Assembly
+    timing: RunTiming | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The metrics, the provenance and the perturbations of the run (the world it was
@@ -273,6 +290,7 @@ def run(
         ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
         ``metrics.status_detail`` why.
     """
+    called = time.perf_counter()
     if not isinstance(task, Scenario):
         task = path_arg(task, "task")
     scenario = resolve_task(task, overrides)
@@ -308,6 +326,7 @@ def run(
             scenario.perturbations, streams, scene, ticks, reference=assembly.trajectory
         )
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
+    loop_start = time.perf_counter()
     try:
         log = run_closed_loop(
             scene,
@@ -321,6 +340,7 @@ def run(
             perturbations=world,
         )
     finally:
+        loop_s = time.perf_counter() - loop_start
         if bar is not None:
             bar.close()
     log.provenance = provenance(assembly, settings.duration)
@@ -329,7 +349,8 @@ def run(
     metrics = compute_metrics(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )
-    return RunResult(metrics=metrics, log=log, assembly=assembly)
+    timing = RunTiming(total_s=time.perf_counter() - called, loop_s=loop_s)
+    return RunResult(metrics=metrics, log=log, assembly=assembly, timing=timing)
 
 
 COMPILE_NOTICE_AFTER = 3.0

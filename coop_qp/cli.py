@@ -523,6 +523,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return _interrupted(store)
     say(f"{result.new} runs done, {result.cached} already in {store}", out)
+    if result.timing is not None and result.timing.runs:
+        say(result.timing.summary(), out)
     say(result.table(), out)
     if args.json:
         _write_json(args.json, result.to_dict(), out)

@@ -57,6 +57,38 @@ def build_trajectory(scenario: Scenario) -> Trajectory:
     return SumOfSines(start, amplitudes, frequencies, ramp=spec.ramp)
 
 
+IK_CACHE_SIZE = 64
+"""Solutions kept per process: a campaign's trials differ in their draws, not in their grasps."""
+
+_IK_CACHE: dict[tuple[object, ...], np.ndarray] = {}
+
+
+def cached_ik(robot: Robot, target: pin.SE3) -> np.ndarray:
+    """:func:`~coop_qp.scenario.ik.solve_ik` from the arm's home, remembered in this process.
+
+    The solve is a deterministic function of the arm (its definition, base, home and
+    limits) and the target, which make the key (exact bytes), so a remembered solution is
+    the one a fresh solve gives, bit for bit (tested); it saves a run of a sweep, stress or
+    campaign worker its largest fixed cost after the imports. Returns a copy.
+    """
+    lim = robot.limits
+    key = (
+        repr(robot.definition),
+        robot.home.tobytes(),
+        np.asarray(robot.base.homogeneous).tobytes(),
+        np.asarray(target.homogeneous).tobytes(),
+        lim.position_lower.tobytes(),
+        lim.position_upper.tobytes(),
+    )
+    q = _IK_CACHE.get(key)
+    if q is None:
+        q = solve_ik(robot, target, robot.home)
+        if len(_IK_CACHE) >= IK_CACHE_SIZE:
+            _IK_CACHE.pop(next(iter(_IK_CACHE)))
+        _IK_CACHE[key] = q.copy()
+    return q.copy()
+
+
 def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndarray]:
     """q0 of every arm: given in the task, or solved by IK from the grasp."""
     path = scenario.path or "<task>"
@@ -86,7 +118,7 @@ def initial_configuration(scenario: Scenario, arms: list[Robot]) -> list[np.ndar
             out.append(spec.q0.copy())
             continue
         try:
-            out.append(solve_ik(robot, target, robot.home))
+            out.append(cached_ik(robot, target))
         except UnreachableGraspError as exc:
             raise ScenarioError(path, f"robots[{k}].grasp", str(exc)) from exc
     return out

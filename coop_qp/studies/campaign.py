@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,6 +202,76 @@ def _value(record: dict[str, Any], key: str) -> float | None:
 
 
 @dataclass(frozen=True)
+class CampaignTiming:
+    """What a campaign's new runs cost, measured (the runs served from the store cost none).
+
+    Attributes:
+        wall_s: from the first submission to the last record stored [s].
+        capacity: runs executed at once (worker processes, or the cluster's threads).
+        runs: runs executed now.
+        run_s: their time inside the workers, summed [s] (each run's ``timing.run_s``).
+        loop_s: their closed loops, summed [s] (``timing.loop_s``): the simulation proper.
+        workers: distinct worker processes that ran them (by process id).
+    """
+
+    wall_s: float
+    capacity: int
+    runs: int
+    run_s: float
+    loop_s: float
+    workers: int
+
+    @classmethod
+    def of(cls, records: Sequence[dict[str, Any]], wall_s: float, capacity: int) -> CampaignTiming:
+        """The timing of the new runs' ``records`` (those with a ``timing``)."""
+        timed = [r["timing"] for r in records if isinstance(r.get("timing"), dict)]
+        return cls(
+            wall_s,
+            capacity,
+            len(timed),
+            float(sum(t.get("run_s", 0.0) for t in timed)),
+            float(sum(t.get("loop_s", 0.0) for t in timed)),
+            len({t.get("pid") for t in timed}),
+        )
+
+    @property
+    def runs_per_minute(self) -> float:
+        """New runs per minute of wall time [1/min] (NaN with none)."""
+        return 60.0 * self.runs / self.wall_s if self.runs and self.wall_s > 0 else float("nan")
+
+    @property
+    def simulating_fraction(self) -> float:
+        """The closed loops' time over the workers' time (``capacity`` x wall) [-]: what
+        the workers spent simulating; the rest is each run's fixed cost (task, assembly,
+        scene, metrics), the transfer of runs and records, the store and idle workers."""
+        total = self.capacity * self.wall_s
+        return self.loop_s / total if self.runs and total > 0 else float("nan")
+
+    @property
+    def in_run_fraction(self) -> float:
+        """The closed loops' time over the runs' own time inside the workers [-] (without
+        the transfers, the store and idle workers)."""
+        return self.loop_s / self.run_s if self.run_s > 0 else float("nan")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **dataclasses.asdict(self),
+            "runs_per_minute": self.runs_per_minute,
+            "simulating_fraction": self.simulating_fraction,
+            "in_run_fraction": self.in_run_fraction,
+        }
+
+    def summary(self) -> str:
+        """One line for the terminal."""
+        return (
+            f"{self.runs} new runs in {self.wall_s:.1f} s on {self.capacity} worker(s) "
+            f"({self.workers} process(es)): {self.runs_per_minute:.0f} runs/min, "
+            f"{100 * self.simulating_fraction:.0f} % of the workers' time simulating "
+            f"({100 * self.in_run_fraction:.0f} % of the runs' own time)"
+        )
+
+
+@dataclass(frozen=True)
 class CampaignResult:
     """The trials of a campaign and their statistics.
 
@@ -216,6 +287,8 @@ class CampaignResult:
         cached: runs served from the store.
         specs: per strategy name, what each trial ran (plain data: a trial can be run again
             to get its full log, as the report page does for the worst trials).
+        timing: what the new runs cost (None: not measured, e.g. a result rebuilt from
+            records).
     """
 
     task: str
@@ -228,6 +301,7 @@ class CampaignResult:
     new: int = 0
     cached: int = 0
     specs: dict[str, list[RunSpec]] = dataclasses.field(default_factory=dict, repr=False)
+    timing: CampaignTiming | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def seeds(self) -> list[int]:
@@ -235,7 +309,8 @@ class CampaignResult:
         return [self.base_seed + k for k in range(self.trials)]
 
     def to_dict(self) -> dict[str, Any]:
-        """What ``--json`` writes: the settings, the strategy rows and the pairs."""
+        """What ``--json`` writes: the settings, the strategy rows and the pairs (not the
+        timing, which depends on the machine and on what the store already held)."""
         return {
             "task": self.task,
             "trials": self.trials,
@@ -372,6 +447,7 @@ def from_records(
     new: int = 0,
     cached: int = 0,
     specs: dict[str, list[RunSpec]] | None = None,
+    timing: CampaignTiming | None = None,
 ) -> CampaignResult:
     """The result of a campaign from its records (per strategy, in trial order)."""
     trials = len(records[strategies[0].name]) if strategies else 0
@@ -391,6 +467,7 @@ def from_records(
         new,
         cached,
         dict(specs or {}),
+        timing,
     )
 
 
@@ -483,14 +560,18 @@ def campaign(
     ]
     bar = _bar(len(specs), f"campaign {scenario.name}") if progress else None
     found: dict[str, dict[str, Any]] = {}
+    fresh: list[dict[str, Any]] = []
     try:
-        with open_executor(workers, cluster) as (executor, _):
+        with open_executor(workers, cluster) as (executor, capacity):
             dispatcher = Dispatcher(RunStore(store), executor, run_fn, bar)
+            started = time.perf_counter()
             for _, spec in specs:
                 dispatcher.submit(spec)
             while batch := dispatcher.next_done():
                 for spec, record in batch:
                     found[spec.key] = record
+            wall = time.perf_counter() - started
+            fresh = dispatcher.fresh
     finally:
         if bar is not None:
             bar.close()
@@ -500,5 +581,12 @@ def campaign(
         records[s.name].append(found[spec.key])
         trial_specs[s.name].append(spec)
     return from_records(
-        scenario.name, strategies, records, base, dispatcher.new, dispatcher.cached, trial_specs
+        scenario.name,
+        strategies,
+        records,
+        base,
+        dispatcher.new,
+        dispatcher.cached,
+        trial_specs,
+        CampaignTiming.of(fresh, wall, capacity),
     )

@@ -12,6 +12,8 @@ Finished runs go to a :class:`~coop_qp.studies.store.RunStore` (append, lock, re
 from __future__ import annotations
 
 import math
+import os
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -308,7 +310,13 @@ class RunSpec:
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """Run one point; a point that cannot be built (a bad value, an unreachable grasp) gives
-    a record with status ``invalid`` and the error, so a sweep goes on."""
+    a record with status ``invalid`` and the error, so a sweep goes on.
+
+    The record's ``timing`` says where the run went and what it cost there: ``pid`` (the
+    worker process), ``run_s`` (this call [s]) and ``loop_s`` (its closed loop [s]; 0 for
+    an invalid point); campaigns sum them (:class:`~coop_qp.studies.campaign.CampaignTiming`).
+    """
+    called = time.perf_counter()
     record: dict[str, Any] = {
         "store_key": spec.key,
         "task_hash": spec.task_hash,
@@ -329,11 +337,17 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             "allocator": spec.allocator or "",
             "status": RunStatus.INVALID.value,
             "status_detail": str(exc),
+            "timing": _timing(called, 0.0),
         }
     out = {**record, **result.metrics.to_dict()}
     if result.log.perturbations:
         out["perturbations"] = result.log.perturbations
+    out["timing"] = _timing(called, result.timing.loop_s if result.timing else 0.0)
     return out
+
+
+def _timing(called: float, loop_s: float) -> dict[str, Any]:
+    return {"pid": os.getpid(), "run_s": time.perf_counter() - called, "loop_s": loop_s}
 
 
 # --- sweep ------------------------------------------------------------------------------------

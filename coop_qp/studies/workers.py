@@ -254,6 +254,7 @@ class Dispatcher:
     Attributes:
         new: runs executed and stored by this dispatcher.
         cached: runs served from the store.
+        fresh: the records of the runs executed, in the order they finished.
     """
 
     def __init__(
@@ -276,6 +277,7 @@ class Dispatcher:
         self.progress = progress
         self.new = 0
         self.cached = 0
+        self.fresh: list[dict[str, Any]] = []
         self._known = store.records()
         self._pending: dict[cf.Future[dict[str, Any]], Any] = {}
         self._ready: list[tuple[Any, dict[str, Any]]] = []
@@ -307,6 +309,7 @@ class Dispatcher:
         record = _result(future)
         self.store.append(record)
         self._known[spec.key] = record
+        self.fresh.append(record)
         self.new += 1
         self._tick()
         return spec, record

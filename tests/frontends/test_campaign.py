@@ -129,6 +129,24 @@ def test_the_same_campaign_again_is_served_from_the_store(done):
     again = _campaign(store)
     assert (again.new, again.cached) == (0, TRIALS * len(STRATEGIES))
     assert _statistics(again) == _statistics(result)
+    assert again.timing is not None and again.timing.runs == 0
+
+
+def test_the_result_records_what_its_runs_cost(done):
+    """Every new run's record says which process ran it, its time there and its closed
+    loop's; the result sums them: the loops are part of the runs, the runs part of the
+    worker's time, and one process (this one, workers=1) ran them all."""
+    result, _ = done
+    timing = result.timing
+    assert timing is not None and timing.runs == TRIALS * len(STRATEGIES)
+    recs = [r for rows in result.records.values() for r in rows]
+    for r in recs:
+        assert r["timing"]["pid"] == os.getpid()
+        assert 0 < r["timing"]["loop_s"] < r["timing"]["run_s"] < timing.wall_s
+    assert timing.loop_s == pytest.approx(sum(r["timing"]["loop_s"] for r in recs), rel=1e-12)
+    assert (timing.workers, timing.capacity) == (1, 1)
+    assert 0 < timing.simulating_fraction <= timing.in_run_fraction < 1
+    assert timing.runs_per_minute == pytest.approx(60 * timing.runs / timing.wall_s)
 
 
 def test_views_of_a_result(done):
@@ -237,11 +255,16 @@ def test_command_line_writes_json_and_figures_from_the_store(done, tmp_path, cap
 @pytest.mark.slow
 def test_a_campaign_in_a_pool_concludes_as_in_one_process(done, tmp_path):
     """Two worker processes, a fresh store: the same records' statistics as the runs made
-    in this process (a run is reproduced from its seed in another process)."""
+    in this process (a run is reproduced from its seed in another process), and the runs
+    shared by two long-lived workers (no process per run)."""
     result, _ = done
     pooled = _campaign(tmp_path / "pool.jsonl", workers=2)
     assert pooled.new == TRIALS * len(STRATEGIES)
     assert _statistics(pooled) == _statistics(result)
+    # The workers are kept between runs: 8 runs, at most 2 processes, none of them this one.
+    pids = {r["timing"]["pid"] for rows in pooled.records.values() for r in rows}
+    assert 1 <= len(pids) <= 2 < pooled.new and os.getpid() not in pids
+    assert pooled.timing is not None and pooled.timing.workers == len(pids)
 
 
 def test_set_overrides_are_checked_and_change_the_keys(done, tmp_path, capsys):
