@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
+import pickle
 import sys
 import threading
 import time
@@ -248,6 +249,75 @@ def make_scene(assembly: Assembly) -> Scene:
     )
 
 
+SCENE_CACHE_SIZE = 4
+"""Scenes kept per thread by :func:`reused_scene`."""
+
+_SCENES = threading.local()
+
+
+def _robot_key(robot: Any) -> tuple[object, ...]:
+    d, lim = robot.definition, robot.limits
+    return (
+        str(d.source),
+        d.name,
+        d.urdf,
+        d.end_effector,
+        repr(sorted(d.locked_joints.items())),
+        repr(d.package_dirs),
+        repr(sorted(d.xacro_args.items())),
+        np.asarray(robot.base.homogeneous).tobytes(),
+        lim.torque.tobytes(),
+        lim.position_lower.tobytes(),
+        lim.position_upper.tobytes(),
+        robot.damping.tobytes(),
+        robot.friction.tobytes(),
+    )
+
+
+def scene_key(assembly: Assembly) -> tuple[object, ...]:
+    """What :func:`make_scene` builds a scene from, as exact values: the arms (definition,
+    base, limits), the true object, its pose, the grasps and pads, the step."""
+    sc = assembly.scenario
+    obj = sc.object
+    return (
+        pickle.dumps(tuple(sc.arms)),
+        tuple(_robot_key(r) for r in assembly.arms),
+        obj.mass,
+        np.asarray(obj.size).tobytes(),
+        np.asarray(obj.com).tobytes(),
+        np.asarray(obj.inertia).tobytes(),
+        np.asarray(sc.object_pose.se3().homogeneous).tobytes(),
+        tuple(np.asarray(a.grasp.se3().homogeneous).tobytes() for a in sc.arms),
+        repr([a.pad for a in sc.arms]),
+        sc.dt,
+    )
+
+
+def reused_scene(assembly: Assembly) -> Scene:
+    """The scene of ``assembly``: one this thread built for the same team (same
+    :func:`scene_key`), reset to the state a new one has (:meth:`Scene.reset`; a run on it
+    logs the same arrays bit for bit, tested), else a new one, kept for the next run.
+
+    A sweep, stress or campaign worker runs many trials of one team that differ only in
+    their draws (the controllers' belief, noise, link masses, pushes): compiling MuJoCo's
+    model is then a cost paid once. Per thread, so that threads of one process (a Dask
+    worker's) never share one.
+    """
+    cache: dict[tuple[object, ...], Scene] | None = getattr(_SCENES, "cache", None)
+    if cache is None:
+        cache = _SCENES.cache = {}
+    key = scene_key(assembly)
+    scene = cache.get(key)
+    if scene is not None:
+        scene.reset()
+        return scene
+    scene = make_scene(assembly)
+    if len(cache) >= SCENE_CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = scene
+    return scene
+
+
 def run(
     task: str | Path | Scenario = DEFAULT_TASK,
     controller: str | None = None,
@@ -311,7 +381,7 @@ def run(
         bar = _DeferredBar(int(round(scenario.duration / scenario.dt)), scenario.name)
     try:
         assembly = assemble(scenario, controller, allocator)
-        scene = make_scene(assembly)
+        scene = reused_scene(assembly)
     except BaseException:
         if bar is not None:
             bar.close()

@@ -38,6 +38,7 @@ Choices, and why:
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -183,6 +184,18 @@ class Scene:
         self._stiffen(timeconst, welds)
         self.data = mujoco.MjData(self.model)
         self.set_object_pose(object_pose)
+        # What reset() returns to (deep copies: MuJoCo's copy of a model and of a data).
+        self._model0 = copy.copy(self.model)
+        self._data0 = copy.copy(self.data)
+
+    def reset(self) -> None:
+        """Back to exactly the state the constructor left, for another run of the same
+        team: ``model`` as compiled (a run's perturbations scale its link masses, a
+        fixture moves its weld), ``data`` as new (time, state, controls, applied forces,
+        warm starts). Fresh copies: objects built on the previous ``model`` or ``data``
+        keep theirs."""
+        self.model = copy.copy(self._model0)
+        self.data = copy.copy(self._data0)
 
     # -- building the model --------------------------------------------------------------
 

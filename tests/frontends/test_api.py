@@ -171,3 +171,53 @@ def test_a_run_function_of_the_script_is_refused_for_worker_processes(tmp_path, 
             progress=False,
             run_fn=_in_main,
         )
+
+
+def _everything(result: coop_qp.RunResult) -> tuple[Any, ...]:
+    """A run's metrics, its drawn world and every logged series (but the timings)."""
+    import numpy as np
+
+    log = result.log
+    metrics = {k: v for k, v in result.metrics.to_dict().items() if "time" not in k}
+    series = [log.t, *log.q, *log.qd, *log.tau, log.object_pose, log.desired_pose]
+    series += [log.grasp_wrenches, log.internal_wrenches]
+    series += [np.asarray(v) for k, v in sorted(log.extra.items()) if "time" not in k]
+    return metrics, log.perturbations, log.status, series
+
+
+PAD_WORLD = {
+    "perturbations.seed": 0,
+    "perturbations.link_mass_error": 0.1,
+    "perturbations.object_mass_error": 0.1,
+    "perturbations.torque_noise": 0.002,
+}
+
+
+@pytest.mark.parametrize(
+    ("task", "overrides", "duration"),
+    [("perturbed_two_panda", None, 0.6), ("two_panda_pads", PAD_WORLD, 0.1)],
+)
+def test_a_reused_scene_runs_bit_for_bit_as_a_new_one(monkeypatch, task, overrides, duration):
+    """A run on a scene that ran another draw before (link masses scaled, a push applied,
+    pads pressed on a fixture) logs the same metrics, world and series, bit for bit, as the
+    same seed on a scene built for it; the scene is built once."""
+    import threading
+
+    import numpy as np
+
+    from coop_qp import api
+
+    monkeypatch.setattr(api, "_SCENES", threading.local())
+    built = []
+    monkeypatch.setattr(api, "make_scene", lambda a: built.append(1) or make_scene(a))
+    kw = {"duration": duration, "overrides": overrides}
+    fresh = coop_qp.run(task, seed=7, **kw)
+    other = coop_qp.run(task, seed=8, **kw)
+    again = coop_qp.run(task, seed=7, **kw)
+    assert len(built) == 1
+    assert other.log.perturbations != fresh.log.perturbations  # another world ran between
+    m1, p1, s1, x1 = _everything(fresh)
+    m2, p2, s2, x2 = _everything(again)
+    assert (m1, p1, s1) == (m2, p2, s2)
+    assert len(x1) == len(x2)
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(x1, x2, strict=True))

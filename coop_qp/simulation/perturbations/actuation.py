@@ -46,6 +46,8 @@ class TorqueLoop:
     ) -> None:
         self.limit = np.concatenate([np.asarray(x, dtype=float) for x in limits])
         self.splits = np.cumsum([len(x) for x in limits])[:-1]
+        ends = np.cumsum([len(x) for x in limits])
+        self._bounds = [(int(a), int(b)) for a, b in zip([0, *self.splits], ends, strict=True)]
         f = params.torque_bandwidth_hz
         self.time_constant = 1.0 / (2 * np.pi * f) if f > 0 else 0.0  # [s]
         self.gain = 1.0 - np.exp(-dt / self.time_constant) if f > 0 else 1.0
@@ -83,4 +85,4 @@ class TorqueLoop:
             tau += self.ripple_torque(np.concatenate(q))
         if self.noise > 0:
             tau += self.noise * self.limit * self.noise_rng.standard_normal(tau.shape)
-        return tuple(np.split(tau, self.splits))
+        return tuple(tau[a:b] for a, b in self._bounds)  # np.split's views, cheaper

@@ -58,6 +58,8 @@ class PushSchedule:
 
     def at(self, k: int, scene: Scene) -> AppliedPush | None:
         """The push of step ``k`` at the scene's current state, or None."""
+        if not any(k0 <= k < k0 + n for k0, n in self.windows):
+            return None  # most steps: no pose to read
         pose = scene.object_pose()
         force, torque, point = np.zeros(3), np.zeros(3), None
         for p, (k0, n) in zip(self.pushes, self.windows, strict=True):

@@ -45,6 +45,8 @@ class JointSensor:
         self.gain = 1.0 - np.exp(-2 * np.pi * f * dt) if f > 0 else 1.0
         self.dt = dt
         self.splits = np.cumsum(sizes)[:-1]
+        ends = np.cumsum(sizes)
+        self._bounds = [(int(a), int(b)) for a, b in zip([0, *self.splits], ends, strict=True)]
         self.rng = rng
         self._q_prev: np.ndarray | None = None
         self._v: np.ndarray | None = None
@@ -79,7 +81,8 @@ class JointSensor:
             v = np.concatenate(qd)
             if self.velocity_noise > 0:
                 v = v + self.velocity_noise * self.rng.standard_normal(v.shape)
-        return tuple(np.split(q_all, self.splits)), tuple(np.split(v, self.splits))
+        # Views of each arm's columns (what np.split gives, without its cost every step).
+        return tuple(q_all[a:b] for a, b in self._bounds), tuple(v[a:b] for a, b in self._bounds)
 
 
 class WrenchSensor:
@@ -93,10 +96,11 @@ class WrenchSensor:
     def __init__(self, params: Perturbations, rng: np.random.Generator) -> None:
         self.std = np.array([params.wrench_force_noise] * 3 + [params.wrench_torque_noise] * 3)
         self.rng = rng
+        self._active = bool(np.any(self.std > 0))
 
     @property
     def active(self) -> bool:
-        return bool(np.any(self.std > 0))
+        return self._active
 
     def read(self, wrenches: np.ndarray | None) -> np.ndarray | None:
         """(N, 6) the measured grasp wrenches [N; N m], world axes, about the grasp points."""
