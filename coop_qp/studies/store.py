@@ -103,6 +103,12 @@ class RunStore:
         self.path = Path(path)
         self.lock_path = self.path.with_name(self.path.name + ".lock")
         self.skipped = 0
+        # The keys of the complete lines read so far, where they end [bytes] and which file
+        # they were in (device, inode): an append reads only what was written since, so a
+        # campaign's N appends cost O(N), not O(N^2).
+        self._keys: set[str] = set()
+        self._offset = 0
+        self._file: tuple[int, int] | None = None
 
     def _error(self, problem: str, exc: OSError | None = None) -> StoreError:
         reason = f" ({exc.strerror or exc})" if exc is not None else ""
@@ -148,10 +154,13 @@ class RunStore:
     def _read_unlocked(self) -> dict[str, dict[str, Any]]:
         records: dict[str, dict[str, Any]] = {}
         self.skipped = 0
+        self._keys, self._offset, self._file = set(), 0, None
         if not self._check_kind():
             return records
         try:
-            data = self.path.read_bytes()
+            with open(self.path, "rb") as f:
+                st = os.fstat(f.fileno())
+                data = f.read()
         except OSError as exc:
             raise self._error("cannot be read", exc) from exc
         lines = data.split(b"\n")
@@ -169,7 +178,39 @@ class RunStore:
                 self.skipped += bool(line.strip())
                 continue
             records.setdefault(row[KEY], row)
+        self._keys = set(records)
+        self._offset = len(data) - len(torn)
+        self._file = (st.st_dev, st.st_ino)
         return records
+
+    def _keys_unlocked(self) -> set[str]:
+        """The keys in the store: those read before, plus the complete lines written since
+        (by this or another process); the whole file again if it was replaced or cut."""
+        if self._file is None:
+            self._read_unlocked()
+            return self._keys
+        try:
+            with open(self.path, "rb") as f:
+                st = os.fstat(f.fileno())
+                replaced = (st.st_dev, st.st_ino) != self._file or st.st_size < self._offset
+                if not replaced:
+                    f.seek(self._offset)
+                    data = f.read()
+        except FileNotFoundError:
+            self._keys, self._offset, self._file = set(), 0, None
+            return self._keys
+        except OSError as exc:
+            raise self._error("cannot be read", exc) from exc
+        if replaced:
+            self._read_unlocked()
+            return self._keys
+        end = data.rfind(b"\n") + 1
+        for line in data[:end].split(b"\n")[:-1]:
+            row = _parse(line)
+            if is_record(row):
+                self._keys.add(row[KEY])
+        self._offset += end
+        return self._keys
 
     def _repair_unlocked(self) -> None:
         """Cut a last line that has no newline (written by a process that was killed)."""
@@ -215,7 +256,7 @@ class RunStore:
         """
         line = json.dumps(json_safe(record), allow_nan=False, default=json_default)
         with self._locked():
-            if record[KEY] in self._read_unlocked():
+            if record[KEY] in self._keys_unlocked():
                 return False
             try:
                 self._repair_unlocked()
@@ -229,6 +270,14 @@ class RunStore:
                         with contextlib.suppress(OSError):
                             f.truncate(size)
                         raise
+                    st = os.fstat(f.fileno())
             except OSError as exc:
                 raise self._error("cannot be written", exc) from exc
+            self._keys.add(record[KEY])
+            # The repair cut the file to its last complete line, which the read had reached.
+            ids = (st.st_dev, st.st_ino)
+            if size == self._offset and self._file in (ids, None):  # None: a new store
+                self._offset, self._file = st.st_size, ids
+            else:
+                self._file = None  # read it all again next time
         return True

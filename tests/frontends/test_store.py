@@ -174,3 +174,35 @@ def test_a_full_disk_is_a_store_error_and_leaves_the_store_as_it_was(tmp_path, m
     with pytest.raises(StoreError, match=r"cannot be written \(No space left on device\)"):
         RunStore(path).append({"store_key": "m" * 24, "status": "ok"})
     assert path.read_bytes() == before
+
+
+def _rec(key: str) -> dict[str, object]:
+    return {"store_key": key, "status": "ok", "peak_torque_ratio": 0.5}
+
+
+def test_an_append_reads_only_what_was_written_since(tmp_path, monkeypatch):
+    """After the first append, appends read only the bytes written since (the whole store
+    is parsed once, not once per run), yet still see another writer's records, a torn last
+    line, and a store that was replaced."""
+    path = tmp_path / "runs.jsonl"
+    a, b = RunStore(path), RunStore(path)
+    assert a.append(_rec("k0"))
+    full_reads = []
+    original = RunStore._read_unlocked
+    monkeypatch.setattr(
+        RunStore, "_read_unlocked", lambda self: full_reads.append(self) or original(self)
+    )
+    for k in range(1, 50):
+        assert a.append(_rec(f"k{k}"))
+    assert not [s for s in full_reads if s is a]
+    assert b.append(_rec("other"))  # another writer (its first append reads the file)
+    assert not a.append(_rec("other"))  # seen by the incremental read
+    with open(path, "ab") as f:
+        f.write(b'{"store_key": "torn", "sta')  # a writer killed mid-line
+    assert a.append(_rec("k50")) and not a.append(_rec("k50"))
+    assert set(RunStore(path).records()) == {f"k{k}" for k in range(51)} | {"other"}
+    path.unlink()
+    path.write_text(json.dumps(_rec("new")) + "\n")  # replaced by another store
+    assert a.append(_rec("k0"))
+    assert not a.append(_rec("new"))
+    assert set(RunStore(path).records()) == {"new", "k0"}
