@@ -171,8 +171,8 @@ def run_closed_loop(
         t = float(data.time)
         # The state of this tick goes straight into the recorder's rows (written once, so
         # the controller may keep them); the controller sees views of them.
-        q, qd = rec.read_state(k, t)
-        state = TeamState(q=q, qd=qd, grasp_wrenches=wrenches)
+        q_arms, qd_arms = rec.read_state(k, t)
+        state = TeamState(q=q_arms, qd=qd_arms, grasp_wrenches=wrenches)
         if world is not None:
             state = world.sense(state)
         held = world.held(t) if world is not None and not world.runs(k) else None
@@ -195,7 +195,7 @@ def run_closed_loop(
         if world is None:
             rec.apply(k)
         else:
-            scene.set_torques(world.actuate(k, list(q)))
+            scene.set_torques(world.actuate(k, list(q_arms)))
             world.disturb(k)
         scene.step()
         if world is not None:
@@ -223,7 +223,7 @@ def run_closed_loop(
                         obs.on_contacts(monitor.pyramid_friction, *monitor.views(k))
                     if perturbations is not None:
                         perturbations.notify(obs, k)
-                    obs.on_tick(t, list(q), pose, wrenches, internal, torques, limits)
+                    obs.on_tick(t, list(q_arms), pose, wrenches, internal, torques, limits)
             if progress is not None:
                 progress.update(1)
         failure = _failure(scene, meas, settings)
