@@ -4,6 +4,7 @@ trajectory and the controller."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,6 +62,7 @@ IK_CACHE_SIZE = 64
 """Solutions kept per process: a campaign's trials differ in their draws, not in their grasps."""
 
 _IK_CACHE: dict[tuple[object, ...], np.ndarray] = {}
+_IK_LOCK = threading.Lock()  # the threads of one Dask worker share the cache
 
 
 def cached_ik(robot: Robot, target: pin.SE3) -> np.ndarray:
@@ -90,9 +92,10 @@ def cached_ik(robot: Robot, target: pin.SE3) -> np.ndarray:
     q = _IK_CACHE.get(key)
     if q is None:
         q = solve_ik(robot, target, robot.home)
-        if len(_IK_CACHE) >= IK_CACHE_SIZE:
-            _IK_CACHE.pop(next(iter(_IK_CACHE)))
-        _IK_CACHE[key] = q.copy()
+        with _IK_LOCK:
+            while len(_IK_CACHE) >= IK_CACHE_SIZE:
+                _IK_CACHE.pop(next(iter(_IK_CACHE)))
+            _IK_CACHE[key] = q.copy()
     return q.copy()
 
 
