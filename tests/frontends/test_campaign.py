@@ -30,7 +30,7 @@ from coop_qp.studies.store import RunStore
 
 TASK = "perturbed_two_panda"
 DURATION = 0.2  # [s]
-TRIALS = 4
+TRIALS = 8  # 16 runs: enough that an interrupt lands mid-campaign now that runs are cheap
 SEED = 11
 STRATEGIES = ["alpha", "equal"]
 # peak |tau|/limit of these trials spreads around 0.38-0.40: a threshold inside it
@@ -261,7 +261,7 @@ def test_a_campaign_in_a_pool_concludes_as_in_one_process(done, tmp_path):
     pooled = _campaign(tmp_path / "pool.jsonl", workers=2)
     assert pooled.new == TRIALS * len(STRATEGIES)
     assert _statistics(pooled) == _statistics(result)
-    # The workers are kept between runs: 8 runs, at most 2 processes, none of them this one.
+    # The workers are kept between runs: 16 runs, at most 2 processes, none of them this one.
     pids = {r["timing"]["pid"] for rows in pooled.records.values() for r in rows}
     assert 1 <= len(pids) <= 2 < pooled.new and os.getpid() not in pids
     assert pooled.timing is not None and pooled.timing.workers == len(pids)
