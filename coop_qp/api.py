@@ -5,8 +5,10 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
+import pickle
 import sys
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,12 +33,28 @@ from coop_qp.status import StatusLimits
 
 
 @dataclass(frozen=True)
+class RunTiming:
+    """Where one run's wall time went, in this process.
+
+    Attributes:
+        total_s: from the call of :func:`run` to its return [s].
+        loop_s: in the closed loop (:func:`~coop_qp.simulation.runner.run_closed_loop`:
+            MuJoCo's steps, the controller, the read-out and the recorder) [s]; the rest is
+            the run's fixed cost (reading the task, assembling, the scene, the metrics).
+    """
+
+    total_s: float
+    loop_s: float
+
+
+@dataclass(frozen=True)
 class RunResult:
-    """Metrics and full log of one run."""
+    """Metrics and full log of one run, and where its time went."""
 
     metrics: Metrics
     log: RunLog
     assembly: Assembly
+    timing: RunTiming | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The metrics, the provenance and the perturbations of the run (the world it was
@@ -241,6 +259,75 @@ def make_scene(assembly: Assembly) -> Scene:
     )
 
 
+SCENE_CACHE_SIZE = 4
+"""Scenes kept per thread by :func:`reused_scene`."""
+
+_SCENES = threading.local()
+
+
+def _robot_key(robot: Any) -> tuple[object, ...]:
+    d, lim = robot.definition, robot.limits
+    return (
+        str(d.source),
+        d.name,
+        d.urdf,
+        d.end_effector,
+        repr(sorted(d.locked_joints.items())),
+        repr(d.package_dirs),
+        repr(sorted(d.xacro_args.items())),
+        np.asarray(robot.base.homogeneous).tobytes(),
+        lim.torque.tobytes(),
+        lim.position_lower.tobytes(),
+        lim.position_upper.tobytes(),
+        robot.damping.tobytes(),
+        robot.friction.tobytes(),
+    )
+
+
+def scene_key(assembly: Assembly) -> tuple[object, ...]:
+    """What :func:`make_scene` builds a scene from, as exact values: the arms (definition,
+    base, limits), the true object, its pose, the grasps and pads, the step."""
+    sc = assembly.scenario
+    obj = sc.object
+    return (
+        pickle.dumps(tuple(sc.arms)),
+        tuple(_robot_key(r) for r in assembly.arms),
+        obj.mass,
+        np.asarray(obj.size).tobytes(),
+        np.asarray(obj.com).tobytes(),
+        np.asarray(obj.inertia).tobytes(),
+        np.asarray(sc.object_pose.se3().homogeneous).tobytes(),
+        tuple(np.asarray(a.grasp.se3().homogeneous).tobytes() for a in sc.arms),
+        repr([a.pad for a in sc.arms]),
+        sc.dt,
+    )
+
+
+def reused_scene(assembly: Assembly) -> Scene:
+    """The scene of ``assembly``: one this thread built for the same team (same
+    :func:`scene_key`), reset to the state a new one has (:meth:`Scene.reset`; a run on it
+    logs the same arrays bit for bit, tested), else a new one, kept for the next run.
+
+    A sweep, stress or campaign worker runs many trials of one team that differ only in
+    their draws (the controllers' belief, noise, link masses, pushes): compiling MuJoCo's
+    model is then a cost paid once. Per thread, so that threads of one process (a Dask
+    worker's) never share one.
+    """
+    cache: dict[tuple[object, ...], Scene] | None = getattr(_SCENES, "cache", None)
+    if cache is None:
+        cache = _SCENES.cache = {}
+    key = scene_key(assembly)
+    scene = cache.get(key)
+    if scene is not None:
+        scene.reset()
+        return scene
+    scene = make_scene(assembly)
+    if len(cache) >= SCENE_CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = scene
+    return scene
+
+
 def run(
     task: str | Path | Scenario = DEFAULT_TASK,
     controller: str | None = None,
@@ -283,6 +370,7 @@ def run(
         ``metrics.status`` (a :class:`~coop_qp.status.RunStatus` value) saying which, and
         ``metrics.status_detail`` why.
     """
+    called = time.perf_counter()
     if not isinstance(task, Scenario):
         task = path_arg(task, "task")
     scenario = resolve_task(task, overrides)
@@ -303,7 +391,7 @@ def run(
         bar = _DeferredBar(int(round(scenario.duration / scenario.dt)), scenario.name)
     try:
         assembly = assemble(scenario, controller, allocator)
-        scene = make_scene(assembly)
+        scene = reused_scene(assembly)
     except BaseException:
         if bar is not None:
             bar.close()
@@ -318,6 +406,7 @@ def run(
             scenario.perturbations, streams, scene, ticks, reference=assembly.trajectory
         )
     alloc_name = getattr(getattr(assembly.controller, "allocator", None), "name", "") or ""
+    loop_start = time.perf_counter()
     try:
         log = run_closed_loop(
             scene,
@@ -331,6 +420,7 @@ def run(
             perturbations=world,
         )
     finally:
+        loop_s = time.perf_counter() - loop_start
         if bar is not None:
             bar.close()
     log.provenance = provenance(assembly, settings.duration)
@@ -339,7 +429,8 @@ def run(
     metrics = compute_metrics(
         log, controller_report(log, assembly.params), limits or scenario.limits
     )
-    return RunResult(metrics=metrics, log=log, assembly=assembly)
+    timing = RunTiming(total_s=time.perf_counter() - called, loop_s=loop_s)
+    return RunResult(metrics=metrics, log=log, assembly=assembly, timing=timing)
 
 
 COMPILE_NOTICE_AFTER = 3.0

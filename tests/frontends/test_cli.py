@@ -571,6 +571,8 @@ def test_run_without_compiled_kernels_says_so(tmp_path):
         "coop-qp: no compiled path ran: the kernels are not compiled (COOP_QP_NO_JIT=1 is set)"
         in res.stderr
     )
+
+
 def test_a_saved_log_replays_with_the_runs_status_not_the_runners(tmp_path):
     """``run --save`` then ``replay RUN.npz``: the saturated run (a tight torque_ratio_max),
     whose runner ended 'ok', is replayed with the legend 'saturated', and the saved log

@@ -210,6 +210,8 @@ def test_compare_and_sweep_tables_flag_the_runs_that_were_not_compiled(tmp_path)
         assert lines[-1].endswith(f"qp_minimax: {rows['qp_minimax']['fast_path_refusal']}")
     assert path_footnote([rows["qp"]] if JIT else []) is None
     assert record_compiled({"status": "invalid"}) is None
+
+
 def test_the_stress_summary_reports_the_runs_status_not_the_runners(tmp_path, capsys):
     """Every run saturates (a tight --max-torque-ratio; each runner ends 'ok'): the stress
     summary says alpha is not ok at the easy end and bound by 'saturated', and so does the
