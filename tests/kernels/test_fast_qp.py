@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fast_paths import with_blocks
 
 from coop_qp.api import run
-from coop_qp.controllers.fast_qp import PATH_NAME, FastQP
+from coop_qp.controllers.fast_qp import PATH_NAME
 from coop_qp.controllers.qp import QPController, QPParams
 from coop_qp.exceptions import StateError
 from coop_qp.kernels import JIT
@@ -47,18 +48,6 @@ def _recorded_states(name: str, count: int = 25) -> list[tuple[float, TeamState]
     ]
 
 
-def _blocks(ctrl: QPController) -> QPController:
-    """``ctrl`` with its blocks path; without numba (COOP_QP_NO_JIT=1) the same blocks are
-    built interpreted (the controller itself declines them there: too slow to run)."""
-    if ctrl.fast is None and not JIT:
-        ctrl.fast = FastQP(
-            ctrl.team, ctrl.trajectory, ctrl.settings, ctrl.layout,
-            (ctrl.point, ctrl.Kp, ctrl.Kd), (ctrl.internal_body, ctrl.internal_rows),
-            ctrl.params.friction_compensation,
-        )  # fmt: skip
-    return ctrl
-
-
 def _pair(task: str, **params: object) -> tuple[QPController, QPController]:
     """Two controllers of a task: the blocks path and the readable builder (fast = None)."""
     sc = load_scenario(task)
@@ -70,7 +59,7 @@ def _pair(task: str, **params: object) -> tuple[QPController, QPController]:
 
 
 def _controllers(team, trajectory, params: QPParams) -> tuple[QPController, QPController]:
-    fast = _blocks(QPController(team, trajectory, params))
+    fast = with_blocks(QPController(team, trajectory, params))
     ref = QPController(team, trajectory, params)
     ref.fast = None
     return fast, ref

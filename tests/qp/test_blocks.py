@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import qpsolvers
+from fast_paths import with_blocks
 
 from coop_qp.controllers.qp import QPController, QPParams
 from coop_qp.kernels import JIT
@@ -13,14 +14,13 @@ from coop_qp.models.team import TeamState
 from coop_qp.qp.cooperative import blocks
 from coop_qp.scenario.assembly import assemble
 from coop_qp.scenario.task_file import load_scenario
-from tests.kernels.test_fast_qp import _blocks
 
 
 def _filled(task: str, rng: np.random.Generator) -> tuple[QPController, TeamState]:
     """A controller of ``task`` whose blocks have filled the QP of a random state near the
     task's initial grasp configuration."""
     a = assemble(load_scenario(task))
-    ctrl = _blocks(QPController(a.team, a.trajectory, QPParams(time_budget=20.0)))
+    ctrl = with_blocks(QPController(a.team, a.trajectory, QPParams(time_budget=20.0)))
     arms = ctrl.team.arms
     s = TeamState(
         tuple(q + rng.normal(0, 0.02, q.size) for q in a.q0),
