@@ -265,25 +265,6 @@ SCENE_CACHE_SIZE = 4
 _SCENES = threading.local()
 
 
-def _robot_key(robot: Any) -> tuple[object, ...]:
-    d, lim = robot.definition, robot.limits
-    return (
-        str(d.source),
-        d.name,
-        d.urdf,
-        d.end_effector,
-        repr(sorted(d.locked_joints.items())),
-        repr(d.package_dirs),
-        repr(sorted(d.xacro_args.items())),
-        np.asarray(robot.base.homogeneous).tobytes(),
-        lim.torque.tobytes(),
-        lim.position_lower.tobytes(),
-        lim.position_upper.tobytes(),
-        robot.damping.tobytes(),
-        robot.friction.tobytes(),
-    )
-
-
 def scene_key(assembly: Assembly) -> tuple[object, ...]:
     """What :func:`make_scene` builds a scene from, as exact values: the arms (definition,
     base, limits), the true object, its pose, the grasps and pads, the step."""
@@ -291,7 +272,7 @@ def scene_key(assembly: Assembly) -> tuple[object, ...]:
     obj = sc.object
     return (
         pickle.dumps(tuple(sc.arms)),
-        tuple(_robot_key(r) for r in assembly.arms),
+        tuple(r.key() for r in assembly.arms),
         obj.mass,
         np.asarray(obj.size).tobytes(),
         np.asarray(obj.com).tobytes(),

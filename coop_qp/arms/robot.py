@@ -162,6 +162,28 @@ class Robot:
         """Home posture [rad]."""
         return self.definition.home.copy()
 
+    def key(self) -> tuple[object, ...]:
+        """What this arm was built from, as exact values (its definition, base, home, limits,
+        damping and dry friction): equal keys make the same arm, bit for bit. The caches of
+        a campaign worker (IK solutions, scenes) are keyed by it."""
+        d, lim = self.definition, self.limits
+        return (
+            str(d.source),
+            d.name,
+            d.urdf,
+            d.end_effector,
+            repr(sorted(d.locked_joints.items())),
+            repr(d.package_dirs),
+            repr(sorted(d.xacro_args.items())),
+            repr(d.limits),
+            d.home.tobytes(),
+            np.asarray(self.base.homogeneous).tobytes(),
+            *(np.asarray(x).tobytes() for x in (lim.torque, lim.velocity)),
+            *(np.asarray(x).tobytes() for x in (lim.position_lower, lim.position_upper)),
+            self.damping.tobytes(),
+            self.friction.tobytes(),
+        )
+
     def frame_id(self, frame: str) -> int:
         """Pinocchio frame index of ``frame``; raises :class:`UnknownFrameError` listing them."""
         if not self.model.existFrame(frame):

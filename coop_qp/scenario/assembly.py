@@ -73,22 +73,7 @@ def cached_ik(robot: Robot, target: pin.SE3) -> np.ndarray:
     the one a fresh solve gives, bit for bit (tested); it saves a run of a sweep, stress or
     campaign worker its largest fixed cost after the imports. Returns a copy.
     """
-    lim, d = robot.limits, robot.definition
-    key = (
-        str(d.source),
-        d.name,
-        d.urdf,
-        d.end_effector,
-        repr(sorted(d.locked_joints.items())),
-        repr(d.package_dirs),
-        repr(sorted(d.xacro_args.items())),
-        repr(d.limits),
-        robot.home.tobytes(),
-        np.asarray(robot.base.homogeneous).tobytes(),
-        np.asarray(target.homogeneous).tobytes(),
-        lim.position_lower.tobytes(),
-        lim.position_upper.tobytes(),
-    )
+    key = (robot.key(), np.asarray(target.homogeneous).tobytes())
     q = _IK_CACHE.get(key)
     if q is None:
         q = solve_ik(robot, target, robot.home)
