@@ -30,6 +30,7 @@ from coop_qp.kernels.linalg import (
     mv,
     spd_inverse,
 )
+from coop_qp.models.trajectory import point_motion
 
 EDGE_CASE = 2
 MIN_NORM, TORQUE_WEIGHTED = 0, 1
@@ -207,16 +208,7 @@ def adaptive_tick(
         mu[i] = mv(Lam[i], tmp)
 
     # -- hand 1's desired motion (desired_hand: operational_reference at grasp 1) ---------
-    rc = mv(Rd, grasp_1)
-    p_1d = td + rc
-    wd = twd[3:6].copy()
-    dwd = accd[3:6].copy()
-    nu_d = np.empty(6)
-    nu_d[0:3] = twd[0:3] + cross(wd, rc)
-    nu_d[3:6] = wd
-    a_d = np.empty(6)
-    a_d[0:3] = accd[0:3] + cross(dwd, rc) + cross(wd, cross(wd, rc))
-    a_d[3:6] = dwd
+    p_1d, nu_d, a_d = point_motion(Rd, td, twd, accd, grasp_1)
 
     # -- sliding reference at grasp point 1 -----------------------------------------------
     tw1 = arm_twist[0]
